@@ -1,0 +1,55 @@
+"""The ``thermo-casadi`` command line.
+
+Each sub-command lives in its own module with a ``register(subparsers)``
+function that adds its parser and sets ``func``; this file only assembles them.
+Errors the user can fix (:class:`ThermoCasadiError`) print one clear line and
+exit with status 2; nothing else is caught.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+
+from .. import __version__
+from ..errors import SafetyTrip, ThermoCasadiError
+from . import model_cmd
+
+#: Modules that contribute sub-commands, in the order ``--help`` lists them.
+COMMAND_MODULES = [model_cmd]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The full argument parser (exposed for tests and documentation)."""
+    parser = argparse.ArgumentParser(
+        prog="thermo-casadi",
+        description="Model, identify, tune and run fast thermal microsystems on CasADi.",
+    )
+    parser.add_argument("--version", action="version", version=f"thermo-casadi {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+    for module in COMMAND_MODULES:
+        module.register(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``thermo-casadi``; returns the process exit status."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except SafetyTrip as exc:
+        print(f"thermo-casadi: {exc}", file=sys.stderr)
+        return 3
+    except ThermoCasadiError as exc:
+        print(f"thermo-casadi: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("thermo-casadi: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,247 @@
+"""Strict YAML loading with clear, located error messages.
+
+Every configuration file in thermo_casadi is read through :class:`ConfigReader`,
+so that every mistake is reported the same way: the file, the dotted key, the
+offending value and what is allowed, e.g.::
+
+    configs/models/bad.yaml: structure.n = 0: expected an integer >= 1
+
+Unknown keys are errors, with a "did you mean" hint, because a misspelt option
+that is silently ignored is worse than a refused file.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+from collections.abc import Iterable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from .errors import ConfigError
+
+_MISSING: Any = object()
+
+
+def load_yaml(path: str | Path) -> dict[str, Any]:
+    """Read a YAML file whose top level must be a mapping.
+
+    Parameters
+    ----------
+    path
+        File to read.
+
+    Returns
+    -------
+    dict
+        The parsed mapping (empty if the file is empty).
+
+    Raises
+    ------
+    ConfigError
+        If the file is missing, is not valid YAML, or its top level is not a mapping.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: file not found") from None
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read file ({exc.strerror})") from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{path}: not valid YAML: {exc}") from None
+    if data is None:
+        return {}
+    if not isinstance(data, dict):
+        raise ConfigError(
+            f"{path}: the top level must be a mapping of keys to values, got {type(data).__name__}"
+        )
+    return data
+
+
+def did_you_mean(word: str, choices: Iterable[str]) -> str:
+    """Return ``" (did you mean 'x'?)"`` for the closest choice, or ``""``."""
+    close = difflib.get_close_matches(str(word), list(choices), n=1, cutoff=0.6)
+    return f" (did you mean '{close[0]}'?)" if close else ""
+
+
+class ConfigReader:
+    """Typed, validated access to one mapping of a configuration file.
+
+    Parameters
+    ----------
+    data
+        The mapping to read.
+    source
+        The file it came from (used in messages); ``None`` for values that
+        did not come from a file (e.g. the command line).
+    prefix
+        Dotted path of this mapping inside the file (``""`` at top level).
+    """
+
+    def __init__(self, data: Mapping[str, Any], source: str | Path | None = None, prefix: str = "") -> None:
+        if not isinstance(data, Mapping):
+            where = f"{source}: " if source else ""
+            raise ConfigError(f"{where}{prefix or 'top level'}: expected a mapping, got {data!r}")
+        self.data = data
+        self.source = None if source is None else str(source)
+        self.prefix = prefix
+
+    @classmethod
+    def from_file(cls, path: str | Path) -> ConfigReader:
+        """Load ``path`` with :func:`load_yaml` and wrap it."""
+        return cls(load_yaml(path), source=path)
+
+    # -- messages ---------------------------------------------------------
+    def where(self, key: str | None = None) -> str:
+        """Human-readable location ``file: a.b.key`` of ``key``."""
+        dotted = ".".join(p for p in (self.prefix, key) if p)
+        head = f"{self.source}: " if self.source else ""
+        return f"{head}{dotted}" if dotted else head.rstrip(": ")
+
+    def error(self, key: str, value: Any, expected: str) -> ConfigError:
+        """Build the standard ``file: key = value: expected ...`` error."""
+        return ConfigError(f"{self.where(key)} = {value!r}: expected {expected}")
+
+    @property
+    def base_dir(self) -> Path:
+        """Directory that relative paths in this file are resolved against."""
+        return Path(self.source).parent if self.source else Path.cwd()
+
+    # -- structure --------------------------------------------------------
+    def check_keys(self, allowed: Iterable[str], required: Iterable[str] = ()) -> None:
+        """Refuse unknown keys (with a hint) and report missing required ones."""
+        allowed = list(allowed)
+        for key in self.data:
+            if key not in allowed:
+                raise ConfigError(
+                    f"{self.where(str(key))}: unknown key{did_you_mean(key, allowed)}; "
+                    f"allowed keys: {', '.join(allowed)}"
+                )
+        for key in required:
+            if key not in self.data:
+                raise ConfigError(f"{self.where(key)}: required key is missing")
+
+    def has(self, key: str) -> bool:
+        """Whether ``key`` is present (and not null)."""
+        return self.data.get(key) is not None
+
+    def raw(self, key: str, default: Any = _MISSING) -> Any:
+        """The value of ``key`` unconverted; missing without default is an error."""
+        if key in self.data and self.data[key] is not None:
+            return self.data[key]
+        if default is _MISSING:
+            raise ConfigError(f"{self.where(key)}: required key is missing")
+        return default
+
+    def section(self, key: str, default: Any = _MISSING) -> ConfigReader:
+        """The nested mapping under ``key`` as a reader."""
+        value = self.raw(key, default)
+        if not isinstance(value, Mapping):
+            raise self.error(key, value, "a mapping of keys to values")
+        return ConfigReader(value, self.source, ".".join(p for p in (self.prefix, key) if p))
+
+    # -- scalars ----------------------------------------------------------
+    def number(
+        self,
+        key: str,
+        default: Any = _MISSING,
+        *,
+        minimum: float | None = None,
+        maximum: float | None = None,
+        exclusive_minimum: bool = False,
+    ) -> float:
+        """A finite real number, optionally bounded."""
+        value = self.raw(key, default)
+        return check_number(
+            value,
+            self.where(key),
+            minimum=minimum,
+            maximum=maximum,
+            exclusive_minimum=exclusive_minimum,
+        )
+
+    def integer(self, key: str, default: Any = _MISSING, *, minimum: int | None = None) -> int:
+        """A whole number, optionally with a lower bound."""
+        value = self.raw(key, default)
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise self.error(key, value, _int_phrase(minimum))
+        if minimum is not None and value < minimum:
+            raise self.error(key, value, _int_phrase(minimum))
+        return value
+
+    def boolean(self, key: str, default: Any = _MISSING) -> bool:
+        """``true`` or ``false``."""
+        value = self.raw(key, default)
+        if not isinstance(value, bool):
+            raise self.error(key, value, "true or false")
+        return value
+
+    def string(self, key: str, default: Any = _MISSING) -> str:
+        """A string (numbers are not silently converted)."""
+        value = self.raw(key, default)
+        if not isinstance(value, str):
+            raise self.error(key, value, "a string")
+        return value
+
+    def choice(self, key: str, choices: Sequence[str], default: Any = _MISSING) -> str:
+        """One of a fixed set of strings."""
+        value = self.raw(key, default)
+        if value not in choices:
+            hint = did_you_mean(value, choices) if isinstance(value, str) else ""
+            raise ConfigError(
+                f"{self.where(key)} = {value!r}: expected one of {', '.join(map(str, choices))}{hint}"
+            )
+        return value
+
+    def path(self, key: str, default: Any = _MISSING) -> Path | None:
+        """A file path, resolved relative to the directory of this file."""
+        value = self.raw(key, default)
+        if value is None:
+            return None
+        if not isinstance(value, str | Path):
+            raise self.error(key, value, "a file path")
+        p = Path(value).expanduser()
+        return p if p.is_absolute() else self.base_dir / p
+
+    def number_list(self, key: str, default: Any = _MISSING) -> list[float]:
+        """A list of finite numbers."""
+        value = self.raw(key, default)
+        if not isinstance(value, list | tuple):
+            raise self.error(key, value, "a list of numbers")
+        return [check_number(v, f"{self.where(key)}[{i}]") for i, v in enumerate(value)]
+
+
+def check_number(
+    value: Any,
+    where: str,
+    *,
+    minimum: float | None = None,
+    maximum: float | None = None,
+    exclusive_minimum: bool = False,
+) -> float:
+    """Validate a finite number with optional bounds; ``where`` names it in errors."""
+    expected = "a finite number"
+    if minimum is not None:
+        expected += f" {'>' if exclusive_minimum else '>='} {minimum:g}"
+    if maximum is not None:
+        expected += f"{',' if minimum is not None else ''} <= {maximum:g}"
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ConfigError(f"{where} = {value!r}: expected {expected}")
+    x = float(value)
+    ok = math.isfinite(x)
+    if ok and minimum is not None:
+        ok = x > minimum if exclusive_minimum else x >= minimum
+    if ok and maximum is not None:
+        ok = x <= maximum
+    if not ok:
+        raise ConfigError(f"{where} = {value!r}: expected {expected}")
+    return x
+
+
+def _int_phrase(minimum: int | None) -> str:
+    return "an integer" + (f" >= {minimum}" if minimum is not None else "")

@@ -1,0 +1,168 @@
+"""Datasets: logged experiments as a CSV file plus a YAML sidecar.
+
+The CSV has a header row and at least ``t_s, voltage_v, temperature_c``;
+optional columns (``setpoint_c, adc_code, dac_code, fan`` and any others) are
+kept by name. The sidecar ``<name>.yaml`` next to ``<name>.csv`` holds the
+metadata: sample time, board, plant, fan policy, software version, ...
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import MappingProxyType
+from typing import Any
+
+import numpy as np
+
+from .config import load_yaml
+from .errors import ConfigError
+from .serialize import write_yaml
+
+REQUIRED_COLUMNS = ("t_s", "voltage_v", "temperature_c")
+
+
+@dataclass(frozen=True)
+class Dataset:
+    """One experiment: time, heater voltage, temperature and optional columns.
+
+    Parameters
+    ----------
+    t_s, voltage_v, temperature_c
+        Equal-length 1-D arrays (s, V, C).
+    columns
+        Further named columns of the same length (e.g. ``setpoint_c``).
+    meta
+        Metadata written to the YAML sidecar.
+    path
+        Where the dataset was read from, if anywhere (used in messages).
+    """
+
+    t_s: np.ndarray
+    voltage_v: np.ndarray
+    temperature_c: np.ndarray
+    columns: Mapping[str, np.ndarray] = field(default_factory=dict)
+    meta: Mapping[str, Any] = field(default_factory=dict)
+    path: Path | None = None
+
+    def __post_init__(self) -> None:
+        arrays = {k: np.asarray(getattr(self, k), dtype=float).ravel() for k in REQUIRED_COLUMNS}
+        n = arrays["t_s"].size
+        extra = {k: np.asarray(v, dtype=float).ravel() for k, v in self.columns.items()}
+        for name, arr in {**arrays, **extra}.items():
+            if arr.size != n:
+                raise ConfigError(f"{self.label}: column {name!r} has {arr.size} values, t_s has {n}")
+            arr.setflags(write=False)
+        for k, arr in arrays.items():
+            object.__setattr__(self, k, arr)
+        object.__setattr__(self, "columns", MappingProxyType(extra))
+        object.__setattr__(self, "meta", MappingProxyType(dict(self.meta)))
+
+    @property
+    def label(self) -> str:
+        """The file name, or ``<dataset>`` for one built in memory."""
+        return str(self.path) if self.path else "<dataset>"
+
+    def __len__(self) -> int:
+        return int(self.t_s.size)
+
+    @property
+    def dt_s(self) -> float:
+        """Sample time: the sidecar's ``dt_s`` or else the median time step."""
+        if "dt_s" in self.meta:
+            return float(self.meta["dt_s"])
+        if len(self) < 2:
+            return math.nan
+        return float(np.median(np.diff(self.t_s)))
+
+    def column(self, name: str) -> np.ndarray:
+        """Any column by name, required or optional."""
+        if name in REQUIRED_COLUMNS:
+            return getattr(self, name)
+        try:
+            return self.columns[name]
+        except KeyError:
+            raise ConfigError(
+                f"{self.label}: no column {name!r}; columns: {', '.join(self.column_names)}"
+            ) from None
+
+    @property
+    def column_names(self) -> tuple[str, ...]:
+        """All column names, required ones first."""
+        return REQUIRED_COLUMNS + tuple(self.columns)
+
+
+def sidecar_path(csv_path: str | Path) -> Path:
+    """``a/b.csv -> a/b.yaml``."""
+    return Path(csv_path).with_suffix(".yaml")
+
+
+def write_dataset(dataset: Dataset, path: str | Path) -> Path:
+    """Write ``dataset`` to ``path`` (CSV) and its sidecar YAML; return the CSV path."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    names = dataset.column_names
+    data = np.column_stack([dataset.column(n) for n in names]) if len(dataset) else []
+    with path.open("w", newline="", encoding="utf-8") as fh:
+        writer = csv.writer(fh)
+        writer.writerow(names)
+        for row in data:
+            writer.writerow([f"{x:.10g}" for x in row])
+    meta = dict(dataset.meta)
+    meta.setdefault("columns", list(names))
+    meta.setdefault("samples", len(dataset))
+    write_yaml(sidecar_path(path), meta)
+    return path
+
+
+def read_dataset(path: str | Path) -> Dataset:
+    """Read a dataset CSV (and its sidecar YAML if present).
+
+    Raises
+    ------
+    ConfigError
+        If the file is missing, a required column is absent, or a cell is not
+        a number (naming file, row and column).
+    """
+    path = Path(path)
+    try:
+        with path.open(newline="", encoding="utf-8") as fh:
+            rows = list(csv.reader(fh))
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: dataset file not found") from None
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read dataset ({exc.strerror})") from None
+    if not rows:
+        raise ConfigError(f"{path}: empty file; expected a header row with {', '.join(REQUIRED_COLUMNS)}")
+    header = [h.strip() for h in rows[0]]
+    missing = [c for c in REQUIRED_COLUMNS if c not in header]
+    if missing:
+        raise ConfigError(
+            f"{path}: missing column(s) {', '.join(missing)}; the header has "
+            f"{', '.join(header) or 'nothing'}; required: {', '.join(REQUIRED_COLUMNS)}"
+        )
+    values = np.empty((len(rows) - 1, len(header)))
+    for i, row in enumerate(rows[1:], start=2):
+        if len(row) != len(header):
+            raise ConfigError(f"{path}: line {i} has {len(row)} fields, the header has {len(header)}")
+        for j, cell in enumerate(row):
+            try:
+                values[i - 2, j] = float(cell)
+            except ValueError:
+                raise ConfigError(
+                    f"{path}: line {i}, column {header[j]!r} = {cell!r}: expected a number"
+                ) from None
+    cols = {name: values[:, j] for j, name in enumerate(header)}
+    side = sidecar_path(path)
+    meta = load_yaml(side) if side.exists() else {}
+    return Dataset(
+        t_s=cols.pop("t_s"),
+        voltage_v=cols.pop("voltage_v"),
+        temperature_c=cols.pop("temperature_c"),
+        columns=cols,
+        meta=meta,
+        path=path,
+    )

@@ -1,0 +1,74 @@
+"""Model YAML files: strict reading and writing.
+
+Layout (see ``docs/file-formats.md``)::
+
+    name: paper_table1_model4
+    source: free text
+    structure: {n: 2, m: 2, input: v2, zero: true}
+    params: {a1: 2.657, a2: 0.281, b1: 9.781, b2: 2.236, p1: 0.0129}
+    ambient_c: 25.0
+    dt_s: 0.055
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import yaml
+
+from ..config import ConfigReader
+from ..errors import ConfigError
+from .hammerstein import HammersteinModel, check_params
+from .structure import INPUT_KINDS, Structure
+
+MODEL_KEYS = ("name", "source", "structure", "params", "ambient_c", "dt_s")
+STRUCTURE_KEYS = ("n", "m", "input", "zero")
+
+
+def structure_from_reader(reader: ConfigReader) -> Structure:
+    """Read ``{n, m, input, zero}`` (``m`` defaults to 1, ``input`` to v2, ``zero`` to true)."""
+    reader.check_keys(STRUCTURE_KEYS, required=("n",))
+    return Structure(
+        n=reader.integer("n", minimum=1),
+        m=reader.integer("m", 1, minimum=1),
+        input=reader.choice("input", INPUT_KINDS, "v2"),  # type: ignore[arg-type]
+        zero=reader.boolean("zero", True),
+    )
+
+
+def model_from_reader(reader: ConfigReader, default_name: str = "model") -> HammersteinModel:
+    """Build a model from a reader positioned on a model mapping."""
+    reader.check_keys(MODEL_KEYS, required=("structure", "params"))
+    structure = structure_from_reader(reader.section("structure"))
+    params = check_params(structure, reader.raw("params"), where=reader.where("params"))
+    return HammersteinModel(
+        structure=structure,
+        params=params,
+        ambient_c=reader.number("ambient_c", 25.0),
+        dt_s=reader.number("dt_s", 0.055, minimum=0.0, exclusive_minimum=True),
+        name=reader.string("name", default_name),
+        source=reader.string("source", ""),
+    )
+
+
+def load_model(path: str | Path) -> HammersteinModel:
+    """Read a model YAML file.
+
+    Raises
+    ------
+    ConfigError
+        Naming the file, key and value of the first problem found.
+    """
+    path = Path(path)
+    return model_from_reader(ConfigReader.from_file(path), default_name=path.stem)
+
+
+def save_model(model: HammersteinModel, path: str | Path) -> Path:
+    """Write ``model`` as YAML (parent folders are created) and return the path."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        path.write_text(yaml.safe_dump(model.to_dict(), sort_keys=False), encoding="utf-8")
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot write model ({exc.strerror})") from None
+    return path

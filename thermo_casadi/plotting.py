@@ -1,0 +1,33 @@
+"""Figure helpers shared by every command that writes a PNG.
+
+Figures are built with :class:`matplotlib.figure.Figure` and an Agg canvas,
+never through ``pyplot``, so writing a report works on a machine without a
+display and never touches the GUI's backend.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+
+def new_figure(
+    rows: int = 1, cols: int = 1, *, width: float = 9.0, height: float = 6.0, sharex: bool = True
+) -> tuple[Figure, list]:
+    """A figure with a grid of axes (flattened list), ready for :func:`save_figure`."""
+    fig = Figure(figsize=(width, height), layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(rows, cols, sharex=sharex, squeeze=False).ravel().tolist()
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+    return fig, axes
+
+
+def save_figure(fig: Figure, path: str | Path, dpi: int = 120) -> Path:
+    """Save ``fig`` as PNG (parent folders are created) and return the path."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=dpi)
+    return path
