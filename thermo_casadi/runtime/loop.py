@@ -1,0 +1,355 @@
+"""The deadline-driven control loop: board, controller, safety, schedule, log.
+
+One sample ``k`` (due at ``t0 + k dt`` on the loop's clock, so timing never
+drifts):
+
+1. exchange with the board: set the DAC to the voltage computed at sample
+   ``k - 1`` and read the ADC (one round trip);
+2. the host interlocks check the reading (:mod:`.safety`);
+3. the schedule gives the set point for this sample (PCR sequencer, GUI);
+4. the controller computes the voltage for the coming sample;
+5. in real time that voltage is sent at once (``set_voltage``), so the DAC
+   does not wait a whole sample; in lock-step the next exchange applies it;
+6. one row is logged (``t_s`` is the nominal sample time ``k dt``).
+
+Whatever ends the loop — the schedule finishing, a stop request, a safety
+trip, a lost board, Ctrl-C or a bug — the heater is switched off, the fan on
+after a trip, and the log is flushed before :meth:`ControlLoop.run` returns
+or re-raises.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, Literal, Protocol
+
+import numpy as np
+
+from ..errors import BoardError, SafetyTrip
+from .clock import Clock
+from .logger import CsvLog, EventLog
+from .safety import SafetyMonitor
+
+FanPolicy = Literal["always_on", "cooling", "off"]
+FAN_POLICIES: tuple[str, ...] = ("always_on", "cooling", "off")
+
+LOG_COLUMNS = (
+    "t_s",
+    "setpoint_c",
+    "target_c",
+    "temperature_c",
+    "voltage_v",
+    "q",
+    "integral",
+    "saturated",
+    "adc_code",
+    "dac_code",
+    "fan",
+    "stage",
+    "cycle",
+    "step",
+    "step_name",
+    "flags",
+    "late_ms",
+)
+
+
+class BoardLike(Protocol):
+    """What the loop needs of a board driver."""
+
+    def exchange(self, voltage_v: float) -> Any:
+        """Set the heater voltage and read one sample (attributes ``temperature_c`` etc.)."""
+        ...
+
+    def set_voltage(self, voltage_v: float) -> Any:
+        """Set the heater voltage without waiting for a sample."""
+        ...
+
+    def heater_off(self) -> None:
+        """Switch the heater off."""
+        ...
+
+    def set_fan(self, on: bool) -> None:
+        """Switch the fan."""
+        ...
+
+
+@dataclass(frozen=True)
+class ControlOutput:
+    """One controller step: the voltage to apply and what it knows about itself."""
+
+    voltage_v: float
+    q: float = math.nan
+    integral: float = math.nan
+    saturated: int = 0
+
+
+class ControllerLike(Protocol):
+    """A stateful controller wrapper (the law itself is a pure function)."""
+
+    def reset(self, temperature_c: float, setpoint_c: float) -> None:
+        """Bumpless start from the current temperature."""
+        ...
+
+    def step(self, setpoint_c: float, temperature_c: float) -> ControlOutput:
+        """Compute the voltage for the coming sample."""
+        ...
+
+
+@dataclass(frozen=True)
+class SetpointCommand:
+    """What the schedule wants at one sample."""
+
+    setpoint_c: float
+    target_c: float
+    stage: int = 0
+    cycle: int = 0
+    step: int = 0
+    step_name: str = ""
+
+
+class ScheduleLike(Protocol):
+    """Gives the set point per sample; ``None`` ends the run."""
+
+    def update(self, t_s: float, temperature_c: float) -> SetpointCommand | None:
+        """The command for the sample at ``t_s`` with measured ``temperature_c``."""
+        ...
+
+
+@dataclass(frozen=True)
+class Sample:
+    """One logged sample, also handed to ``on_sample`` callbacks (GUI, progress)."""
+
+    k: int
+    t_s: float
+    command: SetpointCommand
+    temperature_c: float
+    output: ControlOutput
+    fan: bool
+    reading: Any
+
+
+@dataclass(frozen=True)
+class LoopResult:
+    """How a run ended, and its timing statistics.
+
+    Attributes
+    ----------
+    status
+        ``completed`` (schedule finished), ``stopped`` (stop requested),
+        ``tripped`` (a safety interlock or a lost board), ``interrupted`` (Ctrl-C).
+    trip_reason, trip_detail
+        Reason code and text of a trip (see :mod:`.safety`), else ``None``.
+    samples
+        Rows logged.
+    timing
+        Wake-up lateness and per-sample overhead statistics, overruns, wall time.
+    """
+
+    status: str
+    trip_reason: str | None
+    trip_detail: str | None
+    samples: int
+    timing: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def ok(self) -> bool:
+        """True when the run ended as planned (completed or stopped on request)."""
+        return self.status in ("completed", "stopped")
+
+
+def _percentiles(values: list[float], scale: float) -> dict[str, float | None]:
+    if not values:
+        return {"p50": None, "p99": None, "max": None}
+    arr = np.asarray(values) * scale
+    return {
+        "p50": float(np.percentile(arr, 50)),
+        "p99": float(np.percentile(arr, 99)),
+        "max": float(arr.max()),
+    }
+
+
+class ControlLoop:
+    """Runs a schedule on a board with a controller, safely.
+
+    Parameters
+    ----------
+    board
+        Board driver (real or simulated); see :class:`BoardLike`.
+    controller
+        See :class:`ControllerLike`.
+    safety
+        Host interlocks.
+    clock
+        :class:`~.clock.MonotonicClock` for real time, :class:`~.clock.SimulatedClock`
+        for lock-step runs and tests.
+    dt_s
+        Sample time.
+    realtime
+        Wait for each deadline and send the new voltage at once (``True``), or
+        run lock-step as fast as the board answers (``False``).
+    fan_policy
+        ``always_on``, ``cooling`` (on while the set point is below the
+        temperature) or ``off``.
+    """
+
+    def __init__(
+        self,
+        board: BoardLike,
+        controller: ControllerLike,
+        safety: SafetyMonitor,
+        clock: Clock,
+        *,
+        dt_s: float,
+        realtime: bool,
+        fan_policy: FanPolicy = "always_on",
+        retries: Callable[[], int] | None = None,
+    ) -> None:
+        if fan_policy not in FAN_POLICIES:
+            raise ValueError(f"fan_policy = {fan_policy!r}: expected one of {', '.join(FAN_POLICIES)}")
+        self.board = board
+        self.controller = controller
+        self.safety = safety
+        self.clock = clock
+        self.dt_s = dt_s
+        self.realtime = realtime
+        self.fan_policy = fan_policy
+        self._retries = retries or (lambda: 0)
+        self.stop_event = threading.Event()
+
+    def request_stop(self) -> None:
+        """Ask the loop to stop at the next sample (thread-safe)."""
+        self.stop_event.set()
+
+    def _fan_for(self, command: SetpointCommand, temperature_c: float) -> bool:
+        if self.fan_policy == "always_on":
+            return True
+        if self.fan_policy == "off":
+            return False
+        return command.setpoint_c < temperature_c - 0.5
+
+    def run(
+        self,
+        schedule: ScheduleLike,
+        log: CsvLog,
+        events: EventLog,
+        on_sample: Callable[[Sample], None] | None = None,
+    ) -> LoopResult:
+        """Run until the schedule ends, a stop is requested, or something trips.
+
+        The CSV ``log`` must have :data:`LOG_COLUMNS`. ``log`` and ``events``
+        are flushed (not closed) before returning.
+        """
+        status, reason, detail = "completed", None, None
+        lateness: list[float] = []
+        overhead: list[float] = []
+        overruns = 0
+        k = 0
+        v = 0.0
+        fan: bool | None = None
+        wall0 = time.perf_counter()
+        t_s = 0.0
+        try:
+            reading = self.board.exchange(0.0)
+            t0 = self.clock.now()
+            events.log("start", 0.0, realtime=self.realtime, dt_s=self.dt_s, fan_policy=self.fan_policy)
+            started = False
+            while True:
+                t_s = k * self.dt_s
+                late = 0.0
+                if k > 0:
+                    deadline = t0 + t_s
+                    if self.realtime:
+                        self.clock.sleep_until(deadline)
+                        late = self.clock.now() - deadline
+                        lateness.append(late)
+                        if late > 0.5 * self.dt_s:
+                            overruns += 1
+                            events.log("overrun", t_s, late_ms=late * 1e3)
+                    else:
+                        self.clock.sleep_until(deadline)
+                    reading = self.board.exchange(v)
+                work0 = time.perf_counter()
+                temperature = float(reading.temperature_c)
+                self.safety.check(temperature, v, getattr(reading, "flags", reading))
+                if self.stop_event.is_set():
+                    status = "stopped"
+                    events.log("stop", t_s, by="request")
+                    break
+                command = schedule.update(t_s, temperature)
+                if command is None:
+                    break
+                if not started:
+                    self.controller.reset(temperature, command.setpoint_c)
+                    started = True
+                out = self.controller.step(command.setpoint_c, temperature)
+                v = float(out.voltage_v)
+                if self.realtime:
+                    self.board.set_voltage(v)
+                want_fan = self._fan_for(command, temperature)
+                if want_fan != fan:
+                    self.board.set_fan(want_fan)
+                    fan = want_fan
+                log.write(
+                    (
+                        t_s,
+                        command.setpoint_c,
+                        command.target_c,
+                        temperature,
+                        v,
+                        out.q,
+                        out.integral,
+                        out.saturated,
+                        getattr(reading, "adc_code", None),
+                        getattr(reading, "dac_code", None),
+                        fan,
+                        command.stage,
+                        command.cycle,
+                        command.step,
+                        command.step_name,
+                        int(getattr(reading, "flag_bits", 0) or 0),
+                        late * 1e3,
+                    )
+                )
+                overhead.append(time.perf_counter() - work0)
+                if on_sample is not None:
+                    on_sample(Sample(k, t_s, command, temperature, out, fan, reading))
+                k += 1
+        except SafetyTrip as trip:
+            status, reason, detail = "tripped", trip.reason, trip.detail
+        except BoardError as exc:
+            status, reason, detail = "tripped", "lost_board", str(exc)
+        except KeyboardInterrupt:
+            status = "interrupted"
+            events.log("stop", t_s, by="keyboard interrupt")
+        finally:
+            self._make_safe(status == "tripped", events, t_s)
+            if status == "tripped":
+                events.log("trip", t_s, reason=reason, detail=detail)
+            log.flush()
+        timing = {
+            "lateness_ms": _percentiles(lateness, 1e3),
+            "overhead_us": _percentiles(overhead, 1e6),
+            "overruns": overruns,
+            "retries": int(self._retries()),
+            "wall_s": time.perf_counter() - wall0,
+            "simulated_s": k * self.dt_s,
+        }
+        events.log("end", t_s, status=status, samples=k)
+        return LoopResult(status, reason, detail, k, timing)
+
+    def _make_safe(self, tripped: bool, events: EventLog, t_s: float) -> None:
+        """Heater off (and fan on after a trip), whatever state the board is in."""
+        try:
+            self.board.heater_off()
+        except Exception as exc:  # the board may be gone; its own watchdog then turns the heater off
+            events.log("heater_off_failed", t_s, error=str(exc))
+        if tripped:
+            try:
+                self.board.set_fan(True)
+            except Exception as exc:
+                events.log("fan_on_failed", t_s, error=str(exc))

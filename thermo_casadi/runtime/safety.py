@@ -1,0 +1,190 @@
+"""Host-side safety interlocks, independent of the controller.
+
+The monitor sees every sample (temperature, board flags, the voltage that was
+applied) and raises :class:`~thermo_casadi.errors.SafetyTrip` with a reason
+code when something is wrong. The loop then turns the heater off and the fan
+on. Checks:
+
+``over_temperature``
+    temperature above ``max_temperature_c`` (default 105 C) for
+    ``debounce_samples`` consecutive samples (the board has its own cutoff).
+``sensor_fault``
+    the ADC at a rail (open or shorted sensor), a NaN/inf temperature, or a
+    physically impossible rate of change (``max_rate_c_per_s``).
+``cannot_control``
+    the heater at >= ``near_max_fraction`` of its maximum for
+    ``runaway_window_s`` with less than ``min_rise_c`` of temperature rise
+    (heater detached, supply dead), or the temperature rising by more than
+    ``min_rise_c`` over that window while the heater is off (heater stuck on).
+``board_fault``
+    the board reports its own over-temperature latch, a watchdog trip, or
+    a reset (sequence number jump).
+``lost_board``
+    raised by the loop when the board stops answering after retries.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+from typing import Any
+
+from ..config import ConfigReader
+from ..errors import SafetyTrip
+
+SAFETY_KEYS = (
+    "max_temperature_c",
+    "max_rate_c_per_s",
+    "debounce_samples",
+    "runaway_window_s",
+    "min_rise_c",
+    "near_max_fraction",
+)
+
+
+@dataclass(frozen=True)
+class SafetyLimits:
+    """Thresholds of the host interlocks (see the module docstring).
+
+    Attributes
+    ----------
+    max_temperature_c
+        Host over-temperature limit in C.
+    max_rate_c_per_s
+        Largest believable rate of change; faster means a sensor fault.
+    debounce_samples
+        Consecutive samples over the temperature limit before a trip.
+    runaway_window_s
+        Window of the "cannot control" checks, in s.
+    min_rise_c
+        Rise expected (heater at maximum) or not expected (heater off) over the window.
+    near_max_fraction
+        Heater voltage counted as "at maximum", as a fraction of ``v_max``.
+    """
+
+    max_temperature_c: float = 105.0
+    max_rate_c_per_s: float = 300.0
+    debounce_samples: int = 2
+    runaway_window_s: float = 2.0
+    min_rise_c: float = 2.0
+    near_max_fraction: float = 0.9
+
+    @classmethod
+    def from_reader(cls, reader: ConfigReader) -> SafetyLimits:
+        """Read limits from a ``safety:`` mapping (all keys optional)."""
+        reader.check_keys(SAFETY_KEYS)
+        d = cls()
+        return cls(
+            max_temperature_c=reader.number("max_temperature_c", d.max_temperature_c),
+            max_rate_c_per_s=reader.number(
+                "max_rate_c_per_s", d.max_rate_c_per_s, minimum=0, exclusive_minimum=True
+            ),
+            debounce_samples=reader.integer("debounce_samples", d.debounce_samples, minimum=1),
+            runaway_window_s=reader.number(
+                "runaway_window_s", d.runaway_window_s, minimum=0, exclusive_minimum=True
+            ),
+            min_rise_c=reader.number("min_rise_c", d.min_rise_c, minimum=0),
+            near_max_fraction=reader.number("near_max_fraction", d.near_max_fraction, minimum=0, maximum=1),
+        )
+
+
+class SafetyMonitor:
+    """Checks every sample; raises :class:`SafetyTrip` when an interlock fires.
+
+    Parameters
+    ----------
+    limits
+        Thresholds.
+    v_max
+        The heater's maximum voltage (for "at maximum").
+    dt_s
+        Sample time.
+    """
+
+    def __init__(self, limits: SafetyLimits, v_max: float, dt_s: float) -> None:
+        self.limits = limits
+        self.v_max = v_max
+        self.dt_s = dt_s
+        self._window = max(2, round(limits.runaway_window_s / dt_s))
+        self._history: deque[tuple[float, float]] = deque(maxlen=self._window + 1)
+        self._over = 0
+        self._last: float | None = None
+
+    def check(self, temperature_c: float, applied_v: float, flags: Any = None) -> None:
+        """Check one sample.
+
+        Parameters
+        ----------
+        temperature_c
+            The measured temperature (NaN when the board reports a sensor fault).
+        applied_v
+            Heater voltage held over the sample that ended with this reading.
+        flags
+            Object with boolean attributes ``sensor_open``, ``sensor_short``,
+            ``over_temperature``, ``watchdog_tripped``, ``reset_detected``
+            (any missing attribute counts as False).
+
+        Raises
+        ------
+        SafetyTrip
+            With ``reason`` one of ``sensor_fault``, ``board_fault``,
+            ``over_temperature``, ``cannot_control``.
+        """
+        lim = self.limits
+        if flags is not None:
+            if getattr(flags, "sensor_open", False):
+                raise SafetyTrip("sensor_fault", "sensor open: ADC at its upper rail")
+            if getattr(flags, "sensor_short", False):
+                raise SafetyTrip("sensor_fault", "sensor shorted: ADC at its lower rail")
+            if getattr(flags, "over_temperature", False):
+                raise SafetyTrip("board_fault", "the board's own over-temperature cutoff has latched")
+            if getattr(flags, "watchdog_tripped", False):
+                raise SafetyTrip("board_fault", "the board's watchdog switched the heater off")
+            if getattr(flags, "reset_detected", False):
+                raise SafetyTrip("board_fault", "the board was reset (sequence number jumped)")
+        if not math.isfinite(temperature_c):
+            raise SafetyTrip("sensor_fault", f"temperature reading is {temperature_c}")
+        self._over = self._over + 1 if temperature_c > lim.max_temperature_c else 0
+        if self._over >= lim.debounce_samples:
+            raise SafetyTrip(
+                "over_temperature",
+                f"{temperature_c:.2f} C > {lim.max_temperature_c:g} C for {self._over} samples",
+            )
+        if self._last is not None:
+            # no debounce here: noise never moves 300 C/s, a jump that large is a fault even once
+            rate = (temperature_c - self._last) / self.dt_s
+            if abs(rate) > lim.max_rate_c_per_s:
+                raise SafetyTrip(
+                    "sensor_fault",
+                    f"temperature changes at {rate:.0f} C/s, faster than the chip can "
+                    f"({lim.max_rate_c_per_s:g} C/s)",
+                )
+        self._last = temperature_c
+        self._history.append((temperature_c, applied_v))
+        if len(self._history) > self._window:
+            self._check_runaway()
+
+    def _check_runaway(self) -> None:
+        lim = self.limits
+        temps = [h[0] for h in self._history]
+        volts = [h[1] for h in list(self._history)[:-1]]  # voltages that acted on this window
+        rise = temps[-1] - temps[0]
+        window = self._window * self.dt_s
+        if all(v >= lim.near_max_fraction * self.v_max for v in volts) and rise < lim.min_rise_c:
+            raise SafetyTrip(
+                "cannot_control",
+                f"heater at maximum for {window:.2f} s but the temperature rose only {rise:.2f} C "
+                "(heater detached or supply failed?)",
+            )
+        if all(v <= 0.0 for v in volts) and rise > lim.min_rise_c:
+            raise SafetyTrip(
+                "cannot_control",
+                f"temperature rose {rise:.2f} C in {window:.2f} s with the heater off (heater stuck on?)",
+            )
+
+    def reset(self) -> None:
+        """Forget history (after a deliberate pause or a board reconnect)."""
+        self._history.clear()
+        self._over = 0
+        self._last = None
