@@ -1,0 +1,81 @@
+"""``thermo-casadi compare RUN_DIR ...``: several runs side by side."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import Any
+
+from ..errors import ConfigError
+from ..pcr.report import plot_comparison
+from ..pcr.runlog import read_run_log
+from ..serialize import write_json
+
+#: (metrics.json run key, column title, format)
+COLUMNS = (
+    ("mean_heating_c_per_s", "heat C/s", "{:+.1f}"),
+    ("mean_cooling_c_per_s", "cool C/s", "{:+.1f}"),
+    ("worst_overshoot_c", "overshoot C", "{:.2f}"),
+    ("worst_error_after_s_c", "err>3s C", "{:.3f}"),
+    ("worst_hold_error_c", "hold err C", "{:.3f}"),
+    ("unsettled_transitions", "unsettled", "{:d}"),
+    ("total_time_s", "time s", "{:.1f}"),
+)
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add the ``compare`` command."""
+    p = sub.add_parser(
+        "compare",
+        help="put several runs side by side: table + one plot",
+        description="Compare run folders (from 'thermo-casadi run'): a metrics table, "
+        "compare.json and compare.png (e.g. the paper's Figs. 10-12 as one figure).",
+    )
+    p.add_argument("runs", nargs="+", type=Path, help="run folders with log.csv and metrics.json")
+    p.add_argument("--names", nargs="+", help="labels for the runs (default: folder names)")
+    p.add_argument("--out", type=Path, default=Path("out/compare"), help="output folder (out/compare)")
+    p.add_argument("--title", default="runs compared", help="figure title")
+    p.set_defaults(func=_compare)
+
+
+def load_run(folder: Path) -> tuple[dict[str, Any], dict]:
+    """``(metrics, log columns)`` of a run folder."""
+    metrics_path = folder / "metrics.json"
+    if not metrics_path.exists():
+        raise ConfigError(f"{folder}: not a run folder (no metrics.json)")
+    return json.loads(metrics_path.read_text()), read_run_log(folder / "log.csv")
+
+
+def format_table(rows: list[tuple[str, dict[str, Any]]]) -> str:
+    """Plain-text table of the runs' metrics."""
+    width = max(8, *(len(name) for name, _ in rows))
+    lines = ["run".ljust(width) + "".join(f"{title:>13}" for _, title, _ in COLUMNS)]
+    for name, run in rows:
+        cells = []
+        for key, _, fmt in COLUMNS:
+            value = run.get(key)
+            cells.append(f"{'-' if value is None else fmt.format(value):>13}")
+        lines.append(name.ljust(width) + "".join(cells))
+    return "\n".join(lines)
+
+
+def _compare(args: argparse.Namespace) -> int:
+    names = args.names or [p.name for p in args.runs]
+    if len(names) != len(args.runs):
+        raise ConfigError(f"--names: got {len(names)} names for {len(args.runs)} runs")
+    loaded = [(name, *load_run(folder)) for name, folder in zip(names, args.runs, strict=True)]
+    rows = [(name, metrics["run"]) for name, metrics, _ in loaded]
+    print(format_table(rows))
+    out: Path = args.out
+    write_json(
+        out / "compare.json",
+        {
+            "runs": [
+                {"name": n, "folder": str(f), "run": r} for (n, r), f in zip(rows, args.runs, strict=True)
+            ]
+        },
+    )
+    plot_comparison([(name, log) for name, _, log in loaded], out / "compare.png", args.title)
+    print(f"wrote {out / 'compare.json'}, {out / 'compare.png'}")
+    return 0

@@ -1,0 +1,109 @@
+"""``report.png`` of a run, and the side-by-side comparison of several runs.
+
+In the style of the paper's Figs. 10-12: temperature against set point, and
+the heater voltage, for the whole run and zoomed on one cycle.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..plotting import new_figure, save_figure
+
+
+def zoom_window(log: Mapping[str, np.ndarray], max_span_s: float = 60.0) -> tuple[float, float]:
+    """Time span of one cycle to zoom on: cycle 2 of the first cycling stage, else the middle."""
+    t = log["t_s"]
+    if t.size == 0:
+        return 0.0, 1.0
+    cycle = log.get("cycle")
+    stage = log.get("stage")
+    if cycle is not None and stage is not None and np.nanmax(cycle) >= 2:
+        cycling_stage = stage[np.flatnonzero(cycle >= 2)[0]]
+        pick = (stage == cycling_stage) & (cycle == 2)
+        a, b = t[pick][0], t[pick][-1]
+        return float(a - 1.0), float(min(b, a + max_span_s) + 1.0)
+    span = min(max_span_s, (t[-1] - t[0]) / 2) if t[-1] > t[0] else 1.0
+    mid = (t[0] + t[-1]) / 2
+    return float(mid - span / 2), float(mid + span / 2)
+
+
+def plot_run(
+    log: Mapping[str, np.ndarray], path: str | Path, title: str, metrics: Mapping[str, Any] | None = None
+) -> Path:
+    """Write the run report: whole run (left) and one cycle (right)."""
+    fig, axes = new_figure(2, 2, width=13, height=7.5, sharex=False)
+    (ax_t, ax_tz, ax_v, ax_vz) = axes
+    t = log["t_s"]
+    a, b = zoom_window(log)
+    zoom = (t >= a) & (t <= b)
+    for ax, sel, label in ((ax_t, slice(None), "whole run"), (ax_tz, zoom, f"zoom {a:.0f}-{b:.0f} s")):
+        ax.plot(t[sel], log["setpoint_c"][sel], color="tab:orange", lw=1.2, label="set point")
+        ax.plot(t[sel], log["temperature_c"][sel], color="tab:blue", lw=1.0, label="temperature")
+        ax.set_ylabel("temperature (°C)")
+        ax.set_title(f"temperature — {label}")
+        ax.legend(loc="lower right")
+    for ax, sel in ((ax_v, slice(None)), (ax_vz, zoom)):
+        ax.plot(
+            t[sel],
+            log["voltage_v"][sel],
+            color="tab:red",
+            lw=0.8,
+            drawstyle="steps-post",
+            label="heater voltage",
+        )
+        ax.set_xlabel("time (s)")
+        ax.set_ylabel("voltage (V)")
+        ax.set_title("controller output")
+        ax.legend(loc="upper right")
+    ax_t.sharex(ax_v)
+    ax_tz.sharex(ax_vz)
+    if metrics:
+        run = metrics.get("run", {})
+        parts = []
+        for key, fmt, unit in (
+            ("mean_heating_c_per_s", "{:+.1f}", "C/s heating"),
+            ("mean_cooling_c_per_s", "{:+.1f}", "C/s cooling"),
+            ("worst_overshoot_c", "{:.2f}", "C max overshoot"),
+            ("worst_error_after_s_c", "{:.2f}", "C max error 3 s after steps"),
+        ):
+            if run.get(key) is not None:
+                parts.append(f"{fmt.format(run[key])} {unit}")
+        if parts:
+            title = f"{title}\n" + ",  ".join(parts)
+    fig.suptitle(title)
+    return save_figure(fig, path)
+
+
+def plot_comparison(
+    runs: Sequence[tuple[str, Mapping[str, np.ndarray]]], path: str | Path, title: str = "runs compared"
+) -> Path:
+    """Several runs of the same program, one panel per run (temperature) plus voltages."""
+    n = len(runs)
+    fig, axes = new_figure(n + 1, 1, width=11, height=2.6 * (n + 1))
+    colors = ["tab:blue", "tab:green", "tab:purple", "tab:brown", "tab:cyan", "tab:olive"]
+    for i, (name, log) in enumerate(runs):
+        ax = axes[i]
+        ax.plot(log["t_s"], log["setpoint_c"], color="tab:orange", lw=1.2, label="set point")
+        ax.plot(log["t_s"], log["temperature_c"], color=colors[i % len(colors)], lw=1.0, label=name)
+        ax.set_ylabel("temperature (°C)")
+        ax.set_title(name)
+        ax.legend(loc="lower right")
+        axes[-1].plot(
+            log["t_s"],
+            log["voltage_v"],
+            color=colors[i % len(colors)],
+            lw=0.8,
+            drawstyle="steps-post",
+            label=name,
+        )
+    axes[-1].set_ylabel("voltage (V)")
+    axes[-1].set_xlabel("time (s)")
+    axes[-1].set_title("heater voltage")
+    axes[-1].legend(loc="upper right")
+    fig.suptitle(title)
+    return save_figure(fig, path)

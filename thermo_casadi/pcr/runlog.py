@@ -1,0 +1,68 @@
+"""Reading a run's ``log.csv`` back: numeric columns as arrays, step names as text."""
+
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import ConfigError
+
+TEXT_COLUMNS = ("step_name",)
+REQUIRED = ("t_s", "setpoint_c", "temperature_c", "voltage_v")
+
+
+def _num(cell: str) -> float:
+    return math.nan if cell == "" else float(cell)
+
+
+def read_run_log(path: str | Path) -> dict[str, np.ndarray]:
+    """Read a run log written by the control loop.
+
+    Returns
+    -------
+    dict
+        Column name -> array (float for numbers, object for ``step_name``).
+
+    Raises
+    ------
+    ConfigError
+        If the file is missing, lacks a required column or has a bad cell.
+    """
+    path = Path(path)
+    try:
+        with path.open(newline="", encoding="utf-8") as fh:
+            reader = csv.reader(fh)
+            header = next(reader, None)
+            rows = list(reader)
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: run log not found") from None
+    if header is None:
+        raise ConfigError(f"{path}: empty run log")
+    missing = [c for c in REQUIRED if c not in header]
+    if missing:
+        raise ConfigError(f"{path}: not a run log: missing column(s) {', '.join(missing)}")
+    cols: dict[str, np.ndarray] = {}
+    for j, name in enumerate(header):
+        cells = [r[j] if j < len(r) else "" for r in rows]
+        if name in TEXT_COLUMNS:
+            cols[name] = np.array(cells, dtype=object)
+            continue
+        try:
+            cols[name] = np.array([_num(c) for c in cells], dtype=float)
+        except ValueError:
+            bad = next(i for i, c in enumerate(cells) if not _is_number(c))
+            raise ConfigError(
+                f"{path}: line {bad + 2}, column {name!r} = {cells[bad]!r}: expected a number"
+            ) from None
+    return cols
+
+
+def _is_number(cell: str) -> bool:
+    try:
+        _num(cell)
+    except ValueError:
+        return False
+    return True

@@ -1,0 +1,201 @@
+"""Run a PCR program on a board with a controller, and write the run folder.
+
+The folder holds ``log.csv`` (one row per sample), ``events.jsonl``,
+``run.yaml`` (program, plant, controller, gains, software version, start
+time), ``metrics.json`` (computed from ``log.csv`` as written) and
+``report.png``. They are written whatever ends the run — a trip or Ctrl-C
+included — for the part that ran.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from .. import __version__
+from ..runtime.clock import Clock, MonotonicClock, SimulatedClock
+from ..runtime.logger import CsvLog, EventLog
+from ..runtime.loop import (
+    LOG_COLUMNS,
+    BoardLike,
+    ControllerLike,
+    ControlLoop,
+    FanPolicy,
+    LoopResult,
+    Sample,
+)
+from ..runtime.safety import SafetyLimits, SafetyMonitor
+from ..serialize import write_json, write_yaml
+from .metrics import run_metrics
+from .program import Program, program_to_dict
+from .report import plot_run
+from .runlog import read_run_log
+from .sequencer import ProgramSequencer
+
+
+@dataclass(frozen=True)
+class RunSettings:
+    """How to run a program.
+
+    Attributes
+    ----------
+    dt_s
+        Sample time in s.
+    v_max
+        Heater limit in V (for the safety checks).
+    realtime
+        Real time on the monotonic clock, or lock-step as fast as possible.
+    fan_policy
+        ``always_on``, ``cooling`` or ``off``; recorded in ``run.yaml``.
+    final_hold_s
+        How long to keep a final ``hold_s: 0`` step; ``None``: until stopped.
+    safety
+        Host interlock thresholds.
+    heater_resistance_ohm
+        For the energy metric (``None`` if unknown).
+    """
+
+    dt_s: float = 0.055
+    v_max: float = 3.5
+    realtime: bool = False
+    fan_policy: FanPolicy = "always_on"
+    final_hold_s: float | None = 10.0
+    safety: SafetyLimits = field(default_factory=SafetyLimits)
+    heater_resistance_ohm: float | None = None
+
+
+@dataclass(frozen=True)
+class RunResult:
+    """Where a run's files are and how it ended."""
+
+    out_dir: Path
+    loop: LoopResult
+    metrics: dict[str, Any]
+
+    @property
+    def status(self) -> str:
+        """``completed``, ``stopped``, ``tripped`` or ``interrupted``."""
+        return self.loop.status
+
+    @property
+    def ok(self) -> bool:
+        """Whether the run ended as planned."""
+        return self.loop.ok
+
+
+def run_program(
+    program: Program,
+    board: BoardLike,
+    controller: ControllerLike,
+    out_dir: str | Path,
+    settings: RunSettings | None = None,
+    *,
+    metadata: Mapping[str, Any] | None = None,
+    on_sample: Callable[[Sample], None] | None = None,
+    sequencer: ProgramSequencer | None = None,
+    clock: Clock | None = None,
+    retries: Callable[[], int] | None = None,
+    loop_hook: Callable[[ControlLoop], None] | None = None,
+) -> RunResult:
+    """Run ``program`` and write the run folder.
+
+    Parameters
+    ----------
+    program
+        A validated program.
+    board, controller
+        The board driver and a stateful controller (see :mod:`thermo_casadi.runtime.loop`).
+    out_dir
+        Folder for the run's files (created).
+    settings
+        Run settings (defaults: lock-step, 55 ms, fan always on).
+    metadata
+        Extra entries for ``run.yaml`` (plant, controller, gains, device ...).
+    on_sample
+        Called after every sample (progress bar, GUI buffer).
+    sequencer
+        A prepared sequencer (the GUI edits it live); default: one for ``program``.
+    clock
+        Override the clock (default: monotonic in real time, simulated otherwise).
+    retries
+        Returns the board's retry count so far (for the metrics).
+    loop_hook
+        Receives the loop before it starts (to keep a handle for stopping it).
+    """
+    settings = settings or RunSettings()
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    events = EventLog(out / "events.jsonl")
+    seq = sequencer or ProgramSequencer(
+        program, final_hold_s=settings.final_hold_s, on_event=lambda kind, t, **f: events.log(kind, t, **f)
+    )
+    started = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
+    write_yaml(
+        out / "run.yaml",
+        {
+            "software": {"name": "thermo_casadi", "version": __version__},
+            "started_utc": started,
+            "program": program_to_dict(program),
+            "settings": {
+                "dt_s": settings.dt_s,
+                "v_max_v": settings.v_max,
+                "realtime": settings.realtime,
+                "fan_policy": settings.fan_policy,
+                "final_hold_s": settings.final_hold_s,
+                "safety": settings.safety,
+            },
+            **dict(metadata or {}),
+        },
+    )
+    clock = clock or (MonotonicClock() if settings.realtime else SimulatedClock())
+    loop = ControlLoop(
+        board,
+        controller,
+        SafetyMonitor(settings.safety, settings.v_max, settings.dt_s),
+        clock,
+        dt_s=settings.dt_s,
+        realtime=settings.realtime,
+        fan_policy=settings.fan_policy,
+        retries=retries,
+    )
+    if loop_hook is not None:
+        loop_hook(loop)
+    log = CsvLog(out / "log.csv", LOG_COLUMNS)
+    try:
+        result = loop.run(seq, log, events, on_sample=on_sample)
+    finally:
+        log.close()
+        events.close()
+    metrics = write_run_outputs(out, program.name, result, settings, events.events)
+    return RunResult(out, result, metrics)
+
+
+def write_run_outputs(
+    out: Path, title: str, result: LoopResult, settings: RunSettings, events: list[dict[str, Any]]
+) -> dict[str, Any]:
+    """Compute ``metrics.json`` from ``log.csv`` as written and draw ``report.png``."""
+    log = read_run_log(out / "log.csv")
+    metrics = run_metrics(
+        log,
+        heater_resistance_ohm=settings.heater_resistance_ohm,
+        loop={
+            "jitter_ms": result.timing.get("lateness_ms"),
+            "overhead_us": result.timing.get("overhead_us"),
+            "overruns": result.timing.get("overruns"),
+            "retries": result.timing.get("retries"),
+            "wall_s": result.timing.get("wall_s"),
+        },
+    )
+    metrics["status"] = result.status
+    metrics["trip"] = (
+        {"reason": result.trip_reason, "detail": result.trip_detail} if result.trip_reason else None
+    )
+    metrics["hold_starts"] = [e for e in events if e["event"] == "hold_start"]
+    write_json(out / "metrics.json", metrics)
+    if log["t_s"].size:
+        suffix = "" if result.ok else f"  [{result.status}: {result.trip_reason or ''}]"
+        plot_run(log, out / "report.png", f"{title}{suffix}", metrics)
+    return metrics
