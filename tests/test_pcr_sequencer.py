@@ -96,3 +96,21 @@ def test_jump_and_edit_future_steps_while_running() -> None:
     assert [s.temperature_c for s in seq.steps] == [60, 70, 80, 90] and seq.steps[-1].index == 3
     with pytest.raises(IndexError, match="step 9 does not exist"):
         seq.jump_to(9)
+
+
+def test_preview_shows_the_coming_steps() -> None:
+    seq = ProgramSequencer(
+        program(
+            {"temperature_c": 60, "hold_s": 1.0},
+            {"temperature_c": 70, "hold_s": 0.5},
+            {"temperature_c": 80, "hold_s": 0},
+        ),
+        final_hold_s=None,
+    )
+    # hold not started: assume it starts now -> 10 samples of 60, 5 of 70, then 80 for ever
+    assert seq.update(0.0, 50.0).target_c == 60
+    assert seq.preview(20, DT) == [60.0] * 10 + [70.0] * 5 + [80.0] * 5
+    # 0.3 s into the hold: 7 samples of 60 are left
+    seq.update(0.1, 60.0)
+    seq.update(0.4, 60.0)
+    assert seq.preview(10, DT) == [60.0] * 7 + [70.0] * 3

@@ -15,6 +15,7 @@ replaces the steps after the current one, :meth:`jump_to` moves to any step.
 
 from __future__ import annotations
 
+import math
 import threading
 from collections.abc import Callable, Sequence
 from dataclasses import replace
@@ -110,6 +111,43 @@ class ProgramSequencer:
             return None
         hold = self.final_hold_s if step.final_hold else step.hold_s
         return max(0.0, hold - (self._last_t - self._hold_start))
+
+    def preview(self, n_samples: int, dt_s: float) -> list[float]:
+        """Expected targets for the next ``n_samples`` samples (a predictive controller's view).
+
+        Assumes the running hold lasts its remaining time (a hold that has not
+        started yet is assumed to start now) and each later step holds its
+        ``hold_s`` from the sample it begins; a pause or a final hold lasts
+        beyond the horizon.
+        """
+        with self._lock:
+            out: list[float] = []
+            i = self._index
+            if i >= len(self._steps):
+                return out
+            step = self._steps[i]
+            started = self._hold_start is not None
+            remaining = self._hold_of(step)
+            if started and not math.isinf(remaining):
+                remaining = max(0.0, remaining - (self._last_t - self._hold_start))
+            while len(out) < n_samples:
+                count = n_samples - len(out) if math.isinf(remaining) else max(1, round(remaining / dt_s))
+                out.extend([step.temperature_c] * min(count, n_samples - len(out)))
+                i += 1
+                if i >= len(self._steps):
+                    out.extend([step.temperature_c] * (n_samples - len(out)))
+                    break
+                step = self._steps[i]
+                remaining = self._hold_of(step)
+            return out
+
+    def _hold_of(self, step: FlatStep) -> float:
+        """Planned hold of a step in s (infinite for pauses and an unlimited final hold)."""
+        if step.pause is not None:
+            return math.inf
+        if step.final_hold:
+            return math.inf if self.final_hold_s is None else self.final_hold_s
+        return step.hold_s
 
     # -- the schedule protocol ---------------------------------------------------
     def update(self, t_s: float, temperature_c: float) -> SetpointCommand | None:
