@@ -114,3 +114,15 @@ def test_preview_shows_the_coming_steps() -> None:
     seq.update(0.1, 60.0)
     seq.update(0.4, 60.0)
     assert seq.preview(10, DT) == [60.0] * 7 + [70.0] * 3
+
+
+def test_freeze_stops_the_hold_timer_until_resumed() -> None:
+    seq = ProgramSequencer(program({"temperature_c": 60, "hold_s": 1.0}, {"temperature_c": 70, "hold_s": 1}))
+    cmds = drive(seq, lambda t, sp: 60.0, 5)  # hold started at t = 0, 0.4 s done
+    seq.freeze()
+    frozen = drive(seq, lambda t, sp: 60.0, 50, k0=5)  # 5 s frozen: still step 0
+    assert all(c.step == 0 for c in cmds + frozen) and seq.frozen
+    seq.resume()
+    after = drive(seq, lambda t, sp: 60.0, 10, k0=55)
+    # 0.4 s of the hold ran before the freeze and 0.1 s from the last frozen sample on: 0.5 s to go
+    assert [c.step for c in after].index(1) == 5

@@ -72,6 +72,7 @@ class ProgramSequencer:
         self._last_t = 0.0
         self._resume = threading.Event()
         self._jump: int | None = None
+        self._frozen = False
         self.finished = False
 
     # -- control from other threads -------------------------------------------
@@ -87,8 +88,18 @@ class ProgramSequencer:
         return self._index
 
     def resume(self) -> None:
-        """Leave a pause (thread-safe)."""
+        """Leave a pause step, or end a :meth:`freeze` (thread-safe)."""
+        self._frozen = False
         self._resume.set()
+
+    def freeze(self) -> None:
+        """Pause the schedule where it is: hold the set point and stop the hold timer."""
+        self._frozen = True
+
+    @property
+    def frozen(self) -> bool:
+        """Whether :meth:`freeze` is in force."""
+        return self._frozen
 
     def jump_to(self, index: int) -> None:
         """Go to step ``index`` at the next sample (thread-safe)."""
@@ -157,6 +168,11 @@ class ProgramSequencer:
                 self._index, self._jump, self._entered = self._jump, None, False
             dt = t_s - self._last_t if self._entered else 0.0
             self._last_t = t_s
+            if self._frozen and self._entered and self._index < len(self._steps):
+                if self._hold_start is not None:
+                    self._hold_start += dt  # the hold timer stands still
+                step = self._steps[self._index]
+                return self._command(step)
             while True:
                 if self._index >= len(self._steps):
                     if not self.finished:
@@ -172,14 +188,17 @@ class ProgramSequencer:
                     continue
                 break
             self._advance_setpoint(step, dt)
-            return SetpointCommand(
-                setpoint_c=float(self._setpoint),
-                target_c=step.temperature_c,
-                stage=step.stage_index,
-                cycle=step.cycle,
-                step=step.index,
-                step_name=step.name,
-            )
+            return self._command(step)
+
+    def _command(self, step: FlatStep) -> SetpointCommand:
+        return SetpointCommand(
+            setpoint_c=float(self._setpoint),
+            target_c=step.temperature_c,
+            stage=step.stage_index,
+            cycle=step.cycle,
+            step=step.index,
+            step_name=step.name,
+        )
 
     def _enter(self, step: FlatStep, t_s: float, temperature_c: float) -> None:
         self._entered = True

@@ -220,12 +220,16 @@ class ControlLoop:
         self.fan_policy = fan_policy
         self._retries = retries or (lambda: 0)
         self.stop_event = threading.Event()
+        #: Set from another thread (the GUI's fan switch) to force the fan on or off.
+        self.fan_override: bool | None = None
 
     def request_stop(self) -> None:
         """Ask the loop to stop at the next sample (thread-safe)."""
         self.stop_event.set()
 
     def _fan_for(self, command: SetpointCommand, temperature_c: float) -> bool:
+        if self.fan_override is not None:
+            return self.fan_override
         if self.fan_policy == "always_on":
             return True
         if self.fan_policy == "off":
