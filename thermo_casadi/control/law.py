@@ -1,0 +1,428 @@
+"""The controller law: ONE ``casadi.Function`` per controller.
+
+Every controller here has the same signature::
+
+    (setpoint [1], measurement [1], state [1], params [P]) -> (v_command [1], new_state [1], diag [6])
+
+so the closed-loop simulator, the tuner's loop, the generated C code and the
+real-time loop all evaluate the same expressions. The state is the PI integral
+in the units of the PI output (``z = kc/ti * sum e dt``); there is no hidden
+memory. A second function ``(setpoint, measurement, params) -> state`` gives a
+bumpless start from the current temperature.
+
+Controllers
+-----------
+``linearizing`` (paper Fig. 9a)
+    PI on ``e = r - y`` gives a demand ``q``; it is clipped to the reachable range
+    ``[0, q(u(v_max))]``, inverted to ``u`` (:func:`.inversion.invert_q`), turned
+    into ``v = sqrt(u)`` (``input: v2``) or ``v = u`` (``input: v``), saturated to
+    ``[0, v_max]`` in volts, and mapped back to the ``q`` actually applied, which
+    is what the anti-windup sees.
+``linear_v`` (paper Fig. 12 baseline)
+    The same PI acting on ``v`` directly, with the ITSE gains converted at one
+    operating point: ``kc_v = kc / (dq/dv)`` at the voltage holding that temperature.
+The paper's Fig. 11 baseline is ``linearizing`` with ``anti_windup="none"``.
+
+Anti-windup
+-----------
+``conditional`` (the paper's): the integral is frozen in a sample where the
+unsaturated output lies beyond a limit and the error pushes further out; the
+output of that sample is the limit.
+``back_calculation``: ``z += dt/Tt * (applied - demand)`` (``Tt`` defaults to ``ti``).
+``none``: plain integration (winds up).
+
+Parameter vector (``parameters="passed"``; empty when ``"baked"``)
+    ``kc, ti_s, v_max_v, tt_s, ambient_c, dc_gain, p1 .. p_{m-1}`` where the
+    ``p`` are the model's polynomial coefficients. The sample time and the
+    structure are always baked in.
+
+Diagnostics
+    ``error_c, demand, applied, u, saturation, integral``: the PI output before
+    and after saturation (``q`` for ``linearizing``, volts for ``linear_v``),
+    the heater input ``u``, ``saturation`` = +1 at the upper limit, -1 at zero,
+    0 otherwise, and the new integral.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+import casadi as ca
+import numpy as np
+
+from ..errors import ConfigError
+from ..model import HammersteinModel
+from .inversion import DEFAULT_ITERATIONS, increasing_range, invert_q, poly_dq, poly_q
+from .pi import DISCRETISATIONS, Discretisation, pi_function
+
+ControllerKind = Literal["linearizing", "linear_v"]
+AntiWindup = Literal["conditional", "back_calculation", "none"]
+ParameterMode = Literal["passed", "baked"]
+KINDS: tuple[str, ...] = ("linearizing", "linear_v")
+ANTI_WINDUPS: tuple[str, ...] = ("conditional", "back_calculation", "none")
+PARAMETER_MODES: tuple[str, ...] = ("passed", "baked")
+
+BASE_PARAM_NAMES: tuple[str, ...] = ("kc", "ti_s", "v_max_v", "tt_s", "ambient_c", "dc_gain")
+STATE_NAMES: tuple[str, ...] = ("integral",)
+DIAGNOSTIC_NAMES: tuple[str, ...] = ("error_c", "demand", "applied", "u", "saturation", "integral")
+
+
+@dataclass(frozen=True)
+class Gains:
+    """PI gains ``q = kc (e + 1/ti * integral e dt)``.
+
+    Parameters
+    ----------
+    kc
+        Proportional gain (units of the PI output per C; ``q`` per C for the paper).
+    ti_s
+        Integral time in seconds; ``ki = kc / ti_s``.
+    """
+
+    kc: float
+    ti_s: float
+
+    def __post_init__(self) -> None:
+        for key in ("kc", "ti_s"):
+            value = getattr(self, key)
+            if isinstance(value, bool) or not isinstance(value, int | float) or not value > 0:
+                raise ConfigError(f"gains.{key} = {value!r}: expected a finite number > 0")
+            if not math.isfinite(value):
+                raise ConfigError(f"gains.{key} = {value!r}: expected a finite number > 0")
+
+    @property
+    def ki(self) -> float:
+        """Integral gain ``kc / ti_s`` (per second)."""
+        return self.kc / self.ti_s
+
+
+@dataclass(frozen=True)
+class ControllerOptions:
+    """How the controller is built.
+
+    Attributes
+    ----------
+    kind
+        ``"linearizing"`` (paper Fig. 9a) or ``"linear_v"`` (PI on v, Fig. 12 baseline).
+    anti_windup
+        ``"conditional"`` (paper), ``"back_calculation"`` or ``"none"`` (Fig. 11 baseline).
+    discretisation
+        ``"before"`` (integral updated before the output; the tuning default) or ``"after"``.
+    tracking_time_s
+        Back-calculation time constant ``Tt`` in s; ``None`` uses ``ti_s``.
+    operating_point_c
+        ``linear_v`` only: the temperature whose local gain converts the gains.
+    parameters
+        ``"passed"``: gains and model numbers are the ``params`` input (change them
+        without recompiling); ``"baked"``: constants in the function, ``params`` is empty.
+    newton_iterations
+        Fixed iterations of the polynomial inversion for ``m >= 3``.
+    name
+        Name of the CasADi function (and of the generated C symbols).
+    """
+
+    kind: ControllerKind = "linearizing"
+    anti_windup: AntiWindup = "conditional"
+    discretisation: Discretisation = "before"
+    tracking_time_s: float | None = None
+    operating_point_c: float = 55.0
+    parameters: ParameterMode = "passed"
+    newton_iterations: int = DEFAULT_ITERATIONS
+    name: str = "thermo_pi"
+
+    def __post_init__(self) -> None:
+        for key, allowed in (
+            ("kind", KINDS),
+            ("anti_windup", ANTI_WINDUPS),
+            ("discretisation", DISCRETISATIONS),
+            ("parameters", PARAMETER_MODES),
+        ):
+            if getattr(self, key) not in allowed:
+                raise ConfigError(f"{key} = {getattr(self, key)!r}: expected one of {', '.join(allowed)}")
+        if self.tracking_time_s is not None and not (
+            isinstance(self.tracking_time_s, int | float) and self.tracking_time_s > 0
+        ):
+            raise ConfigError(f"tracking_time_s = {self.tracking_time_s!r}: expected a number > 0 or null")
+        if not isinstance(self.newton_iterations, int) or self.newton_iterations < 1:
+            raise ConfigError(f"newton_iterations = {self.newton_iterations!r}: expected an integer >= 1")
+        if not (isinstance(self.name, str) and self.name.isidentifier() and self.name.isascii()):
+            raise ConfigError(f"name = {self.name!r}: expected a C identifier (letters, digits, _)")
+
+
+@dataclass(frozen=True)
+class Controller:
+    """A built controller: the law as a CasADi function plus the numbers to call it with.
+
+    Attributes
+    ----------
+    function
+        ``(setpoint, measurement, state, params) -> (v_command, new_state, diag)``.
+    init_function
+        ``(setpoint, measurement, params) -> state``: bumpless start (the first
+        output holds the current temperature in steady state).
+    params
+        The vector to pass as ``params`` (empty when baked in).
+    param_values
+        Every parameter by name (also when baked in), see :data:`BASE_PARAM_NAMES`.
+    model
+        The model whose polynomial and DC gain the law uses.
+    gains
+        The PI gains in the law (for ``linear_v``: converted to volts per C).
+    v_max
+        Heater limit in volts.
+    options
+        How it was built.
+    """
+
+    function: ca.Function
+    init_function: ca.Function
+    params: np.ndarray
+    param_values: Mapping[str, float]
+    model: HammersteinModel
+    gains: Gains
+    v_max: float
+    options: ControllerOptions
+    _cache: dict = field(default_factory=dict, init=False, repr=False, compare=False)
+
+    @property
+    def name(self) -> str:
+        """Function name (also the prefix of the generated C symbols)."""
+        return self.function.name()
+
+    @property
+    def dt_s(self) -> float:
+        """Sample time baked into the law, in seconds."""
+        return float(self.model.dt_s)
+
+    @property
+    def param_names(self) -> tuple[str, ...]:
+        """Names of all parameters (the layout of ``params`` when passed)."""
+        return tuple(self.param_values)
+
+    @property
+    def state_names(self) -> tuple[str, ...]:
+        """Layout of the state vector."""
+        return STATE_NAMES
+
+    @property
+    def diagnostic_names(self) -> tuple[str, ...]:
+        """Layout of the diagnostics vector."""
+        return DIAGNOSTIC_NAMES
+
+    def __call__(
+        self, setpoint_c: float, measurement_c: float, state: Sequence[float], params: Any = None
+    ) -> tuple[float, np.ndarray, np.ndarray]:
+        """Evaluate one sample with the CasADi function (``params`` default: :attr:`params`).
+
+        Returns
+        -------
+        tuple
+            ``(v_command, new_state, diagnostics)``.
+        """
+        p = self.params if params is None else np.asarray(params, dtype=float)
+        v, z, d = self.function(setpoint_c, measurement_c, ca.DM(np.asarray(state, dtype=float)), p)
+        return float(v), np.array(z).ravel(), np.array(d).ravel()
+
+    def initial_state(self, setpoint_c: float, measurement_c: float, params: Any = None) -> np.ndarray:
+        """Bumpless initial state for a loop starting at ``measurement_c`` (in steady state)."""
+        p = self.params if params is None else np.asarray(params, dtype=float)
+        return np.array(self.init_function(setpoint_c, measurement_c, p)).ravel()
+
+
+def _check_gains(gains: Gains | Mapping[str, float]) -> Gains:
+    if isinstance(gains, Gains):
+        return gains
+    if isinstance(gains, Mapping) and "kc" in gains and "ti_s" in gains:
+        return Gains(gains["kc"], gains["ti_s"])
+    raise ConfigError(f"gains = {gains!r}: expected Gains(kc, ti_s) or a mapping with kc and ti_s")
+
+
+def _u_of_v(structure_input: str, v):
+    return v * v if structure_input == "v2" else v
+
+
+def _v_of_u(structure_input: str, u):
+    return ca.sqrt(u) if structure_input == "v2" else u
+
+
+def _check_v_max(model: HammersteinModel, v_max: float) -> float:
+    if isinstance(v_max, bool) or not isinstance(v_max, int | float) or not (0 < v_max < math.inf):
+        raise ConfigError(f"v_max = {v_max!r}: expected a finite number of volts > 0")
+    _, _, p = model.structure.split(model.theta)
+    u_max = float(_u_of_v(model.structure.input, float(v_max)))
+    u_top = increasing_range([float(c) for c in p])
+    if u_max >= u_top:
+        raise ConfigError(
+            f"v_max = {v_max!r}: u = {u_max:.4g} lies beyond u = {u_top:.4g}, where the polynomial "
+            f"of model {model.name!r} stops increasing and cannot be inverted; lower v_max"
+        )
+    dc = model.dc_gain()
+    if not (math.isfinite(dc) and dc > 0):
+        raise ConfigError(f"model {model.name!r}: DC gain {dc!r} must be finite and > 0 for the PI law")
+    return float(v_max)
+
+
+def _law(model: HammersteinModel, options: ControllerOptions, r, y, z, P) -> tuple:
+    """Symbolic law: returns ``(v, z_next, diag)`` as SX expressions."""
+    structure = model.structure
+    kc, ti, vmax, tt = P[0], P[1], P[2], P[3]
+    p = [P[6 + i] for i in range(structure.m - 1)]
+    linearizing = options.kind == "linearizing"
+    u_max = _u_of_v(structure.input, vmax)
+    upper = poly_q(u_max, p) if linearizing else vmax
+    e = r - y
+    demand, z_cand = pi_function(model.dt_s, options.discretisation)(e, z, kc, ti)
+    if options.anti_windup == "conditional":
+        winding = ca.logic_or(ca.logic_and(demand > upper, e > 0), ca.logic_and(demand < 0, e < 0))
+        # the output still uses this sample's demand (it sits at the limit);
+        # only the integral is frozen, so the loop leaves saturation promptly
+        z_next = ca.if_else(winding, z, z_cand)
+    clipped = ca.fmin(ca.fmax(demand, 0), upper)
+    if linearizing:
+        u = invert_q(clipped, p, u_max, options.newton_iterations)
+        v = _v_of_u(structure.input, u)
+    else:
+        v = clipped
+    v = ca.fmin(ca.fmax(v, 0), vmax)  # the saturation in volts ...
+    u = _u_of_v(structure.input, v)
+    applied = poly_q(u, p) if linearizing else v  # ... mapped back to what the PI drives
+    if options.anti_windup == "back_calculation":
+        z_next = z_cand + model.dt_s / tt * (applied - demand)
+    elif options.anti_windup == "none":
+        z_next = z_cand
+    saturation = ca.if_else(demand > upper, 1, 0) - ca.if_else(demand < 0, 1, 0)
+    diag = ca.vertcat(e, demand, applied, u, saturation, z_next)
+    return v, z_next, diag
+
+
+def _init(model: HammersteinModel, options: ControllerOptions, r, y, P):
+    """Symbolic bumpless initial state: the first output holds ``y`` in steady state."""
+    structure = model.structure
+    kc, ti, vmax = P[0], P[1], P[2]
+    ambient, dc = P[4], P[5]
+    p = [P[6 + i] for i in range(structure.m - 1)]
+    u_max = _u_of_v(structure.input, vmax)
+    q_max = poly_q(u_max, p)
+    q_ss = ca.fmin(ca.fmax((y - ambient) / dc, 0), q_max)
+    if options.kind == "linearizing":
+        target = q_ss
+    else:
+        target = _v_of_u(structure.input, invert_q(q_ss, p, u_max, options.newton_iterations))
+    e = r - y
+    z0 = target - kc * e
+    if options.discretisation == "before":
+        z0 = z0 - kc / ti * model.dt_s * e
+    return z0
+
+
+def build_controller(
+    model: HammersteinModel,
+    gains: Gains | Mapping[str, float],
+    v_max: float,
+    options: ControllerOptions | None = None,
+) -> Controller:
+    """Build a controller (the law as one CasADi function) for ``model``.
+
+    Parameters
+    ----------
+    model
+        Hammerstein model; its polynomial is inverted and its DC gain, ambient
+        and ``dt_s`` are used (``dt_s`` is the controller's sample time).
+    gains
+        ITSE gains in the ``q`` domain (``Gains`` or ``{"kc", "ti_s"}``). For
+        ``kind="linear_v"`` they are converted at ``options.operating_point_c``.
+    v_max
+        Heater voltage limit in volts; must lie where the polynomial increases.
+    options
+        :class:`ControllerOptions` (default: linearizing, conditional anti-windup,
+        integral updated before the output, parameters passed).
+
+    Returns
+    -------
+    Controller
+
+    Raises
+    ------
+    ConfigError
+        For gains, ``v_max`` or options a user can fix.
+    """
+    options = options or ControllerOptions()
+    gains = _check_gains(gains)
+    v_max = _check_v_max(model, v_max)
+    structure = model.structure
+    _, _, p = structure.split(model.theta)
+    p = [float(c) for c in p]
+    if options.kind == "linear_v":
+        q_op = (options.operating_point_c - model.ambient_c) / model.dc_gain()
+        u_op = float(ca.DM(invert_q(ca.SX(max(q_op, 0.0)), p, 1e6, options.newton_iterations)))
+        v_op = math.sqrt(u_op) if structure.input == "v2" else u_op
+        local = float(poly_dq(u_op, p)) * (2 * v_op if structure.input == "v2" else 1.0)  # dq/dv
+        if not local > 0:
+            raise ConfigError(
+                f"operating_point_c = {options.operating_point_c!r}: the model has no local gain there "
+                f"(dq/dv = {local:g}); choose a temperature above ambient {model.ambient_c:g} C"
+            )
+        gains = Gains(gains.kc / local, gains.ti_s)
+    tt = options.tracking_time_s if options.tracking_time_s is not None else gains.ti_s
+    values = {
+        "kc": gains.kc,
+        "ti_s": gains.ti_s,
+        "v_max_v": v_max,
+        "tt_s": float(tt),
+        "ambient_c": float(model.ambient_c),
+        "dc_gain": float(model.dc_gain()),
+    }
+    values.update({f"p{i + 1}": c for i, c in enumerate(p)})
+    P = ca.SX.sym("params", len(values))
+    r, y = ca.SX.sym("setpoint"), ca.SX.sym("measurement")
+    z = ca.SX.sym("state", len(STATE_NAMES))
+    v, z_next, diag = _law(model, options, r, y, z, P)
+    z0 = _init(model, options, r, y, P)
+    P_in = P
+    if options.parameters == "baked":
+        numbers = ca.DM(list(values.values()))
+        v, z_next, diag, z0 = ca.substitute([v, z_next, diag, z0], [P], [numbers])
+        P_in = ca.SX.sym("params", 0)
+    function = ca.Function(
+        options.name,
+        [r, y, z, P_in],
+        [v, z_next, diag],
+        ["setpoint", "measurement", "state", "params"],
+        ["v_command", "new_state", "diagnostics"],
+    )
+    init_function = ca.Function(
+        f"{options.name}_init",
+        [r, y, P_in],
+        [z0],
+        ["setpoint", "measurement", "params"],
+        ["state"],
+    )
+    params = np.array(list(values.values())) if options.parameters == "passed" else np.zeros(0)
+    params.setflags(write=False)
+    return Controller(function, init_function, params, values, model, gains, v_max, options)
+
+
+def linearizing_pi(
+    model: HammersteinModel, gains: Gains | Mapping[str, float], v_max: float, **options: Any
+) -> Controller:
+    """The paper's linearizing PI (Fig. 9a); keyword options as :class:`ControllerOptions`."""
+    return build_controller(model, gains, v_max, ControllerOptions(kind="linearizing", **options))
+
+
+def linear_pi_on_v(
+    model: HammersteinModel,
+    gains: Gains | Mapping[str, float],
+    v_max: float,
+    operating_point_c: float = 55.0,
+    **options: Any,
+) -> Controller:
+    """Baseline of Fig. 12: a PI on ``v`` tuned at one operating point (default 55 C)."""
+    return build_controller(
+        model,
+        gains,
+        v_max,
+        ControllerOptions(kind="linear_v", operating_point_c=operating_point_c, **options),
+    )
