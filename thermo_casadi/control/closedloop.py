@@ -75,9 +75,7 @@ def _loop_function(controller: Controller, plant: HammersteinModel, n_samples: i
     v, s_next, diag = law(r, y, s, P)
     q = plant.structure.q_of_u(plant.structure.u_of_v(v), theta)
     x_next = ca.mtimes(Ad, xp) + Bd * q
-    step = ca.Function(
-        "loop_step", [xp, s, r, P, theta, Ad, Bd, ambient], [x_next, s_next, y, v, q, diag]
-    )
+    step = ca.Function("loop_step", [xp, s, r, P, theta, Ad, Bd, ambient], [x_next, s_next, y, v, q, diag])
     run = step.mapaccum("loop", n_samples, 2)
     controller._cache[key] = run
     return run

@@ -22,6 +22,7 @@ Three separate steps (so a microcontroller project can stop after the first):
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import os
 import shlex
@@ -77,7 +78,8 @@ def generate_c(controller: Controller, out_dir: str | Path) -> GeneratedCode:
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     name = controller.name
-    cg = ca.CodeGenerator(f"{name}.c", {"with_header": True, "casadi_int": CASADI_INT, "casadi_real": "double"})
+    opts = {"with_header": True, "casadi_int": CASADI_INT, "casadi_real": "double"}
+    cg = ca.CodeGenerator(f"{name}.c", opts)
     cg.add(controller.function)
     cg.add(controller.init_function)
     try:
@@ -233,7 +235,8 @@ class _Buffers:
             raise CodegenError(f"{path}: {sym.name}_work returned an error")
         sz_arg, sz_res, sz_iw, sz_w = (s.value for s in sz)
         if sz_arg < len(in_sizes) or sz_res < len(out_sizes) or min(sz_iw, sz_w) < 0:
-            raise CodegenError(f"{path}: {sym.name}_work reported impossible sizes {sz_arg, sz_res, sz_iw, sz_w}")
+            sizes = (sz_arg, sz_res, sz_iw, sz_w)
+            raise CodegenError(f"{path}: {sym.name}_work reported impossible sizes {sizes}")
         self.inputs = [(_REAL * max(n, 1))() for n in in_sizes]
         self.outputs = [(_REAL * max(n, 1))() for n in out_sizes]
         self.arg = (ctypes.POINTER(_REAL) * sz_arg)()
@@ -305,8 +308,8 @@ class CompiledController:
             probe.argtypes, probe.restype = [], ctypes.c_int
             if probe() != ctypes.sizeof(ctype):
                 raise CodegenError(
-                    f"{self.path}: casadi_{what} is {probe()} bytes in the library but {ctypes.sizeof(ctype)} "
-                    f"in the loader; regenerate with casadi_int = {CASADI_INT}"
+                    f"{self.path}: casadi_{what} is {probe()} bytes in the library but "
+                    f"{ctypes.sizeof(ctype)} in the loader; regenerate with casadi_int = {CASADI_INT}"
                 )
 
     def set_params(self, params: Sequence[float]) -> None:
@@ -369,10 +372,8 @@ class CompiledController:
         self.close()
 
     def __del__(self) -> None:  # pragma: no cover - interpreter shutdown order is not testable
-        try:
+        with contextlib.suppress(Exception):
             self.close()
-        except Exception:
-            pass
 
 
 class FunctionController:
@@ -400,12 +401,14 @@ class FunctionController:
         self, setpoint_c: float, measurement_c: float, state: Sequence[float], params: Any = None
     ) -> tuple[float, list[float], list[float]]:
         """One sample: ``(v_command, new_state, diagnostics)``."""
-        v, z, d = self.controller(setpoint_c, measurement_c, state, self._params if params is None else params)
+        p = self._params if params is None else params
+        v, z, d = self.controller(setpoint_c, measurement_c, state, p)
         return v, z.tolist(), d.tolist()
 
     def initial_state(self, setpoint_c: float, measurement_c: float, params: Any = None) -> np.ndarray:
         """Bumpless initial state."""
-        return self.controller.initial_state(setpoint_c, measurement_c, self._params if params is None else params)
+        p = self._params if params is None else params
+        return self.controller.initial_state(setpoint_c, measurement_c, p)
 
     def close(self) -> None:
         """Nothing to release."""
@@ -538,7 +541,7 @@ def load_controller(
     try:
         manifest = json.loads((directory / MANIFEST).read_text(encoding="utf-8"))
         if not manifest.get("library"):
-            raise CodegenError(f"{directory / MANIFEST}: no library was compiled (generated with --no-compile)")
+            raise CodegenError(f"{directory / MANIFEST}: no library was compiled (made with --no-compile)")
         return CompiledController(directory / manifest["library"], manifest["name"], manifest["params"])
     except (CodegenError, OSError, ValueError, KeyError) as exc:
         if fallback is None:

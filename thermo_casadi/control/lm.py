@@ -94,7 +94,10 @@ def levenberg_marquardt(
         x_new = x + dx
         r_new, J_new = fun(x_new)
         evaluations += 1
-        cost_new = 0.5 * float(r_new @ r_new) if np.all(np.isfinite(r_new)) else np.inf
+        with np.errstate(over="ignore", invalid="ignore"):  # a wild trial step is just rejected
+            cost_new = 0.5 * float(r_new @ r_new) if np.all(np.isfinite(r_new)) else np.inf
+        if not np.isfinite(cost_new):
+            cost_new = np.inf
         predicted = -float(dx @ g) - 0.5 * float(dx @ A @ dx)
         rho = (cost - cost_new) / predicted if predicted > 0 else -1.0
         if rho > 0:

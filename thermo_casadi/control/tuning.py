@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import lru_cache
 from typing import Any, Literal
 
@@ -93,7 +93,7 @@ class TuneOptions:
     @property
     def n_samples(self) -> int:
         """``N``: the last sample index inside the horizon."""
-        return int(math.floor(self.horizon_s / self.dt_s + 1e-9))
+        return math.floor(self.horizon_s / self.dt_s + 1e-9)
 
 
 @dataclass(frozen=True)
@@ -250,14 +250,11 @@ def tune_itse(model: HammersteinModel, options: TuneOptions | None = None) -> Tu
         kc, ti = np.exp(out.x)
         iterations, converged = out.iterations, out.converged
     else:
-        x = ca.SX.sym("x", 2)
-        r = res(x)[0]
-        solver = _ipopt_solver(model, options, res)
+        solver = _ipopt_solver(res)
         sol = solver(x0=list(options.start), lbx=[1e-8, 1e-8], ubx=[ca.inf, ca.inf])
         stats = solver.stats()
         kc, ti = (float(v) for v in np.array(sol["x"]).ravel())
         iterations, converged = int(stats.get("iter_count", -1)), bool(stats["success"])
-        del r
     wall = time.perf_counter() - t0
     value = itse(model, options, kc, ti)
     if not (math.isfinite(kc) and math.isfinite(ti) and math.isfinite(value) and kc > 0 and ti > 0):
@@ -268,9 +265,73 @@ def tune_itse(model: HammersteinModel, options: TuneOptions | None = None) -> Tu
     return TuneResult(float(kc), float(ti), value, options, model.name, wall, iterations, converged)
 
 
-def _ipopt_solver(model: HammersteinModel, options: TuneOptions, res: ca.Function) -> ca.Function:
+def _ipopt_solver(res: ca.Function) -> ca.Function:
     x = ca.SX.sym("x", 2)
     r = res(x)[0]
     nlp = {"x": x, "f": ca.dot(r, r)}
     opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.tol": 1e-12}
     return ca.nlpsol("itse_ipopt", "ipopt", nlp, opts)
+
+
+@dataclass(frozen=True)
+class SweepPoint:
+    """One tuned point of a sweep: the options, the optimum and the loop's robustness.
+
+    Attributes
+    ----------
+    result
+        The tuning result.
+    rise_time_s
+        10-90 % rise time of the tuned linear loop's unit step response.
+    overshoot
+        Overshoot of that response (fraction of the step).
+    margins
+        :class:`~thermo_casadi.control.margins.LoopMargins` of the tuned loop.
+    """
+
+    result: TuneResult
+    rise_time_s: float
+    overshoot: float
+    margins: Any
+
+
+def step_figures(model: HammersteinModel, result: TuneResult, duration_s: float) -> tuple[float, float]:
+    """``(rise_time_s, overshoot)`` of the tuned linear loop over ``duration_s``."""
+    o = result.options
+    n = max(2, round(duration_s / o.dt_s))
+    Ad, Bd = model.discretise(o.dt_s)
+    y = np.array(
+        [float(v) for v in linear_loop_response(Ad, Bd, result.kc, result.ti_s, o.dt_s, o.discretisation, n)]
+    )
+    t = np.arange(n + 1) * o.dt_s
+    rise = float(t[np.argmax(y >= 0.9)] - t[np.argmax(y >= 0.1)]) if y.max() >= 0.9 else float("nan")
+    return rise, max(0.0, float(y.max() - 1.0))
+
+
+def sweep(
+    model: HammersteinModel, base: TuneOptions, *, taus_s: Any = None, horizons_s: Any = None
+) -> list[SweepPoint]:
+    """Tune for each ``tau`` (horizon scaled as ``horizon * tau / base.tau``) or each horizon.
+
+    Each point starts from the previous optimum, so a sweep costs a few
+    milliseconds per point.
+    """
+    from .margins import loop_margins
+
+    if (taus_s is None) == (horizons_s is None):
+        raise ValueError("sweep: give exactly one of taus_s or horizons_s")
+    points: list[SweepPoint] = []
+    start = base.start
+    values = taus_s if taus_s is not None else horizons_s
+    for value in values:
+        if taus_s is not None:
+            opts = replace(base, tau_s=float(value), horizon_s=base.horizon_s * float(value) / base.tau_s)
+        else:
+            opts = replace(base, horizon_s=float(value))
+        opts = replace(opts, start=start)
+        res = tune_itse(model, opts)
+        start = (res.kc, res.ti_s)
+        rise, over = step_figures(model, res, 10 * opts.tau_s)
+        margins = loop_margins(model, res.kc, res.ti_s, opts.dt_s, opts.discretisation)
+        points.append(SweepPoint(res, rise, over, margins))
+    return points
