@@ -14,11 +14,10 @@ from collections.abc import Sequence
 
 from .. import __version__
 from ..errors import SafetyTrip, ThermoCasadiError
-from . import model_cmd, tune_cmd
+from . import codegen_cmd, model_cmd, tune_cmd
 
 #: Modules that contribute sub-commands, in the order ``--help`` lists them.
-COMMAND_MODULES = [model_cmd]
-COMMAND_MODULES.append(tune_cmd)
+COMMAND_MODULES = [model_cmd, tune_cmd, codegen_cmd]
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,0 +1,149 @@
+"""``thermo-casadi codegen [CONFIG] --out DIR``: the controller as C source, header and shared library."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import Any
+
+from ..config import ConfigReader, check_number
+from ..control.codegen import build_and_load
+from ..control.law import ANTI_WINDUPS, KINDS, PARAMETER_MODES, ControllerOptions, Gains, build_controller
+from ..control.pi import DISCRETISATIONS
+from ..errors import ConfigError
+from ..model import HammersteinModel, default_model, load_model, model_from_reader
+
+CODEGEN_KEYS = (
+    "gains",
+    "model",
+    "v_max_v",
+    "kind",
+    "anti_windup",
+    "tracking_time_s",
+    "operating_point_c",
+    "parameters",
+    "name",
+    "compiler",
+)
+#: The paper's gains (model 4, tau 0.2 s), used when no gains file is given.
+PAPER_GAINS = {"kc": 0.2107, "ti_s": 0.2242, "discretisation": "before"}
+DEFAULT_V_MAX = 3.5
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add the ``codegen`` command."""
+    p = sub.add_parser(
+        "codegen",
+        help="generate the controller's C code and compile it into a shared library",
+        description="Generate C source + header of the controller law with CasADi, compile it with the "
+        "system C compiler, load it through ctypes and check it against the casadi.Function. "
+        "Options on the command line override the config file.",
+    )
+    p.add_argument(
+        "config", nargs="?", type=Path, help="codegen YAML (keys: " + ", ".join(CODEGEN_KEYS) + ")"
+    )
+    p.add_argument(
+        "--out", type=Path, default=Path("out/codegen"), help="output folder (default out/codegen)"
+    )
+    p.add_argument(
+        "--gains", type=Path, help="gains.json from thermo-casadi tune (default: the paper's gains)"
+    )
+    p.add_argument(
+        "--model", type=Path, help="model YAML (default: the model in gains.json, else paper model 4)"
+    )
+    p.add_argument("--v-max", type=float, help=f"heater limit in V (default {DEFAULT_V_MAX})")
+    p.add_argument("--kind", choices=KINDS, help="linearizing (default) or linear_v (baseline)")
+    p.add_argument(
+        "--anti-windup", choices=ANTI_WINDUPS, help="conditional (default), back_calculation, none"
+    )
+    p.add_argument("--tracking-time", type=float, help="back-calculation time constant in s (default ti)")
+    p.add_argument("--operating-point", type=float, help="linear_v: temperature the gains are converted at")
+    p.add_argument("--parameters", choices=PARAMETER_MODES, help="passed (default) or baked into the code")
+    p.add_argument("--name", help="C function name / symbol prefix (default thermo_pi)")
+    p.add_argument("--compiler", help="C compiler command (default $CC, cc, gcc)")
+    p.add_argument("--no-compile", action="store_true", help="only write the C source and header")
+    p.set_defaults(func=run)
+
+
+def _read_gains(path: Path) -> tuple[dict[str, Any], HammersteinModel | None]:
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: file not found (write it with thermo-casadi tune)") from None
+    except (OSError, ValueError) as exc:
+        raise ConfigError(f"{path}: not a readable gains.json ({exc})") from None
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: expected a JSON object with kc and ti_s")
+    for key in ("kc", "ti_s"):
+        check_number(data.get(key), f"{path}: {key}", minimum=0, exclusive_minimum=True)
+    disc = data.get("discretisation", "before")
+    if disc not in DISCRETISATIONS:
+        raise ConfigError(f"{path}: discretisation = {disc!r}: expected one of {', '.join(DISCRETISATIONS)}")
+    model = None
+    if isinstance(data.get("model"), dict):
+        entry = {k: v for k, v in data["model"].items() if k != "path"}
+        model = model_from_reader(ConfigReader(entry, source=path, prefix="model"))
+    return data, model
+
+
+def run(args: argparse.Namespace) -> int:
+    """Generate, compile, load and self-check; write the files and ``codegen.json``."""
+    reader = ConfigReader.from_file(args.config) if args.config else ConfigReader({}, source=None)
+    reader.check_keys(CODEGEN_KEYS)
+    gains_path = args.gains or reader.path("gains", None)
+    gains_data, gains_model = _read_gains(gains_path) if gains_path else (PAPER_GAINS, None)
+    model_path = args.model or reader.path("model", None)
+    model = load_model(model_path) if model_path else (gains_model or default_model())
+    if "dt_s" in gains_data and abs(float(gains_data["dt_s"]) - model.dt_s) > 1e-12:
+        model = model.replace(dt_s=float(gains_data["dt_s"]))  # run at the sample time that was tuned
+    v_max = (
+        args.v_max
+        if args.v_max is not None
+        else reader.number("v_max_v", DEFAULT_V_MAX, minimum=0, exclusive_minimum=True)
+    )
+    fields: dict[str, Any] = {
+        "kind": args.kind or reader.choice("kind", KINDS, "linearizing"),
+        "anti_windup": args.anti_windup or reader.choice("anti_windup", ANTI_WINDUPS, "conditional"),
+        "discretisation": gains_data.get("discretisation", "before"),
+        "tracking_time_s": args.tracking_time
+        if args.tracking_time is not None
+        else (
+            reader.number("tracking_time_s", minimum=0, exclusive_minimum=True)
+            if reader.has("tracking_time_s")
+            else None
+        ),
+        "operating_point_c": args.operating_point
+        if args.operating_point is not None
+        else reader.number("operating_point_c", 55.0),
+        "parameters": args.parameters or reader.choice("parameters", PARAMETER_MODES, "passed"),
+        "name": args.name or reader.string("name", "thermo_pi"),
+    }
+    controller = build_controller(
+        model, Gains(gains_data["kc"], gains_data["ti_s"]), v_max, ControllerOptions(**fields)
+    )
+    compiler = args.compiler or (reader.string("compiler") if reader.has("compiler") else None)
+    extra = {
+        "gains_file": str(gains_path) if gains_path else None,
+        "model_file": str(model_path) if model_path else None,
+    }
+    compiled, manifest = build_and_load(
+        controller, args.out, compiler=compiler, compile=not args.no_compile, extra=extra
+    )
+    out: Path = args.out
+    g = controller.gains
+    print(
+        f"controller {controller.name}: {fields['kind']}, anti-windup {fields['anti_windup']}, integral "
+        f"{fields['discretisation']}, v_max {v_max:g} V, kc {g.kc:.4g}, ti {g.ti_s:.4g} s, parameters "
+        f"{fields['parameters']} ({controller.params.size} values), model {model.name}, dt {model.dt_s:g} s"
+    )
+    files = [out / manifest["c_file"], out / manifest["h_file"]]
+    if compiled is not None:
+        files.append(out / manifest["library"])
+        print(
+            f"  compiled in {manifest['wall_s']['compile']:.2f} s; |C - casadi| <= "
+            f"{manifest['check']['max_abs_difference']:.1e} on {manifest['check']['n_samples']} random inputs"
+        )
+        compiled.close()
+    print("wrote " + ", ".join(map(str, [*files, out / "codegen.json"])))
+    return 0
