@@ -314,15 +314,27 @@ class CompiledController:
 
     def set_params(self, params: Sequence[float]) -> None:
         """Set the parameter vector used when a call passes no ``params``."""
+        self._default = self._write_params(params)
+        self._dirty = False
+
+    def _write_params(self, params: Sequence[float]) -> list[float]:
         p = np.asarray(params, dtype=float).ravel()
         if p.size != self.n_params:
             raise ValueError(f"inconsistent params: expected {self.n_params} values, received {p.size}")
-        buf = self._bl.inputs[3]
-        for i, value in enumerate(p.tolist()):
-            buf[i] = value
-        ibuf = self._bi.inputs[2]
-        for i, value in enumerate(p.tolist()):
-            ibuf[i] = value
+        values = p.tolist()
+        for buf in (self._bl.inputs[3], self._bi.inputs[2]):
+            for i, value in enumerate(values):
+                buf[i] = value
+        return values
+
+    def _params_for_call(self, params: Any) -> None:
+        # params given to one call apply to that call only; the defaults come back after
+        if params is not None:
+            self._write_params(params)
+            self._dirty = True
+        elif self._dirty:
+            self._write_params(self._default)
+            self._dirty = False
 
     def __call__(
         self, setpoint_c: float, measurement_c: float, state: Sequence[float], params: Any = None
@@ -336,8 +348,7 @@ class CompiledController:
         s = b.inputs[2]
         for i in range(self.n_state):
             s[i] = state[i]
-        if params is not None:
-            self.set_params(params)
+        self._params_for_call(params)
         status = self._law.eval(b.arg, b.res, b.iw, b.w, self._mem)
         if status:
             raise CodegenError(f"{self.path}: {self.name} returned status {status}")
@@ -349,8 +360,7 @@ class CompiledController:
         b = self._bi
         b.inputs[0][0] = setpoint_c
         b.inputs[1][0] = measurement_c
-        if params is not None:
-            self.set_params(params)
+        self._params_for_call(params)
         status = self._init.eval(b.arg, b.res, b.iw, b.w, self._mem_init)
         if status:
             raise CodegenError(f"{self.path}: {self.name}_init returned status {status}")
