@@ -9,7 +9,8 @@ Three separate steps (so a microcontroller project can stop after the first):
    (``$CC``, ``cc`` or ``gcc``) in a temporary directory, without changing the
    working directory, and moves it into place atomically.
 3. :class:`CompiledController` loads it with ctypes: every symbol has its
-   ``argtypes``/``restype``, the integer and real sizes are checked, the work
+   ``argtypes``/``restype`` (the per-sample call uses an untyped alias with
+   pre-built, exactly typed arguments), the integer and real sizes are checked, the work
    arrays are sized from ``<name>_work`` at run time and allocated once,
    ``incref``/``checkout`` are called on load and ``release``/``decref`` on
    close, and every status code is checked.
@@ -288,11 +289,17 @@ class CompiledController:
         self.n_state, self.n_params, self.n_diag = law_in[2], law_in[3], law_out[2]
         self._bl = _Buffers(self._law, law_in, law_out, self.path)
         self._bi = _Buffers(self._init, init_in, init_out, self.path)
+        # The per-sample call: an alias of the same symbol without argtypes, called only with the
+        # pre-built, exactly typed objects above (ctypes' per-call argument checks cost ~0.7 us).
+        self._eval_fast = self._lib[name]
+        self._eval_fast.restype = ctypes.c_int
+        self._fast_args = (self._bl.arg, self._bl.res, self._bl.iw, self._bl.w)
         self._open = False
         self._law.incref()
         self._init.incref()
         self._mem = self._law.checkout()
         self._mem_init = self._init.checkout()
+        self._mem_c = ctypes.c_int(self._mem)
         self._open = True
         if self._mem < 0 or self._mem_init < 0:
             self.close()
@@ -349,7 +356,7 @@ class CompiledController:
         for i in range(self.n_state):
             s[i] = state[i]
         self._params_for_call(params)
-        status = self._law.eval(b.arg, b.res, b.iw, b.w, self._mem)
+        status = self._eval_fast(*self._fast_args, self._mem_c)
         if status:
             raise CodegenError(f"{self.path}: {self.name} returned status {status}")
         out = b.outputs
