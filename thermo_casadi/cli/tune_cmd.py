@@ -158,7 +158,7 @@ def run(args: argparse.Namespace) -> int:
         paper = (
             PAPER_GAINS if abs(options.tau_s - 0.2) < 1e-12 and abs(options.dt_s - 0.055) < 1e-12 else None
         )
-        plot_horizon(points, paper, out / "horizon.png")
+        plot_horizon(points, paper, out / "horizon.png", chosen_s=options.horizon_s)
         written += [out / "horizon.json", out / "horizon.png"]
     print("wrote " + ", ".join(map(str, written)))
     return 0

@@ -94,8 +94,13 @@ def plot_tau_tradeoff(points: Sequence[SweepPoint], path: str | Path) -> Path:
     return save_figure(fig, path)
 
 
-def plot_horizon(points: Sequence[SweepPoint], paper: tuple[float, float] | None, path: str | Path) -> Path:
-    """How the ITSE optimum moves with the horizon (and where the paper's gains are)."""
+def plot_horizon(
+    points: Sequence[SweepPoint],
+    paper: tuple[float, float] | None,
+    path: str | Path,
+    chosen_s: float | None = None,
+) -> Path:
+    """How the ITSE optimum moves with the horizon (the paper's gains and the chosen horizon marked)."""
     h = np.array([p.result.options.horizon_s for p in points])
     fig, (ax_k, ax_t) = new_figure(2, 1, width=8, height=6)
     ax_k.step(h, [p.result.kc for p in points], where="post", color="tab:blue", label="optimal kc")
@@ -104,6 +109,9 @@ def plot_horizon(points: Sequence[SweepPoint], paper: tuple[float, float] | None
         for ax, value, name in ((ax_k, paper[0], "kc"), (ax_t, paper[1], "ti")):
             ax.axhline(value, color="black", ls="--", lw=1, label=f"paper {name} = {value:g}")
             ax.axhspan(0.95 * value, 1.05 * value, color="grey", alpha=0.15, label="paper ±5 %")
+    if chosen_s is not None:
+        for ax in (ax_k, ax_t):
+            ax.axvline(chosen_s, color="tab:red", lw=1, ls=":", label=f"chosen horizon {chosen_s:g} s")
     opts = points[0].result.options
     ax_k.set_ylabel("kc (q per °C)")
     ax_k.set_title(
