@@ -198,3 +198,11 @@ def test_loading_a_directory_without_a_library(tmp_path: Path) -> None:
     assert any("falling back" in str(w.message) for w in caught)
     with pytest.raises(CodegenError, match="not found"):
         CompiledController(tmp_path / "libnothing.so", "nothing")
+
+
+@needs_cc
+@pytest.mark.parametrize("key", ["m4", "m5"])
+def test_compiled_law_is_fail_safe_on_a_nan_measurement(built: dict, key: str) -> None:
+    _, compiled, _ = built[key]
+    v, s, _ = compiled(60.0, float("nan"), [4.0])
+    assert v == 0.0 and s == [4.0]

@@ -226,3 +226,12 @@ def test_linearizing_pi_performs_equally_at_55_72_95_but_linear_pi_degrades() ->
     assert deviation[72.0] > 3 * deviation[55.0]
     assert deviation[95.0] > 5 * deviation[55.0] and deviation[95.0] > 0.05
     assert rise[95.0] < 0.7 * design_m.rise_time_s
+
+
+@pytest.mark.parametrize("bad", [float("nan"), float("inf"), -float("inf")])
+def test_non_finite_measurement_turns_the_heater_off_and_holds_the_integral(bad: float) -> None:
+    c = linearizing_pi(default_model(), PAPER_GAINS, 3.5)
+    v, z, _ = c(60.0, bad, [4.0])
+    assert v == 0.0 and z[0] == 4.0
+    v, z, _ = c(bad, 60.0, [4.0])
+    assert v == 0.0 and z[0] == 4.0

@@ -36,6 +36,10 @@ Parameter vector (``parameters="passed"``; empty when ``"baked"``)
     ``p`` are the model's polynomial coefficients. The sample time and the
     structure are always baked in.
 
+Non-finite input
+    A NaN or infinite set point or measurement gives ``v = 0`` and keeps the
+    integral unchanged (the host's interlocks decide what happens next).
+
 Diagnostics
     ``error_c, demand, applied, u, saturation, integral``: the PI output before
     and after saturation (``q`` for ``linearizing``, volts for ``linear_v``),
@@ -294,6 +298,10 @@ def _law(model: HammersteinModel, options: ControllerOptions, r, y, z, P) -> tup
     elif options.anti_windup == "none":
         z_next = z_cand
     saturation = ca.if_else(demand > upper, 1, 0) - ca.if_else(demand < 0, 1, 0)
+    # fail safe on a non-finite set point or measurement: heater off, integral held
+    finite = ca.logic_and(e == e, ca.fabs(e) < ca.inf)
+    v = ca.if_else(finite, v, 0)
+    z_next = ca.if_else(finite, z_next, z)
     diag = ca.vertcat(e, demand, applied, u, saturation, z_next)
     return v, z_next, diag
 
