@@ -124,6 +124,8 @@ def test_manifest_and_loading_from_the_directory(built: dict) -> None:
     assert manifest["param_names"] == list(ctl.param_names)
     with load_controller(_dir_of(built, "m4")) as loaded:
         assert isinstance(loaded, CompiledController) and loaded.n_params == 7
+        assert loaded.manifest["dt_s"] == 0.055 and loaded.manifest["v_max_v"] == 3.3
+        assert loaded.diagnostic_names[4] == "saturation" and loaded.n_state == 1
         assert loaded(60.0, 58.0, [3.0])[0] == pytest.approx(ctl(60.0, 58.0, [3.0])[0], rel=1e-15)
         np.testing.assert_allclose(
             loaded.initial_state(70.0, 65.0), ctl.initial_state(70.0, 65.0), rtol=1e-15

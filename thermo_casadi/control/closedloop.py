@@ -57,6 +57,10 @@ class ClosedLoopResult:
         return self.diagnostics["saturation"]
 
 
+#: Loop functions kept per controller (one per plant structure and record length).
+_MAX_CACHED = 8
+
+
 def _loop_function(controller: Controller, plant: HammersteinModel, n_samples: int) -> ca.Function:
     key = ("loop", plant.structure, n_samples)
     if key in controller._cache:
@@ -77,6 +81,8 @@ def _loop_function(controller: Controller, plant: HammersteinModel, n_samples: i
     x_next = ca.mtimes(Ad, xp) + Bd * q
     step = ca.Function("loop_step", [xp, s, r, P, theta, Ad, Bd, ambient], [x_next, s_next, y, v, q, diag])
     run = step.mapaccum("loop", n_samples, 2)
+    if len(controller._cache) >= _MAX_CACHED:  # PCR programs of many lengths: keep memory bounded
+        controller._cache.pop(next(iter(controller._cache)))
     controller._cache[key] = run
     return run
 

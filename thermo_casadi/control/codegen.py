@@ -269,10 +269,15 @@ class CompiledController:
     """
 
     backend = "compiled"
+    #: Layouts of the state and diagnostics vectors.
+    state_names = STATE_NAMES
+    diagnostic_names = DIAGNOSTIC_NAMES
 
     def __init__(self, library: str | Path, name: str, params: Sequence[float] = ()) -> None:
         self.path = Path(library)
         self.name = name
+        #: ``codegen.json`` of the library when loaded by :func:`load_controller` (dt_s, v_max_v, ...).
+        self.manifest: dict[str, Any] = {}
         if not self.path.is_file():
             raise CodegenError(f"{self.path}: controller library not found; run thermo-casadi codegen first")
         try:
@@ -397,6 +402,8 @@ class FunctionController:
     """The fallback: the same call interface over the controller's ``casadi.Function``."""
 
     backend = "casadi"
+    state_names = STATE_NAMES
+    diagnostic_names = DIAGNOSTIC_NAMES
 
     def __init__(self, controller: Controller, reason: str = "") -> None:
         self.controller = controller
@@ -559,7 +566,9 @@ def load_controller(
         manifest = json.loads((directory / MANIFEST).read_text(encoding="utf-8"))
         if not manifest.get("library"):
             raise CodegenError(f"{directory / MANIFEST}: no library was compiled (made with --no-compile)")
-        return CompiledController(directory / manifest["library"], manifest["name"], manifest["params"])
+        compiled = CompiledController(directory / manifest["library"], manifest["name"], manifest["params"])
+        compiled.manifest = manifest
+        return compiled
     except (CodegenError, OSError, ValueError, KeyError) as exc:
         if fallback is None:
             if isinstance(exc, CodegenError):
