@@ -137,3 +137,23 @@ def test_tau_sweep_trades_speed_for_robustness() -> None:
     assert rise == sorted(rise) and gm == sorted(gm)  # slower desired response -> more margin
     assert points[0].margins.sensitivity_peak > points[2].margins.sensitivity_peak
     assert points[2].result.kc == pytest.approx(0.20489, rel=1e-4)  # tau 0.2 at horizon 1.25 s
+
+
+@pytest.mark.parametrize("discretisation", ["before", "after"])
+def test_what_is_tuned_is_what_runs(discretisation: str) -> None:
+    """The linearizing law on the Hammerstein plant, for a 1 C step, is the tuner's linear loop."""
+    from thermo_casadi.control import linearizing_pi, setpoint_steps, simulate_closed_loop
+    from thermo_casadi.control.tuning import linear_loop_response
+
+    model = paper_model(5)  # m = 3: the Newton inversion is in the loop too
+    opts = TuneOptions(discretisation=discretisation)
+    tuned = tune_itse(model, opts)
+    ctl = linearizing_pi(model, tuned.gains, 3.5, discretisation=discretisation)
+    r = setpoint_steps([60.0, 61.0], [0.055, 3.0], model.dt_s)
+    res = simulate_closed_loop(model, ctl, r)
+    Ad, Bd = model.discretise()
+    n = r.size - 1
+    y_lin = [
+        float(v) for v in linear_loop_response(Ad, Bd, tuned.kc, tuned.ti_s, 0.055, discretisation, n - 1)
+    ]
+    np.testing.assert_allclose(res.temperature_c[1:] - 60.0, y_lin, atol=1e-10)
