@@ -80,7 +80,17 @@ def test_codegen_from_gains_json(tmp_path: Path) -> None:
     out = tmp_path / "cg"
     assert (
         main(
-            ["codegen", "--gains", str(tmp_path / "tune" / "gains.json"), "--v-max", "3.2", "--out", str(out)]
+            [
+                "codegen",
+                "--gains",
+                str(tmp_path / "tune" / "gains.json"),
+                "--v-max",
+                "3.2",
+                "--out",
+                str(out),
+                "--kind",
+                "linearizing",
+            ]
         )
         == 0
     )
@@ -90,6 +100,14 @@ def test_codegen_from_gains_json(tmp_path: Path) -> None:
     assert (out / "thermo_pi.c").is_file() and (out / "thermo_pi.h").is_file()
     with load_controller(out) as ctl:
         assert ctl(95.0, 25.0, [0.0])[0] == 3.2
+        with pytest.raises(ValueError, match="expected 1 values \\(integral\\), received 2"):
+            ctl(95.0, 25.0, [0.0, 1.0])
+    # the default kind is our model-following controller, with its larger state
+    assert main(["codegen", "--out", str(tmp_path / "mf")]) == 0
+    manifest = json.loads((tmp_path / "mf" / "codegen.json").read_text())
+    assert manifest["options"]["kind"] == "model_following"
+    assert manifest["state_names"] == ["integral", "reference_c", "reference_rate_c_per_s", "xm1", "xm2"]
+    assert manifest["check"]["max_abs_difference"] <= 1e-12
 
 
 def test_codegen_config_no_compile_and_errors(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:

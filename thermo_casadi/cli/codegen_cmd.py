@@ -22,6 +22,7 @@ CODEGEN_KEYS = (
     "anti_windup",
     "tracking_time_s",
     "operating_point_c",
+    "reference_tau_s",
     "parameters",
     "name",
     "compiler",
@@ -53,7 +54,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--model", type=Path, help="model YAML (default: the model in gains.json, else paper model 4)"
     )
     p.add_argument("--v-max", type=float, help=f"heater limit in V (default {DEFAULT_V_MAX})")
-    p.add_argument("--kind", choices=KINDS, help="linearizing (default) or linear_v (baseline)")
+    p.add_argument(
+        "--kind",
+        choices=KINDS,
+        help="model_following (default: reference + feedforward + linearizing PI), "
+        "linearizing (the paper's) or linear_v (baseline)",
+    )
+    p.add_argument("--reference-tau", type=float, help="model_following: reference time constant in s (0.1)")
     p.add_argument(
         "--anti-windup", choices=ANTI_WINDUPS, help="conditional (default), back_calculation, none"
     )
@@ -103,7 +110,7 @@ def run(args: argparse.Namespace) -> int:
         else reader.number("v_max_v", DEFAULT_V_MAX, minimum=0, exclusive_minimum=True)
     )
     fields: dict[str, Any] = {
-        "kind": args.kind or reader.choice("kind", KINDS, "linearizing"),
+        "kind": args.kind or reader.choice("kind", KINDS, "model_following"),
         "anti_windup": args.anti_windup or reader.choice("anti_windup", ANTI_WINDUPS, "conditional"),
         "discretisation": gains_data.get("discretisation", "before"),
         "tracking_time_s": args.tracking_time
@@ -116,6 +123,9 @@ def run(args: argparse.Namespace) -> int:
         "operating_point_c": args.operating_point
         if args.operating_point is not None
         else reader.number("operating_point_c", 55.0),
+        "reference_tau_s": args.reference_tau
+        if args.reference_tau is not None
+        else reader.number("reference_tau_s", 0.1, minimum=0, exclusive_minimum=True),
         "parameters": args.parameters or reader.choice("parameters", PARAMETER_MODES, "passed"),
         "name": args.name or reader.string("name", "thermo_pi"),
     }

@@ -357,6 +357,11 @@ class CompiledController:
         b = self._bl
         b.inputs[0][0] = setpoint_c
         b.inputs[1][0] = measurement_c
+        if len(state) != self.n_state:
+            raise ValueError(
+                f"inconsistent state: expected {self.n_state} values ({', '.join(self.state_names)}), "
+                f"received {len(state)}"
+            )
         s = b.inputs[2]
         for i in range(self.n_state):
             s[i] = state[i]
@@ -402,14 +407,14 @@ class FunctionController:
     """The fallback: the same call interface over the controller's ``casadi.Function``."""
 
     backend = "casadi"
-    state_names = STATE_NAMES
     diagnostic_names = DIAGNOSTIC_NAMES
 
     def __init__(self, controller: Controller, reason: str = "") -> None:
         self.controller = controller
         self.name = controller.name
         self.reason = reason
-        self.n_state = len(STATE_NAMES)
+        self.state_names = controller.state_names
+        self.n_state = len(self.state_names)
         self.n_params = int(controller.params.size)
         self.n_diag = len(DIAGNOSTIC_NAMES)
         self._params = controller.params
@@ -451,13 +456,13 @@ def check_against_function(
     rng = np.random.default_rng(seed)
     r = rng.uniform(controller.model.ambient_c, 110.0, n)
     y = rng.uniform(controller.model.ambient_c - 5.0, 115.0, n)
-    z = rng.uniform(-5.0, 20.0, n)
+    z = rng.uniform(-5.0, 20.0, (len(controller.state_names), n))
     fmap = controller.function.map(n)
     P = np.repeat(controller.params.reshape(-1, 1), n, axis=1) if controller.params.size else np.zeros((0, n))
-    V, Z, D = (np.array(a) for a in fmap(r.reshape(1, -1), y.reshape(1, -1), z.reshape(1, -1), P))
+    V, Z, D = (np.array(a) for a in fmap(r.reshape(1, -1), y.reshape(1, -1), z, P))
     worst = 0.0
     for k in range(n):
-        v, s, d = compiled(float(r[k]), float(y[k]), [float(z[k])])
+        v, s, d = compiled(float(r[k]), float(y[k]), z[:, k].tolist())
         worst = max(worst, abs(v - V[0, k]), float(np.max(np.abs(np.subtract(s, Z[:, k])))))
         worst = max(worst, float(np.max(np.abs(np.subtract(d, D[:, k])))))
     return worst
@@ -515,7 +520,7 @@ def build_and_load(
         "params": controller.params,
         "param_values": dict(controller.param_values),
         "param_names": list(controller.param_names) if controller.params.size else [],
-        "state_names": list(STATE_NAMES),
+        "state_names": list(controller.state_names),
         "diagnostic_names": list(DIAGNOSTIC_NAMES),
         "dt_s": controller.dt_s,
         "v_max_v": controller.v_max,
@@ -533,6 +538,7 @@ def build_and_load(
         manifest["library"] = library.name
         manifest["compile_command"] = cmd
         compiled = CompiledController(library, controller.name, controller.params)
+        compiled.state_names = controller.state_names
         manifest["check"] = {
             "n_samples": 1000,
             "max_abs_difference": check_against_function(compiled, controller),
@@ -568,6 +574,7 @@ def load_controller(
             raise CodegenError(f"{directory / MANIFEST}: no library was compiled (made with --no-compile)")
         compiled = CompiledController(directory / manifest["library"], manifest["name"], manifest["params"])
         compiled.manifest = manifest
+        compiled.state_names = tuple(manifest.get("state_names", STATE_NAMES))
         return compiled
     except (CodegenError, OSError, ValueError, KeyError) as exc:
         if fallback is None:

@@ -21,6 +21,17 @@ Controllers
 ``linear_v`` (paper Fig. 12 baseline)
     The same PI acting on ``v`` directly, with the ITSE gains converted at one
     operating point: ``kc_v = kc / (dq/dv)`` at the voltage holding that temperature.
+``model_following`` (our default; two degrees of freedom)
+    A critically damped reference filter (time constant ``reference_tau_s``)
+    shapes the set point; a copy of the model, driven by the feedforward
+    ``q_ff`` that makes the *model* output follow the reference exactly
+    (one-step inversion of the minimum-phase model, clipped to the heater's
+    range), supplies the input; the linearizing PI acts only on the
+    difference between the model copy's output and the measurement. On an
+    exact model the feedback is idle and the output follows the reference;
+    the slow pole/zero pair no longer leaves a tail, because the feedforward
+    carries it. The state is ``integral, reference_c, reference_rate_c_per_s,
+    xm1 .. xmn`` (deviations from ambient).
 The paper's Fig. 11 baseline is ``linearizing`` with ``anti_windup="none"``.
 
 Anti-windup
@@ -62,15 +73,17 @@ from ..model import HammersteinModel
 from .inversion import DEFAULT_ITERATIONS, increasing_range, invert_q, poly_dq, poly_q
 from .pi import DISCRETISATIONS, Discretisation, pi_function
 
-ControllerKind = Literal["linearizing", "linear_v"]
+ControllerKind = Literal["linearizing", "linear_v", "model_following"]
 AntiWindup = Literal["conditional", "back_calculation", "none"]
 ParameterMode = Literal["passed", "baked"]
-KINDS: tuple[str, ...] = ("linearizing", "linear_v")
+KINDS: tuple[str, ...] = ("linearizing", "linear_v", "model_following")
 ANTI_WINDUPS: tuple[str, ...] = ("conditional", "back_calculation", "none")
 PARAMETER_MODES: tuple[str, ...] = ("passed", "baked")
 
 BASE_PARAM_NAMES: tuple[str, ...] = ("kc", "ti_s", "v_max_v", "tt_s", "ambient_c", "dc_gain")
 STATE_NAMES: tuple[str, ...] = ("integral",)
+#: Extra state of ``model_following``: the reference filter and the model copy.
+REFERENCE_STATE_NAMES: tuple[str, ...] = ("reference_c", "reference_rate_c_per_s")
 DIAGNOSTIC_NAMES: tuple[str, ...] = ("error_c", "demand", "applied", "u", "saturation", "integral")
 
 
@@ -119,6 +132,9 @@ class ControllerOptions:
         Back-calculation time constant ``Tt`` in s; ``None`` uses ``ti_s``.
     operating_point_c
         ``linear_v`` only: the temperature whose local gain converts the gains.
+    reference_tau_s
+        ``model_following`` only: time constant of the critically damped
+        reference filter, in s (0.1 s: 55 -> 95 C in about 1.2 s on the paper's chip).
     parameters
         ``"passed"``: gains and model numbers are the ``params`` input (change them
         without recompiling); ``"baked"``: constants in the function, ``params`` is empty.
@@ -133,6 +149,7 @@ class ControllerOptions:
     discretisation: Discretisation = "before"
     tracking_time_s: float | None = None
     operating_point_c: float = 55.0
+    reference_tau_s: float = 0.1
     parameters: ParameterMode = "passed"
     newton_iterations: int = DEFAULT_ITERATIONS
     name: str = "thermo_pi"
@@ -150,6 +167,8 @@ class ControllerOptions:
             isinstance(self.tracking_time_s, int | float) and self.tracking_time_s > 0
         ):
             raise ConfigError(f"tracking_time_s = {self.tracking_time_s!r}: expected a number > 0 or null")
+        if not (isinstance(self.reference_tau_s, int | float) and 0 < self.reference_tau_s < math.inf):
+            raise ConfigError(f"reference_tau_s = {self.reference_tau_s!r}: expected a number of seconds > 0")
         if not isinstance(self.newton_iterations, int) or self.newton_iterations < 1:
             raise ConfigError(f"newton_iterations = {self.newton_iterations!r}: expected an integer >= 1")
         if not (isinstance(self.name, str) and self.name.isidentifier() and self.name.isascii()):
@@ -209,7 +228,7 @@ class Controller:
     @property
     def state_names(self) -> tuple[str, ...]:
         """Layout of the state vector."""
-        return STATE_NAMES
+        return state_names_for(self.options.kind, self.model.structure.n)
 
     @property
     def diagnostic_names(self) -> tuple[str, ...]:
@@ -234,6 +253,13 @@ class Controller:
         """Bumpless initial state for a loop starting at ``measurement_c`` (in steady state)."""
         p = self.params if params is None else np.asarray(params, dtype=float)
         return np.array(self.init_function(setpoint_c, measurement_c, p)).ravel()
+
+
+def state_names_for(kind: str, n: int) -> tuple[str, ...]:
+    """State layout of a controller ``kind`` on a model of order ``n``."""
+    if kind == "model_following":
+        return STATE_NAMES + REFERENCE_STATE_NAMES + tuple(f"xm{i + 1}" for i in range(n))
+    return STATE_NAMES
 
 
 def _check_gains(gains: Gains | Mapping[str, float]) -> Gains:
@@ -269,21 +295,59 @@ def _check_v_max(model: HammersteinModel, v_max: float) -> float:
     return float(v_max)
 
 
+def _reference_step(tau, dt: float, ref, target):
+    """Exact ZOH step of the critically damped filter ``1 / (tau s + 1)^2`` (tau may be symbolic)."""
+    h = dt / tau
+    decay = ca.exp(-h)
+    pos, rate = ref[0], ref[1]
+    err = pos - target
+    pos_next = target + decay * ((1 + h) * err + dt * rate)
+    rate_next = decay * (-h / tau * err + (1 - h) * rate)
+    return ca.vertcat(pos_next, rate_next)
+
+
+def _model_copy(model: HammersteinModel, ref, xm, r, ambient, tau, q_max) -> tuple:
+    """Reference filter and model copy of ``model_following``.
+
+    Returns ``(q_ff, y_model_c, ref_next, xm_next)``: the feedforward that puts
+    the model copy's next output on the reference (clipped to ``[0, q_max]``),
+    the copy's current output in C, and the next filter and copy states.
+    """
+    Ad, Bd = (ca.DM(a) for a in model.discretise())
+    n = model.structure.n
+    ref_next = _reference_step(tau, model.dt_s, ref, r - ambient)
+    free = ca.mtimes(Ad, xm)  # where the copy goes with q = 0
+    q_ff = (ref_next[0] - free[n - 1]) / float(Bd[n - 1])  # C Bd = b1 dt + ... > 0 for a zero
+    q_ff = ca.fmin(ca.fmax(q_ff, 0), q_max)
+    return q_ff, xm[n - 1] + ambient, ref_next, free + Bd * q_ff
+
+
 def _law(model: HammersteinModel, options: ControllerOptions, r, y, z, P) -> tuple:
     """Symbolic law: returns ``(v, z_next, diag)`` as SX expressions."""
     structure = model.structure
-    kc, ti, vmax, tt = P[0], P[1], P[2], P[3]
+    kc, ti, vmax, tt, ambient = P[0], P[1], P[2], P[3], P[4]
     p = [P[6 + i] for i in range(structure.m - 1)]
-    linearizing = options.kind == "linearizing"
+    following = options.kind == "model_following"
+    linearizing = options.kind in ("linearizing", "model_following")
     u_max = _u_of_v(structure.input, vmax)
     upper = poly_q(u_max, p) if linearizing else vmax
     e = r - y
-    demand, z_cand = pi_function(model.dt_s, options.discretisation)(e, z, kc, ti)
+    zi = z[0]
+    if following:
+        # the PI only closes the gap between the model copy and the chip
+        q_ff, y_model, ref_next, xm_next = _model_copy(
+            model, z[1:3], z[3:], r, ambient, P[6 + structure.m - 1], upper
+        )
+        e_pi = y_model - y
+    else:
+        q_ff, e_pi = 0, e
+    pi_out, z_cand = pi_function(model.dt_s, options.discretisation)(e_pi, zi, kc, ti)
+    demand = q_ff + pi_out
     if options.anti_windup == "conditional":
-        winding = ca.logic_or(ca.logic_and(demand > upper, e > 0), ca.logic_and(demand < 0, e < 0))
+        winding = ca.logic_or(ca.logic_and(demand > upper, e_pi > 0), ca.logic_and(demand < 0, e_pi < 0))
         # the output still uses this sample's demand (it sits at the limit);
         # only the integral is frozen, so the loop leaves saturation promptly
-        z_next = ca.if_else(winding, z, z_cand)
+        z_next = ca.if_else(winding, zi, z_cand)
     clipped = ca.fmin(ca.fmax(demand, 0), upper)
     if linearizing:
         u = invert_q(clipped, p, u_max, options.newton_iterations)
@@ -298,11 +362,14 @@ def _law(model: HammersteinModel, options: ControllerOptions, r, y, z, P) -> tup
     elif options.anti_windup == "none":
         z_next = z_cand
     saturation = ca.if_else(demand > upper, 1, 0) - ca.if_else(demand < 0, 1, 0)
-    # fail safe on a non-finite set point or measurement: heater off, integral held
+    # fail safe on a non-finite set point or measurement: heater off, state held
     finite = ca.logic_and(e == e, ca.fabs(e) < ca.inf)
     v = ca.if_else(finite, v, 0)
-    z_next = ca.if_else(finite, z_next, z)
+    z_next = ca.if_else(finite, z_next, zi)
     diag = ca.vertcat(e, demand, applied, u, saturation, z_next)
+    if following:
+        state_next = ca.if_else(finite, ca.vertcat(z_next, ref_next, xm_next), z)
+        return v, state_next, diag
     return v, z_next, diag
 
 
@@ -315,6 +382,11 @@ def _init(model: HammersteinModel, options: ControllerOptions, r, y, P):
     u_max = _u_of_v(structure.input, vmax)
     q_max = poly_q(u_max, p)
     q_ss = ca.fmin(ca.fmax((y - ambient) / dc, 0), q_max)
+    if options.kind == "model_following":
+        # reference and model copy at rest at the measured temperature; PI idle
+        Ad, Bd = model.discretise()
+        x_unit = np.linalg.solve(np.eye(structure.n) - Ad, Bd.ravel())  # steady state per unit q
+        return ca.vertcat(0, y - ambient, 0, ca.DM(x_unit) * q_ss)
     if options.kind == "linearizing":
         target = q_ss
     else:
@@ -384,9 +456,11 @@ def build_controller(
         "dc_gain": float(model.dc_gain()),
     }
     values.update({f"p{i + 1}": c for i, c in enumerate(p)})
+    if options.kind == "model_following":
+        values["reference_tau_s"] = float(options.reference_tau_s)
     P = ca.SX.sym("params", len(values))
     r, y = ca.SX.sym("setpoint"), ca.SX.sym("measurement")
-    z = ca.SX.sym("state", len(STATE_NAMES))
+    z = ca.SX.sym("state", len(state_names_for(options.kind, structure.n)))
     v, z_next, diag = _law(model, options, r, y, z, P)
     z0 = _init(model, options, r, y, P)
     P_in = P
@@ -433,4 +507,20 @@ def linear_pi_on_v(
         gains,
         v_max,
         ControllerOptions(kind="linear_v", operating_point_c=operating_point_c, **options),
+    )
+
+
+def model_following_pi(
+    model: HammersteinModel,
+    gains: Gains | Mapping[str, float],
+    v_max: float,
+    reference_tau_s: float = 0.1,
+    **options: Any,
+) -> Controller:
+    """Our default: reference filter + model-inverse feedforward + linearizing PI on the model error."""
+    return build_controller(
+        model,
+        gains,
+        v_max,
+        ControllerOptions(kind="model_following", reference_tau_s=reference_tau_s, **options),
     )
