@@ -1,0 +1,54 @@
+"""Named controllers: what ``--controller NAME`` and the GUI's choice mean.
+
+``default``
+    ``model_following``: reference filter + model-inverse feedforward +
+    linearizing PI with conditional anti-windup (meets the PCR targets).
+``paper``
+    The paper's linearizing PI with conditional integration (Fig. 10).
+``paper_no_antiwindup``
+    The same without anti-windup (Fig. 11).
+``linear_pi``
+    A linear PI on the voltage tuned at 55 C (Fig. 12).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import replace
+from typing import Any
+
+from ..errors import ConfigError
+from ..model import HammersteinModel
+from .law import Controller, ControllerOptions, Gains, build_controller
+
+PRESETS: dict[str, ControllerOptions] = {
+    "default": ControllerOptions(kind="model_following", anti_windup="conditional", name="thermo_default"),
+    "paper": ControllerOptions(kind="linearizing", anti_windup="conditional", name="thermo_paper"),
+    "paper_no_antiwindup": ControllerOptions(kind="linearizing", anti_windup="none", name="thermo_paper_naw"),
+    "linear_pi": ControllerOptions(kind="linear_v", operating_point_c=55.0, name="thermo_linear_pi"),
+}
+CONTROLLER_NAMES: tuple[str, ...] = tuple(PRESETS)
+
+
+def preset_options(name: str, **overrides: Any) -> ControllerOptions:
+    """The options of a named controller, with ``overrides`` applied.
+
+    Raises
+    ------
+    ConfigError
+        For an unknown name (listing the known ones).
+    """
+    if name not in PRESETS:
+        raise ConfigError(f"controller = {name!r}: expected one of {', '.join(CONTROLLER_NAMES)}")
+    return replace(PRESETS[name], **overrides) if overrides else PRESETS[name]
+
+
+def build_named(
+    name: str,
+    model: HammersteinModel,
+    gains: Gains | Mapping[str, float],
+    v_max: float,
+    **overrides: Any,
+) -> Controller:
+    """Build the named controller for ``model`` (see the module docstring)."""
+    return build_controller(model, gains, v_max, preset_options(name, **overrides))
