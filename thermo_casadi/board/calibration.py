@@ -1,0 +1,243 @@
+"""From board codes to engineering units and back.
+
+Measurement chain (the board's analogue front end)::
+
+    T --(Callendar-Van Dusen, R0, A, B)--> R --(x sense current)--> v_sense
+      --(amplifier: gain * (v_sense - offset))--> v_adc --(16-bit ADC over [0, vref])--> code
+
+Heater chain: ``volts = code * dac_full_scale_v / (2^dac_bits - 1)``, codes
+clamped to ``[0, v_max_v]``. The default numbers give ~350 ADC codes per C
+(0.003 C per code) over -25..+162 C for a Pt100-like film; a real chip needs
+its own ``r0_ohm`` and ``a_per_c``, found by :func:`two_point` (see
+``docs/board.md``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
+
+from ..config import ConfigReader
+from ..errors import ConfigError
+from ..plant.platinum import IEC_A, IEC_B, cvd_resistance, cvd_temperature
+from ..serialize import write_yaml
+
+CALIBRATION_KEYS = (
+    "name",
+    "r0_ohm",
+    "a_per_c",
+    "b_per_c2",
+    "sense_current_a",
+    "amp_gain",
+    "amp_offset_v",
+    "adc_vref_v",
+    "adc_bits",
+    "dac_bits",
+    "dac_full_scale_v",
+    "v_max_v",
+)
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """Conversion between board codes and volts / ohm / degrees Celsius.
+
+    Parameters
+    ----------
+    r0_ohm, a_per_c, b_per_c2
+        Callendar-Van Dusen coefficients of the chip's Pt film.
+    sense_current_a
+        Measurement current through the film: ``v_sense = I * R``.
+    amp_gain, amp_offset_v
+        Instrumentation amplifier: ``v_adc = gain * (v_sense - offset)``.
+    adc_vref_v, adc_bits
+        ADC full scale and resolution (AD7715: 16 bits).
+    dac_bits, dac_full_scale_v
+        DAC resolution (DAC8043: 12 bits) and the supply's output at full code.
+    v_max_v
+        Highest heater voltage the host will ever command.
+    name
+        Free label (chip serial number, date).
+    """
+
+    r0_ohm: float = 100.0
+    a_per_c: float = IEC_A
+    b_per_c2: float = IEC_B
+    sense_current_a: float = 1.0e-3
+    amp_gain: float = 35.0
+    amp_offset_v: float = 0.09
+    adc_vref_v: float = 2.5
+    adc_bits: int = 16
+    dac_bits: int = 12
+    dac_full_scale_v: float = 5.0
+    v_max_v: float = 3.5
+    name: str = "default"
+
+    def __post_init__(self) -> None:
+        for key in ("r0_ohm", "sense_current_a", "amp_gain", "adc_vref_v", "dac_full_scale_v", "v_max_v"):
+            value = getattr(self, key)
+            if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
+                raise ConfigError(f"calibration {key} = {value!r}: expected a finite number > 0")
+        if self.v_max_v > self.dac_full_scale_v:
+            raise ConfigError(
+                f"calibration v_max_v = {self.v_max_v!r}: expected <= dac_full_scale_v ({self.dac_full_scale_v})"
+            )
+
+    # -- ADC side -----------------------------------------------------------
+    @property
+    def adc_max(self) -> int:
+        """Largest ADC code (the upper rail)."""
+        return (1 << self.adc_bits) - 1
+
+    def code_to_volts(self, code: int) -> float:
+        """ADC input voltage for ``code``."""
+        return code * self.adc_vref_v / self.adc_max
+
+    def code_to_ohm(self, code: int) -> float:
+        """Film resistance for an ADC code."""
+        v_sense = self.code_to_volts(code) / self.amp_gain + self.amp_offset_v
+        return v_sense / self.sense_current_a
+
+    def code_to_celsius(self, code: int) -> float:
+        """Temperature for an ADC code; NaN at the rails (sensor open or short)."""
+        if code <= 0 or code >= self.adc_max:
+            return math.nan
+        return cvd_temperature(self.code_to_ohm(code), self.r0_ohm, self.a_per_c, self.b_per_c2)
+
+    def ohm_to_code(self, r_ohm: float) -> int:
+        """ADC code for a film resistance (rounded and clamped to the rails)."""
+        v_adc = self.amp_gain * (r_ohm * self.sense_current_a - self.amp_offset_v)
+        code = round(v_adc / self.adc_vref_v * self.adc_max)
+        return min(self.adc_max, max(0, code))
+
+    def celsius_to_code(self, t_c: float) -> int:
+        """ADC code the board reads at temperature ``t_c``."""
+        return self.ohm_to_code(cvd_resistance(t_c, self.r0_ohm, self.a_per_c, self.b_per_c2))
+
+    # -- DAC side ------------------------------------------------------------
+    @property
+    def dac_max(self) -> int:
+        """Largest DAC code."""
+        return (1 << self.dac_bits) - 1
+
+    @property
+    def volts_per_code(self) -> float:
+        """Supply output step per DAC code."""
+        return self.dac_full_scale_v / self.dac_max
+
+    @property
+    def dac_limit(self) -> int:
+        """Largest DAC code the host sends (``v_max_v`` rounded down)."""
+        return min(self.dac_max, math.floor(self.v_max_v / self.volts_per_code + 1e-9))
+
+    def volts_to_dac(self, volts: float) -> int:
+        """Nearest DAC code for a heater voltage, clamped to ``[0, v_max_v]`` (NaN -> 0)."""
+        if not math.isfinite(volts) or volts <= 0.0:
+            return 0
+        return min(self.dac_limit, round(volts / self.volts_per_code))
+
+    def dac_to_volts(self, code: int) -> float:
+        """Heater voltage the supply makes for ``code``."""
+        return code * self.volts_per_code
+
+    # -- files ---------------------------------------------------------------
+    def to_dict(self) -> dict[str, object]:
+        """The YAML mapping."""
+        d = asdict(self)
+        return {"name": d.pop("name"), **d}
+
+    def replace(self, **changes: object) -> Calibration:
+        """A copy with some fields changed."""
+        return replace(self, **changes)
+
+
+def calibration_from_reader(reader: ConfigReader, base: Calibration | None = None) -> Calibration:
+    """Read a calibration mapping; missing keys keep ``base`` (default: the default calibration)."""
+    base = base or Calibration()
+    reader.check_keys(CALIBRATION_KEYS)
+    kw: dict[str, object] = {}
+    for key in CALIBRATION_KEYS:
+        if not reader.has(key):
+            continue
+        if key == "name":
+            kw[key] = reader.string(key)
+        elif key in ("adc_bits", "dac_bits"):
+            kw[key] = reader.integer(key, minimum=4)
+            if kw[key] > 24:
+                raise reader.error(key, kw[key], "an integer from 4 to 24")
+        elif key in ("b_per_c2", "amp_offset_v"):
+            kw[key] = reader.number(key)
+        else:
+            kw[key] = reader.number(key, minimum=0.0, exclusive_minimum=True)
+    try:
+        return base.replace(**kw)
+    except ConfigError as exc:
+        raise ConfigError(f"{reader.where()}: {exc}") from None
+
+
+def load_calibration(path: str | Path) -> Calibration:
+    """Read a calibration YAML file (keys as in :class:`Calibration`)."""
+    return calibration_from_reader(ConfigReader.from_file(path))
+
+
+def save_calibration(calibration: Calibration, path: str | Path) -> Path:
+    """Write ``calibration`` as YAML."""
+    return write_yaml(path, calibration.to_dict())
+
+
+def two_point(base: Calibration, points: list[tuple[float, float]]) -> tuple[Calibration, dict[str, float]]:
+    """Fit ``r0_ohm`` and ``a_per_c`` from two (temperature, mean ADC code) points.
+
+    ``B`` stays at ``base.b_per_c2`` (IEC 60751's value unless given): with it
+    fixed, ``R_i = R0 (1 + B T_i^2) + (R0 A) T_i`` is linear in ``R0`` and
+    ``R0 A``, so two points determine both exactly.
+
+    Parameters
+    ----------
+    base
+        Calibration whose electronics (sense current, amplifier, ADC) are known.
+    points
+        ``[(t1_c, code1), (t2_c, code2)]``, temperatures at least 10 C apart.
+
+    Returns
+    -------
+    (Calibration, dict)
+        The new calibration and the numbers of the fit (resistances, sensitivity).
+
+    Raises
+    ------
+    ConfigError
+        Not exactly two points, points too close, or a code at a rail.
+    """
+    if len(points) != 2:
+        raise ConfigError(f"two-point calibration: got {len(points)} point(s), expected exactly 2")
+    (t1, c1), (t2, c2) = points
+    if abs(t2 - t1) < 10.0:
+        raise ConfigError(f"two-point calibration: points at {t1} C and {t2} C: expected >= 10 C apart")
+    for t, c in points:
+        if not 0 < c < base.adc_max:
+            raise ConfigError(
+                f"two-point calibration: code {c} at {t} C is at an ADC rail (sensor open or short?)"
+            )
+    r1 = base.code_to_ohm(c1)
+    r2 = base.code_to_ohm(c2)
+    b = base.b_per_c2
+    # [1 + B T1^2, T1; 1 + B T2^2, T2] [R0, R0 A]^T = [R1, R2]^T
+    m11, m12, m21, m22 = 1 + b * t1 * t1, t1, 1 + b * t2 * t2, t2
+    det = m11 * m22 - m12 * m21
+    r0 = (r1 * m22 - m12 * r2) / det
+    r0a = (m11 * r2 - m21 * r1) / det
+    if not (r0 > 0 and r0a > 0):
+        raise ConfigError(
+            f"two-point calibration: R0 = {r0:.4g} ohm, R0*A = {r0a:.4g} ohm/C from codes {c1} at {t1} C "
+            f"and {c2} at {t2} C: the resistance must rise with temperature; check the points"
+        )
+    cal = base.replace(r0_ohm=r0, a_per_c=r0a / r0)
+    return cal, {
+        "r1_ohm": r1,
+        "r2_ohm": r2,
+        "r0_ohm": r0,
+        "a_per_c": r0a / r0,
+        "ohm_per_c": (r2 - r1) / (t2 - t1),
+    }

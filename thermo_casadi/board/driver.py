@@ -1,0 +1,562 @@
+"""Host-side driver of the DAQ board over any pyserial port.
+
+:func:`open_board` opens ``"sim"`` (a simulated board on a pseudo-terminal,
+started in this process) or any device or URL pyserial understands
+(``/dev/ttyUSB0``, a pty path, ``socket://host:port``, ``loop://``) and
+returns a :class:`Board`: a context manager whose every call has a timeout
+and a bounded number of retries, and which always switches the heater off
+when it closes. Codes become engineering units through a
+:class:`~thermo_casadi.board.calibration.Calibration`.
+
+Timing convention of :meth:`Board.exchange`: the board writes the DAC, then
+converts the ADC at once, so the reading returned by ``exchange(v_k)`` is
+the temperature ``y_k`` at the instant ``v_k`` starts acting (the dataset and
+model convention: ``y_k`` is measured before ``v_k`` is applied). A loop with
+one exchange per sample therefore computes ``v_{k+1}`` from ``y_k``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import serial
+
+from ..errors import BoardError, BoardProtocolError, BoardTimeout, ConfigError
+from .calibration import Calibration, load_calibration
+from .faults import Faults, load_faults
+from .protocol import (
+    REPLY_TYPES,
+    ClearLatch,
+    ErrorCode,
+    ErrorReply,
+    Exchange,
+    FrameParser,
+    Heartbeat,
+    Identify,
+    IdentifyReply,
+    Message,
+    ProtocolError,
+    Read,
+    Sample,
+    SetDac,
+    SetFan,
+    Status,
+    Watchdog,
+    encode,
+)
+from .simconfig import SimConfig, load_sim_config
+from .simulated import CLOCKS, Clock, SimulatedBoard
+
+DEFAULT_TIMEOUT_S = 0.2
+DEFAULT_RETRIES = 3
+DEFAULT_BAUDRATE = 115200
+
+
+@dataclass(frozen=True)
+class BoardInfo:
+    """What :meth:`Board.identify` reports."""
+
+    protocol: int
+    firmware: str
+    board_id: int
+    adc_bits: int
+    dac_bits: int
+    simulated: bool
+    lockstep: bool
+    sample_period_s: float  # the lock-step board's sample time; 0 for a free-running board
+    device: str
+
+
+@dataclass(frozen=True)
+class Reading:
+    """One sample from the board, in codes and in engineering units.
+
+    Attributes
+    ----------
+    t_s
+        Host time (monotonic) since the board was opened, when the reply arrived.
+    board_time_s
+        The board's own clock at the conversion (restarts when the board resets;
+        virtual time on a lock-step simulated board).
+    seq
+        The board's sample sequence number (16 bits, wraps).
+    adc_code, dac_code
+        Raw ADC code, and the DAC code the board actually applies (0 while an
+        interlock holds the heater off).
+    voltage_v
+        Heater voltage of ``dac_code`` (the quantised, clamped value really applied).
+    temperature_c
+        Temperature from the calibration; NaN when the sensor is open or short.
+    status
+        The raw status bits (:class:`~thermo_casadi.board.protocol.Status`).
+    reset_detected
+        The board restarted since the previous reading (RESET flag, or the
+        sequence number did not follow on).
+    retries
+        Re-sent requests it took to get this reading.
+    """
+
+    t_s: float
+    board_time_s: float
+    seq: int
+    adc_code: int
+    dac_code: int
+    voltage_v: float
+    temperature_c: float
+    status: Status
+    reset_detected: bool = False
+    retries: int = 0
+
+    @property
+    def over_temperature_latched(self) -> bool:
+        """The board's over-temperature cutoff has latched the heater off."""
+        return bool(self.status & Status.OVER_TEMPERATURE)
+
+    @property
+    def sensor_open(self) -> bool:
+        """ADC at the upper rail: the sensor is open (broken wire)."""
+        return bool(self.status & Status.SENSOR_OPEN)
+
+    @property
+    def sensor_short(self) -> bool:
+        """ADC at the lower rail: the sensor is shorted."""
+        return bool(self.status & Status.SENSOR_SHORT)
+
+    @property
+    def sensor_fault(self) -> bool:
+        """Open or short."""
+        return self.sensor_open or self.sensor_short
+
+    @property
+    def watchdog_tripped(self) -> bool:
+        """The board's watchdog switched the heater off since the last reply."""
+        return bool(self.status & Status.WATCHDOG_TRIPPED)
+
+    @property
+    def fan_on(self) -> bool:
+        """The fan is running."""
+        return bool(self.status & Status.FAN_ON)
+
+    @property
+    def heater_on(self) -> bool:
+        """A DAC code > 0 is applied."""
+        return bool(self.status & Status.HEATER_ON)
+
+
+@dataclass
+class BoardStats:
+    """Line statistics of one :class:`Board`."""
+
+    requests: int = 0
+    retries: int = 0
+    timeouts: int = 0
+    bad_frames: int = 0
+    stale_frames: int = 0
+    resets: int = 0
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+class Board:
+    """A DAQ board behind a serial port.
+
+    Parameters
+    ----------
+    port
+        An open pyserial port (any ``serial.SerialBase``); the board owns it.
+    calibration
+        Code <-> units conversion (default: :class:`Calibration` defaults).
+    timeout_s
+        Time to wait for each reply before re-sending.
+    retries
+        Re-sends after a lost or corrupted reply; then :class:`BoardTimeout`
+        or :class:`BoardProtocolError`.
+    device
+        Label for messages (the device name or URL).
+    simulator
+        The in-process simulated board behind ``port``, stopped on close.
+
+    Raises
+    ------
+    ValueError
+        On a non-positive timeout or negative retries.
+    """
+
+    def __init__(
+        self,
+        port: serial.SerialBase,
+        *,
+        calibration: Calibration | None = None,
+        timeout_s: float = DEFAULT_TIMEOUT_S,
+        retries: int = DEFAULT_RETRIES,
+        device: str = "",
+        simulator: SimulatedBoard | None = None,
+    ) -> None:
+        if not (math.isfinite(timeout_s) and timeout_s > 0):
+            raise ValueError(f"timeout_s = {timeout_s!r}: expected a number > 0")
+        if retries < 0:
+            raise ValueError(f"retries = {retries!r}: expected >= 0")
+        self.port = port
+        self.calibration = calibration or Calibration()
+        self.timeout_s = float(timeout_s)
+        self.retries = int(retries)
+        self.device = device or str(getattr(port, "port", "") or "")
+        self.simulator = simulator
+        self.stats = BoardStats()
+        self.info: BoardInfo | None = None
+        self._parser = FrameParser()
+        self._tag = 0
+        self._t0 = time.monotonic()
+        self._last_seq: int | None = None
+        self._closed = False
+        port.timeout = self.timeout_s
+        port.write_timeout = self.timeout_s
+
+    # -- life cycle -------------------------------------------------------------
+    def __enter__(self) -> Board:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Switch the heater off (best effort), then close the port and any simulator. Idempotent."""
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            with contextlib.suppress(BoardError):
+                self.heater_off()
+        finally:
+            with contextlib.suppress(Exception):
+                self.port.close()
+            if self.simulator is not None:
+                self.simulator.stop()
+
+    @property
+    def closed(self) -> bool:
+        """Whether :meth:`close` was called."""
+        return self._closed
+
+    @property
+    def max_call_time_s(self) -> float:
+        """Longest a call can take before it raises: ``(retries + 1) * timeout_s``."""
+        return (self.retries + 1) * self.timeout_s
+
+    # -- the commands --------------------------------------------------------------
+    def identify(self) -> BoardInfo:
+        """Firmware version, board id, converter resolutions; also stored as :attr:`info`."""
+        r = self._request(Identify())
+        assert isinstance(r, IdentifyReply)
+        self.info = BoardInfo(
+            protocol=r.protocol,
+            firmware=f"{r.fw_major}.{r.fw_minor}",
+            board_id=r.board_id,
+            adc_bits=r.adc_bits,
+            dac_bits=r.dac_bits,
+            simulated=bool(r.flags & 0x01),
+            lockstep=bool(r.flags & 0x02),
+            sample_period_s=r.sample_period_ms / 1000.0,
+            device=self.device,
+        )
+        for name, bits, mine in (
+            ("ADC", r.adc_bits, self.calibration.adc_bits),
+            ("DAC", r.dac_bits, self.calibration.dac_bits),
+        ):
+            if bits != mine:
+                raise BoardProtocolError(
+                    f"{self.device}: board reports a {bits}-bit {name}, the calibration "
+                    f"'{self.calibration.name}' assumes {mine} bits"
+                )
+        return self.info
+
+    def exchange(self, voltage_v: float) -> Reading:
+        """Set the heater voltage, then read the ADC, in one round trip.
+
+        ``voltage_v`` is quantised to the DAC and clamped to ``[0, v_max_v]``
+        (NaN gives 0); the returned :attr:`Reading.voltage_v` is what the
+        board applies.
+        """
+        return self.exchange_code(self.calibration.volts_to_dac(voltage_v))
+
+    def exchange_code(self, dac_code: int) -> Reading:
+        """:meth:`exchange` with a raw DAC code (clamped to the calibration's limit)."""
+        code = min(max(int(dac_code), 0), self.calibration.dac_limit)
+        return self._reading(Exchange(code))
+
+    def read(self) -> Reading:
+        """Read the ADC without changing the DAC."""
+        return self._reading(Read())
+
+    def set_voltage(self, voltage_v: float) -> float:
+        """Set the heater voltage without reading; returns the voltage now applied."""
+        r = self._request(SetDac(self.calibration.volts_to_dac(voltage_v)))
+        self._note_status(r.status)  # type: ignore[attr-defined]
+        return self.calibration.dac_to_volts(r.dac_code)  # type: ignore[attr-defined]
+
+    def heater_off(self) -> None:
+        """DAC to 0 (with retries)."""
+        r = self._request(SetDac(0))
+        self._note_status(r.status)  # type: ignore[attr-defined]
+
+    def set_fan(self, on: bool) -> Status:
+        """Switch the fan; returns the status byte."""
+        r = self._request(SetFan(1 if on else 0))
+        return self._note_status(r.status)  # type: ignore[attr-defined]
+
+    def configure_watchdog(self, timeout_s: float) -> float:
+        """Set the board's watchdog (0.01 .. 65.535 s); returns the timeout now in force, in s."""
+        if not (math.isfinite(timeout_s) and 0.01 <= timeout_s <= 65.535):
+            raise ValueError(f"watchdog timeout_s = {timeout_s!r}: expected 0.01 .. 65.535 s")
+        r = self._request(Watchdog(round(timeout_s * 1000)))
+        self._note_status(r.status)  # type: ignore[attr-defined]
+        return r.timeout_ms / 1000.0  # type: ignore[attr-defined]
+
+    def heartbeat(self) -> Status:
+        """Feed the watchdog without changing anything; returns the status."""
+        r = self._request(Heartbeat())
+        return self._note_status(r.status)  # type: ignore[attr-defined]
+
+    def clear_latch(self) -> Status:
+        """Try to clear the over-temperature latch (it stays if the chip is still too hot)."""
+        r = self._request(ClearLatch())
+        return self._note_status(r.status)  # type: ignore[attr-defined]
+
+    # -- internals ---------------------------------------------------------------
+    def _note_status(self, status: int) -> Status:
+        s = Status(status)
+        if s & Status.RESET:
+            self._last_seq = None
+            self.stats.resets += 1
+        return s
+
+    def _reading(self, request: Message) -> Reading:
+        retries_before = self.stats.retries
+        r = self._request(request)
+        assert isinstance(r, Sample)
+        status = Status(r.status)
+        reset = bool(status & Status.RESET)
+        if self._last_seq is not None and r.seq != (self._last_seq + 1) & 0xFFFF:
+            reset = True
+        if reset:
+            self.stats.resets += 1
+        self._last_seq = r.seq
+        cal = self.calibration
+        return Reading(
+            t_s=time.monotonic() - self._t0,
+            board_time_s=r.time_ms / 1000.0,
+            seq=r.seq,
+            adc_code=r.adc_code,
+            dac_code=r.dac_code,
+            voltage_v=cal.dac_to_volts(r.dac_code),
+            temperature_c=cal.code_to_celsius(r.adc_code),
+            status=status,
+            reset_detected=reset,
+            retries=self.stats.retries - retries_before,
+        )
+
+    def _next_tag(self) -> int:
+        self._tag = self._tag % 255 + 1  # 1..255; 0 is the board's "to whom it may concern"
+        return self._tag
+
+    def _request(self, request: Message) -> Message:
+        if self._closed and not isinstance(request, SetDac):
+            raise BoardError(f"{self.device}: board is closed")
+        expected = REPLY_TYPES[type(request)]
+        tag = self._next_tag()
+        data = encode(request, tag)
+        name = type(request).__name__
+        self.stats.requests += 1
+        corrupted = False
+        for attempt in range(self.retries + 1):
+            if attempt:
+                self.stats.retries += 1
+            try:
+                self.port.write(data)
+            except serial.SerialTimeoutException:
+                self.stats.timeouts += 1
+                continue
+            except (serial.SerialException, OSError) as exc:
+                raise BoardError(f"{self.device}: write failed: {exc}") from exc
+            outcome = self._await(tag, expected, request)
+            if isinstance(outcome, Message):
+                return outcome
+            corrupted = corrupted or outcome == "bad"
+        if corrupted:
+            raise BoardProtocolError(
+                f"{self.device}: no valid reply to {name} after {self.retries + 1} attempts "
+                f"(corrupted or malformed replies; {self._parser.errors} bad frames so far)"
+            )
+        if self.simulator is not None and self.simulator.error is not None:
+            raise BoardError(f"{self.device}: the simulated board crashed: {self.simulator.error!r}")
+        raise BoardTimeout(
+            f"{self.device}: no reply to {name} within {self.timeout_s:g} s, "
+            f"{self.retries + 1} attempts ({self.max_call_time_s:g} s); is the board connected and powered?"
+        )
+
+    def _await(self, tag: int, expected: type[Message], request: Message) -> Message | str:
+        """Wait for the reply with ``tag``: the message, ``"bad"`` (retry now) or ``"timeout"``."""
+        port, parser = self.port, self._parser
+        deadline = time.monotonic() + self.timeout_s
+        errors_before = parser.errors
+        while True:
+            try:
+                chunk = port.read(1)
+                if chunk:
+                    n = port.in_waiting
+                    if n:
+                        chunk += port.read(n)
+            except (serial.SerialException, OSError) as exc:
+                raise BoardError(f"{self.device}: read failed: {exc}") from exc
+            if not chunk:
+                self.stats.timeouts += 1
+                parser.reset()
+                return "bad" if parser.errors > errors_before else "timeout"
+            for frame in parser.feed(chunk):
+                if frame.tag != tag:
+                    if frame.tag == 0 and frame.code == ErrorReply.CODE:
+                        self.stats.bad_frames += 1
+                        return "bad"  # the board got a broken frame: re-send at once
+                    self.stats.stale_frames += 1  # a late reply to an earlier attempt
+                    continue
+                try:
+                    msg = frame.message()
+                except ProtocolError:
+                    self.stats.bad_frames += 1
+                    return "bad"
+                if isinstance(msg, ErrorReply):
+                    if msg.code == ErrorCode.BAD_CRC:
+                        return "bad"
+                    reason = (
+                        ErrorCode(msg.code).name if msg.code in ErrorCode._value2member_map_ else msg.code
+                    )
+                    raise BoardProtocolError(
+                        f"{self.device}: board refused {type(request).__name__} {request.payload().hex()} ({reason})"
+                    )
+                if not isinstance(msg, expected):
+                    self.stats.bad_frames += 1
+                    return "bad"
+                return msg
+            if parser.errors > errors_before and not parser.pending:
+                # a corrupted reply: re-send now rather than wait out the timeout (the
+                # board answers a repeated tag from its cache, so nothing runs twice)
+                self.stats.bad_frames += parser.errors - errors_before
+                return "bad"
+            if time.monotonic() > deadline:
+                self.stats.timeouts += 1
+                return "bad" if parser.errors > errors_before else "timeout"
+
+
+def _as_sim_config(plant: SimConfig | str | Path | None) -> SimConfig:
+    if isinstance(plant, SimConfig):
+        return plant
+    return load_sim_config(plant)
+
+
+def _as_faults(faults: Faults | str | Path | None) -> Faults | None:
+    if faults is None or isinstance(faults, Faults):
+        return faults
+    return load_faults(faults)
+
+
+def _as_calibration(calibration: Calibration | str | Path | None) -> Calibration | None:
+    if calibration is None or isinstance(calibration, Calibration):
+        return calibration
+    return load_calibration(calibration)
+
+
+def open_board(
+    device: str,
+    *,
+    plant: SimConfig | str | Path | None = None,
+    faults: Faults | str | Path | None = None,
+    clock: Clock = "lockstep",
+    calibration: Calibration | str | Path | None = None,
+    timeout_s: float = DEFAULT_TIMEOUT_S,
+    retries: int = DEFAULT_RETRIES,
+    baudrate: int = DEFAULT_BAUDRATE,
+    watchdog_s: float | None = None,
+) -> Board:
+    """Open a board and identify it.
+
+    Parameters
+    ----------
+    device
+        ``"sim"`` for an in-process simulated board (a thread behind a real
+        pseudo-terminal and the real protocol), or a pyserial device / URL.
+    plant
+        ``"sim"`` only: a plant file, a :class:`SimConfig`, or ``None`` for
+        paper model 4 (``configs/plants/paper_model4.yaml``).
+    faults
+        ``"sim"`` only: faults replacing the plant file's ``faults:`` (a file or :class:`Faults`).
+    clock
+        ``"sim"`` only: ``"lockstep"`` or ``"realtime"``.
+    calibration
+        A calibration file or object. For ``"sim"`` the default is the
+        simulated chip's true calibration; for hardware, :class:`Calibration`'s defaults.
+    timeout_s, retries
+        Per-reply timeout and re-sends (see :class:`Board`).
+    baudrate
+        Line speed for real serial ports.
+    watchdog_s
+        If given, configure the board's watchdog to this timeout.
+
+    Returns
+    -------
+    Board
+
+    Raises
+    ------
+    ConfigError
+        Bad plant, faults or calibration file, or an unknown clock.
+    BoardError
+        The port cannot be opened, or the board does not answer identify.
+    """
+    cal = _as_calibration(calibration)
+    sim: SimulatedBoard | None = None
+    if device == "sim":
+        if clock not in CLOCKS:
+            raise ConfigError(f"clock = {clock!r}: expected one of {', '.join(CLOCKS)}")
+        config = _as_sim_config(plant)
+        extra = _as_faults(faults)
+        if extra is not None:
+            config = config.replace(faults=extra)
+        sim = SimulatedBoard(config, clock).start()
+        cal = cal or config.sensor
+        url = sim.port
+    else:
+        if plant is not None or faults is not None:
+            raise ConfigError(f"plant and faults apply to device 'sim' only, not to {device!r}")
+        url = device
+    try:
+        port = serial.serial_for_url(url, baudrate=baudrate, timeout=timeout_s, write_timeout=timeout_s)
+    except (serial.SerialException, OSError, ValueError) as exc:
+        if sim is not None:
+            sim.stop()
+        raise BoardError(f"{device}: cannot open serial port: {exc}") from exc
+    board = Board(
+        port,
+        calibration=cal,
+        timeout_s=timeout_s,
+        retries=retries,
+        device="sim:" + url if sim else device,
+        simulator=sim,
+    )
+    try:
+        board.identify()
+        board.heartbeat()  # consumes the power-on RESET flag: a later reset is news, this one is not
+        board.stats.resets = 0
+        if watchdog_s is not None:
+            board.configure_watchdog(watchdog_s)
+    except BaseException:
+        board._closed = True  # nothing to switch off on a board that never answered
+        with contextlib.suppress(Exception):
+            port.close()
+        if sim is not None:
+            sim.stop()
+        raise
+    return board

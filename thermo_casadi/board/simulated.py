@@ -1,0 +1,451 @@
+"""The simulated DAQ board: the firmware's behaviour, byte for byte, on a pseudo-terminal.
+
+:class:`Firmware` is what the AT89C2051 would run: it executes protocol
+frames against a plant (through a 12-bit DAC, a limited supply, a noisy Pt
+sensor and a 16-bit ADC) and enforces the board's own safety: the watchdog,
+the latching over-temperature cutoff and sensor open/short detection.
+:class:`SimulatedBoard` puts it on the master side of ``os.openpty()`` in a
+thread, with the line faults (drops, corruption, garbage, delay) applied to
+the bytes; any serial client, including :func:`thermo_casadi.board.open_board`,
+talks to the slave path exactly as to a USB-serial adapter.
+
+Clocks: ``"lockstep"`` advances the plant exactly one ``sample_time_s`` per
+"set DAC then read ADC" exchange (board time is virtual, runs are
+reproducible and as fast as the line allows); ``"realtime"`` advances it with
+the wall clock. The watchdog always runs on the wall clock, like the
+firmware's timer interrupt.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import errno
+import math
+import os
+import random
+import select
+import threading
+import time
+import tty
+from dataclasses import dataclass
+from typing import Literal
+
+from .protocol import (
+    PROTOCOL_VERSION,
+    REPLY,
+    ClearLatchReply,
+    Cmd,
+    DacReply,
+    ErrorCode,
+    ErrorReply,
+    ExchangeReply,
+    FanReply,
+    Frame,
+    FrameParser,
+    HeartbeatReply,
+    IdentifyReply,
+    Message,
+    ProtocolError,
+    Sample,
+    Status,
+    WatchdogReply,
+    encode,
+)
+from .simconfig import SimConfig, default_sim_config
+
+Clock = Literal["lockstep", "realtime"]
+CLOCKS: tuple[str, ...] = ("lockstep", "realtime")
+FIRMWARE_VERSION = (1, 0)
+SIM_BOARD_ID = 0x5151
+#: Real-time plant sub-step: DAC changes take effect to within this.
+REALTIME_STEP_S = 0.001
+#: How often the board thread wakes without traffic (watchdog, cutoff, timed faults).
+POLL_S = 0.002
+WATCHDOG_MIN_MS = 10
+
+_REQUEST_LENGTHS = {
+    Cmd.IDENTIFY: 0,
+    Cmd.READ: 0,
+    Cmd.SET_DAC: 2,
+    Cmd.SET_FAN: 1,
+    Cmd.EXCHANGE: 2,
+    Cmd.WATCHDOG: 2,
+    Cmd.HEARTBEAT: 0,
+    Cmd.CLEAR_LATCH: 0,
+}
+
+
+@dataclass
+class BoardCounters:
+    """What the simulated board saw and did (for tests and benchmarks)."""
+
+    frames: int = 0
+    replies: int = 0
+    duplicates: int = 0
+    dropped_requests: int = 0
+    dropped_replies: int = 0
+    corrupted_replies: int = 0
+    garbage_bursts: int = 0
+    watchdog_trips: int = 0
+    over_temperature_trips: int = 0
+    resets: int = 0
+
+
+class Firmware:
+    """The board's firmware, driven by frames and by time; no I/O of its own.
+
+    Parameters
+    ----------
+    config
+        Plant, electronics, firmware settings and timed faults.
+    clock
+        ``"lockstep"`` or ``"realtime"``.
+    """
+
+    def __init__(self, config: SimConfig, clock: Clock = "lockstep") -> None:
+        if clock not in CLOCKS:
+            raise ValueError(f"clock = {clock!r}: expected one of {', '.join(CLOCKS)}")
+        self.config = config
+        self.clock = clock
+        self.sensor = config.sensor
+        self.plant = config.build_plant()
+        self.noise = random.Random(config.seed)
+        self.counters = BoardCounters()
+        self.sim_time_s = 0.0  # plant time since start (virtual in lock-step)
+        self._plant_time_s = 0.0
+        self._wall_start = time.monotonic()
+        self.overtemp_code = self.sensor.celsius_to_code(config.overtemp_c)
+        self.dead = False
+        self._reset_done = False
+        self._power_on(first=True)
+
+    # -- state ----------------------------------------------------------------
+    def _power_on(self, first: bool = False) -> None:
+        self.seq = 0
+        self.dac_code = 0  # requested by the host
+        self.fan = False
+        self.watchdog_ms = round(self.config.watchdog_s * 1000)
+        self.latched = False
+        self.pending = Status.RESET  # flags reported once
+        self.last_valid_wall = time.monotonic()
+        self.time_origin_s = self.sim_time_s  # the board's ms counter restarts at power-on
+        self._last: tuple[int, int, bytes, bytes] | None = None  # tag, code, payload, reply
+        if not first:
+            self.counters.resets += 1
+
+    def board_time_s(self, wall: float | None = None) -> float:
+        """Time the plant should be at now: virtual in lock-step, wall clock in real time."""
+        if self.clock == "lockstep":
+            return self.sim_time_s
+        return (time.monotonic() if wall is None else wall) - self._wall_start
+
+    def sensor_fault(self) -> Status:
+        """Open/short from the fault schedule (the ADC code shows it, too)."""
+        t = self.sim_time_s
+        f = self.config.faults
+        if t >= f.sensor_open_at_s:
+            return Status.SENSOR_OPEN
+        if t >= f.sensor_short_at_s:
+            return Status.SENSOR_SHORT
+        return Status(0)
+
+    def applied_dac(self) -> int:
+        """The DAC code really on the converter: 0 while any interlock holds the heater off."""
+        if self.dead or self.latched or self.sensor_fault():
+            return 0
+        return self.dac_code
+
+    def heater_volts(self) -> float:
+        """Supply output on the chip: DAC -> volts, small nonlinearity, supply limit, detachment."""
+        if self.sim_time_s >= self.config.faults.heater_detached_at_s:
+            return 0.0
+        v = self.sensor.dac_to_volts(self.applied_dac())
+        v += self.config.supply_quadratic_per_v * v * v
+        return min(max(v, 0.0), self.config.v_max_v)
+
+    def adc_code(self) -> int:
+        """One ADC conversion of the (noisy) sensor."""
+        fault = self.sensor_fault()
+        if fault == Status.SENSOR_OPEN:
+            return self.sensor.adc_max
+        if fault == Status.SENSOR_SHORT:
+            return 0
+        t = self.plant.temperature_c
+        if self.config.noise_std_c > 0:
+            t += self.noise.gauss(0.0, self.config.noise_std_c)
+        return self.sensor.celsius_to_code(t)
+
+    def status(self, code: int) -> Status:
+        """Status byte for a reply; clears the report-once flags."""
+        s = self.pending
+        self.pending = Status(0)
+        if self.latched:
+            s |= Status.OVER_TEMPERATURE
+        if code >= self.sensor.adc_max:
+            s |= Status.SENSOR_OPEN
+        elif code <= 0:
+            s |= Status.SENSOR_SHORT
+        if self.fan:
+            s |= Status.FAN_ON
+        if self.applied_dac() > 0:
+            s |= Status.HEATER_ON
+        return s
+
+    # -- time ---------------------------------------------------------------
+    def advance(self, wall: float | None = None) -> None:
+        """Real time: bring the plant up to the wall clock; both clocks: watchdog and timed faults."""
+        wall = time.monotonic() if wall is None else wall
+        if self.clock == "realtime":
+            target = wall - self._wall_start
+            n = int((target - self._plant_time_s) / REALTIME_STEP_S)
+            if n > 0:
+                self.plant.step(self.heater_volts(), REALTIME_STEP_S, self.fan, steps=n)
+                self._plant_time_s += n * REALTIME_STEP_S
+                self.sim_time_s = self._plant_time_s
+        self._check(wall)
+
+    def _check(self, wall: float) -> None:
+        f = self.config.faults
+        if not self.dead and self.sim_time_s >= f.stop_answering_at_s:
+            self.dead = True
+        if not self._reset_done and self.sim_time_s >= f.reset_at_s:
+            self._reset_done = True
+            self._power_on()
+        if self.dac_code > 0 and wall - self.last_valid_wall > self.watchdog_ms / 1000.0:
+            # heater off until the host sends a DAC value again
+            self.counters.watchdog_trips += 1
+            self.dac_code = 0
+            self.pending |= Status.WATCHDOG_TRIPPED
+        self._check_temperature()
+
+    def _check_temperature(self) -> None:
+        # The firmware compares raw ADC codes: no floating point on the 8051.
+        if not self.latched and self.sensor_fault() == Status(0):
+            code = self.sensor.celsius_to_code(self.plant.temperature_c)
+            if code >= self.overtemp_code:
+                self.latched = True
+                self.counters.over_temperature_trips += 1
+
+    # -- frames -----------------------------------------------------------------
+    def handle(self, frame: Frame, wall: float | None = None) -> bytes | None:
+        """Execute one valid frame and return the reply bytes (``None``: the board is dead)."""
+        wall = time.monotonic() if wall is None else wall
+        self.advance(wall)
+        if self.dead:
+            return None
+        self.counters.frames += 1
+        self.last_valid_wall = wall
+        if self._last is not None and self._last[:3] == (frame.tag, frame.code, frame.payload):
+            self.counters.duplicates += 1  # a retry: answer again, do not execute again
+            return self._last[3]
+        reply = self._execute(frame)
+        data = encode(reply, frame.tag)
+        self._last = (frame.tag, frame.code, frame.payload, data)
+        return data
+
+    def _execute(self, frame: Frame) -> Message:
+        code = frame.code
+        if code not in _REQUEST_LENGTHS:
+            return ErrorReply(ErrorCode.UNKNOWN_COMMAND, code)
+        if len(frame.payload) != _REQUEST_LENGTHS[Cmd(code)]:
+            return ErrorReply(ErrorCode.BAD_LENGTH, code)
+        try:
+            msg = frame.message()
+        except ProtocolError:
+            return ErrorReply(ErrorCode.BAD_LENGTH, code)
+        if code == Cmd.IDENTIFY:
+            lockstep = self.clock == "lockstep"
+            return IdentifyReply(
+                protocol=PROTOCOL_VERSION,
+                fw_major=FIRMWARE_VERSION[0],
+                fw_minor=FIRMWARE_VERSION[1],
+                board_id=SIM_BOARD_ID,
+                adc_bits=self.sensor.adc_bits,
+                dac_bits=self.sensor.dac_bits,
+                flags=0x01 | (0x02 if lockstep else 0),
+                sample_period_ms=round(self.config.sample_time_s * 1000) if lockstep else 0,
+            )
+        if code in (Cmd.SET_DAC, Cmd.EXCHANGE):
+            dac = msg.dac_code  # type: ignore[attr-defined]
+            if dac > self.sensor.dac_max:
+                return ErrorReply(ErrorCode.BAD_VALUE, code)
+            self.dac_code = dac
+            if code == Cmd.SET_DAC:
+                return DacReply(self.applied_dac(), self.status(self.adc_code()))
+            return self._sample(ExchangeReply, advance=True)
+        if code == Cmd.READ:
+            return self._sample(Sample, advance=False)
+        if code == Cmd.SET_FAN:
+            on = msg.on  # type: ignore[attr-defined]
+            if on not in (0, 1):
+                return ErrorReply(ErrorCode.BAD_VALUE, code)
+            self.fan = bool(on)
+            return FanReply(self.status(self.adc_code()))
+        if code == Cmd.WATCHDOG:
+            ms = msg.timeout_ms  # type: ignore[attr-defined]
+            if ms < WATCHDOG_MIN_MS:
+                return ErrorReply(ErrorCode.BAD_VALUE, code)
+            self.watchdog_ms = ms
+            return WatchdogReply(ms, self.status(self.adc_code()))
+        if code == Cmd.HEARTBEAT:
+            return HeartbeatReply(self.status(self.adc_code()))
+        # CLEAR_LATCH: only below the cutoff
+        adc = self.adc_code()
+        if self.latched and self.sensor.celsius_to_code(self.plant.temperature_c) < self.overtemp_code:
+            self.latched = False
+        return ClearLatchReply(self.status(adc))
+
+    def _sample(self, cls: type[Sample], advance: bool) -> Sample:
+        self._check_temperature()
+        adc = self.adc_code()
+        status = self.status(adc)
+        t_ms = round((self.sim_time_s - self.time_origin_s) * 1000) & 0xFFFFFFFF
+        reply = cls(self.seq, t_ms, adc, self.applied_dac(), int(status))
+        self.seq = (self.seq + 1) & 0xFFFF
+        if advance and self.clock == "lockstep":
+            dt = self.config.sample_time_s
+            self.plant.step(self.heater_volts(), dt, self.fan)
+            self.sim_time_s += dt
+            self._check(time.monotonic())
+        return reply
+
+
+class SimulatedBoard:
+    """A :class:`Firmware` serving a pseudo-terminal from a background thread.
+
+    Parameters
+    ----------
+    config
+        Plant file contents (default: paper model 4, see :func:`default_sim_config`).
+    clock
+        ``"lockstep"`` (default) or ``"realtime"``.
+
+    Examples
+    --------
+    >>> with SimulatedBoard() as sim:          # doctest: +SKIP
+    ...     port = serial.serial_for_url(sim.port)
+    """
+
+    def __init__(self, config: SimConfig | None = None, clock: Clock = "lockstep") -> None:
+        self.config = config or default_sim_config()
+        self.firmware = Firmware(self.config, clock)
+        self.faults = self.config.faults
+        self._rng = random.Random(self.config.seed + 7919)  # line faults: their own stream
+        self._master, self._slave = os.openpty()
+        tty.setraw(self._slave)  # no echo, no line editing: a byte pipe like a UART
+        os.set_blocking(self._master, False)
+        self.port = os.ttyname(self._slave)
+        self._wake_r, self._wake_w = os.pipe()
+        self._thread: threading.Thread | None = None
+        self._stop = threading.Event()
+        self._lock = threading.Lock()
+        self.error: BaseException | None = None
+
+    @property
+    def counters(self) -> BoardCounters:
+        """What the board saw and did."""
+        return self.firmware.counters
+
+    def start(self) -> SimulatedBoard:
+        """Start serving in a daemon thread; returns ``self``."""
+        if self._thread is None:
+            self._thread = threading.Thread(target=self._serve, name="simulated-board", daemon=True)
+            self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        """Stop the thread and close the pseudo-terminal (idempotent)."""
+        if self._stop.is_set():
+            return
+        self._stop.set()
+        with contextlib.suppress(OSError):
+            os.write(self._wake_w, b"x")
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+        for fd in (self._master, self._slave, self._wake_r, self._wake_w):
+            with contextlib.suppress(OSError):
+                os.close(fd)
+
+    def __enter__(self) -> SimulatedBoard:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    def _serve(self) -> None:
+        parser = FrameParser()
+        fw = self.firmware
+        try:
+            while not self._stop.is_set():
+                ready, _, _ = select.select([self._master, self._wake_r], [], [], POLL_S)
+                now = time.monotonic()
+                if self._master in ready:
+                    try:
+                        data = os.read(self._master, 4096)
+                    except OSError as exc:  # EIO while no client has the slave open
+                        if exc.errno not in (errno.EIO, errno.EAGAIN):
+                            raise
+                        data = b""
+                    crc_before = parser.errors
+                    frames = parser.feed(data)
+                    for frame in frames:
+                        self._on_frame(frame, now)
+                    if parser.errors > crc_before and not frames and not fw.dead:
+                        # tell the host at once that its frame arrived broken (it retries)
+                        self._send(encode(ErrorReply(ErrorCode.BAD_CRC, 0), 0), corrupt_ok=False)
+                with self._lock:
+                    fw.advance(now)
+        except BaseException as exc:
+            self.error = exc
+
+    def _on_frame(self, frame: Frame, now: float) -> None:
+        f = self.faults
+        if f.drop_prob and self._rng.random() < f.drop_prob:
+            self.counters.dropped_requests += 1
+            return
+        with self._lock:
+            reply = self.firmware.handle(frame, now)
+        if reply is None:
+            return
+        if f.drop_prob and self._rng.random() < f.drop_prob:
+            self.counters.dropped_replies += 1
+            return
+        self._send(reply)
+
+    def _send(self, reply: bytes, corrupt_ok: bool = True) -> None:
+        f = self.faults
+        data = bytearray(reply)
+        if corrupt_ok and f.corrupt_prob and self._rng.random() < f.corrupt_prob:
+            i = self._rng.randrange(1, len(data))  # keep the start byte so the frame is really broken
+            data[i] ^= 1 << self._rng.randrange(8)
+            self.counters.corrupted_replies += 1
+        if f.garbage_prob and self._rng.random() < f.garbage_prob:
+            junk = bytes(self._rng.randrange(256) for _ in range(self._rng.randint(1, 8)))
+            data[0:0] = junk
+            self.counters.garbage_bursts += 1
+        if f.delay_ms:
+            time.sleep(f.delay_ms / 1000.0)
+        self.counters.replies += 1
+        view = memoryview(data)
+        deadline = time.monotonic() + 0.5
+        while view and time.monotonic() < deadline:
+            try:
+                n = os.write(self._master, view)
+                view = view[n:]
+            except BlockingIOError:  # nobody reading: like a UART, bytes are lost
+                return
+            except OSError:
+                return
+
+
+def reply_code(request_code: int) -> int:
+    """Reply code of a request code."""
+    return request_code | REPLY
+
+
+def quantised_volts(config: SimConfig, volts: float) -> float:
+    """What the supply makes of a requested voltage through the board's DAC (for checks)."""
+    code = config.sensor.volts_to_dac(volts)
+    v = config.sensor.dac_to_volts(code)
+    v += config.supply_quadratic_per_v * v * v
+    return min(max(v, 0.0), config.v_max_v) if math.isfinite(v) else 0.0
