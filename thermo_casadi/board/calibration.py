@@ -81,7 +81,8 @@ class Calibration:
                 raise ConfigError(f"calibration {key} = {value!r}: expected a finite number > 0")
         if self.v_max_v > self.dac_full_scale_v:
             raise ConfigError(
-                f"calibration v_max_v = {self.v_max_v!r}: expected <= dac_full_scale_v ({self.dac_full_scale_v})"
+                f"calibration v_max_v = {self.v_max_v!r}: expected <= dac_full_scale_v "
+                f"({self.dac_full_scale_v})"
             )
 
     # -- ADC side -----------------------------------------------------------

@@ -431,11 +431,11 @@ class Board:
                 if isinstance(msg, ErrorReply):
                     if msg.code == ErrorCode.BAD_CRC:
                         return "bad"
-                    reason = (
-                        ErrorCode(msg.code).name if msg.code in ErrorCode._value2member_map_ else msg.code
-                    )
+                    known = msg.code in ErrorCode._value2member_map_
+                    reason = ErrorCode(msg.code).name if known else f"error {msg.code}"
                     raise BoardProtocolError(
-                        f"{self.device}: board refused {type(request).__name__} {request.payload().hex()} ({reason})"
+                        f"{self.device}: board refused {type(request).__name__} "
+                        f"payload {request.payload().hex() or '-'} ({reason})"
                     )
                 if not isinstance(msg, expected):
                     self.stats.bad_frames += 1

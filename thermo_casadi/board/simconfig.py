@@ -9,7 +9,6 @@ so the default works from an installed package without the repository.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -150,7 +149,7 @@ class SimConfig:
 
 
 def default_sim_config() -> SimConfig:
-    """Paper model 4 (``v_max_v 3.5``, ``noise_std_c 0.02``, ambient 25 C): ``configs/plants/paper_model4.yaml``."""
+    """Paper model 4, v_max 3.5 V, noise 0.02 C, ambient 25 C: ``configs/plants/paper_model4.yaml``."""
     return SimConfig(kind="hammerstein", model=default_model(), name="paper_model4", source="built-in")
 
 
@@ -200,7 +199,8 @@ def sim_config_from_reader(reader: ConfigReader, name: str = "plant") -> SimConf
 def _hammerstein_model(reader: ConfigReader) -> HammersteinModel:
     if reader.has("model") and (reader.has("structure") or reader.has("params")):
         raise ConfigError(
-            f"{reader.where('model')}: give either 'model' (a model file) or inline 'structure' + 'params', not both"
+            f"{reader.where('model')}: give either 'model' (a model file) or inline "
+            "'structure' + 'params', not both"
         )
     if reader.has("model"):
         path = reader.path("model")
@@ -245,7 +245,3 @@ def load_sim_config(path: str | Path | None) -> SimConfig:
         return default_sim_config()
     path = Path(path)
     return sim_config_from_reader(ConfigReader.from_file(path), name=path.stem)
-
-
-def _finite(x: float) -> float | None:
-    return x if math.isfinite(x) else None
