@@ -187,7 +187,7 @@ class Heartbeat(Message):
 
 @dataclass(frozen=True)
 class ClearLatch(Message):
-    """Clear the over-temperature latch (refused by the status if still too hot)."""
+    """Clear the over-temperature latch (it stays latched unless 10 C below the cutoff)."""
 
     CODE: ClassVar[int] = Cmd.CLEAR_LATCH
 

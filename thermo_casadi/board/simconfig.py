@@ -204,6 +204,10 @@ def _hammerstein_model(reader: ConfigReader) -> HammersteinModel:
         )
     if reader.has("model"):
         path = reader.path("model")
+        if path is None or not path.is_file():
+            raise ConfigError(
+                f"{reader.where('model')} = {reader.raw('model')!r}: model file {path} not found"
+            )
         model = load_model(path)
     elif reader.has("structure"):
         sub = {k: reader.data[k] for k in ("structure", "params") if k in reader.data}

@@ -62,6 +62,8 @@ REALTIME_STEP_S = 0.001
 #: How often the board thread wakes without traffic (watchdog, cutoff, timed faults).
 POLL_S = 0.002
 WATCHDOG_MIN_MS = 10
+#: The over-temperature latch clears only this far below the cutoff.
+OVERTEMP_HYSTERESIS_C = 10.0
 
 _REQUEST_LENGTHS = {
     Cmd.IDENTIFY: 0,
@@ -115,6 +117,7 @@ class Firmware:
         self._plant_time_s = 0.0
         self._wall_start = time.monotonic()
         self.overtemp_code = self.sensor.celsius_to_code(config.overtemp_c)
+        self.clear_code = self.sensor.celsius_to_code(config.overtemp_c - OVERTEMP_HYSTERESIS_C)
         self.dead = False
         self._reset_done = False
         self._power_on(first=True)
@@ -224,6 +227,7 @@ class Firmware:
             code = self.sensor.celsius_to_code(self.plant.temperature_c)
             if code >= self.overtemp_code:
                 self.latched = True
+                self.dac_code = 0  # clearing the latch must not bring back the old heater value
                 self.counters.over_temperature_trips += 1
 
     # -- frames -----------------------------------------------------------------
@@ -269,7 +273,7 @@ class Firmware:
             dac = msg.dac_code  # type: ignore[attr-defined]
             if dac > self.sensor.dac_max:
                 return ErrorReply(ErrorCode.BAD_VALUE, code)
-            self.dac_code = dac
+            self.dac_code = 0 if self.latched else dac  # latched: the request is not even stored
             if code == Cmd.SET_DAC:
                 return DacReply(self.applied_dac(), self.status(self.adc_code()))
             return self._sample(ExchangeReply, advance=True)
@@ -289,9 +293,9 @@ class Firmware:
             return WatchdogReply(ms, self.status(self.adc_code()))
         if code == Cmd.HEARTBEAT:
             return HeartbeatReply(self.status(self.adc_code()))
-        # CLEAR_LATCH: only below the cutoff
+        # CLEAR_LATCH: only once the chip is well below the cutoff
         adc = self.adc_code()
-        if self.latched and self.sensor.celsius_to_code(self.plant.temperature_c) < self.overtemp_code:
+        if self.latched and self.sensor.celsius_to_code(self.plant.temperature_c) < self.clear_code:
             self.latched = False
         return ClearLatchReply(self.status(adc))
 

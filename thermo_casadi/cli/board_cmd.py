@@ -1,0 +1,148 @@
+"""``thermo-casadi board-sim`` (a simulated board as its own process) and ``calibrate`` (two-point)."""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import statistics
+import sys
+import threading
+from dataclasses import asdict
+from pathlib import Path
+from types import FrameType
+
+from ..board.calibration import Calibration, load_calibration, save_calibration, two_point
+from ..board.driver import open_board
+from ..board.faults import load_faults
+from ..board.simconfig import load_sim_config
+from ..board.simulated import CLOCKS, SimulatedBoard
+from ..errors import ConfigError
+from ..serialize import write_json
+
+
+def add_device_options(parser: argparse.ArgumentParser, default_clock: str = "lockstep") -> None:
+    """The options every command that talks to a board shares."""
+    parser.add_argument(
+        "--device", default="sim", help="'sim' (simulated board, default) or a serial port / pyserial URL"
+    )
+    parser.add_argument("--plant", type=Path, help="sim only: plant file (default: paper model 4)")
+    parser.add_argument("--faults", type=Path, help="sim only: faults file (replaces the plant's faults:)")
+    parser.add_argument(
+        "--clock",
+        choices=CLOCKS,
+        default=default_clock,
+        help=f"sim only: board clock (default {default_clock})",
+    )
+    parser.add_argument(
+        "--calibration", type=Path, help="calibration YAML (default: built-in / the sim's chip)"
+    )
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``board-sim`` and ``calibrate``."""
+    sim = sub.add_parser(
+        "board-sim",
+        help="run a simulated DAQ board on a pseudo-terminal",
+        description="Start a simulated board on a new pseudo-terminal and print its path; any serial "
+        "client can connect (e.g. --device PATH). Runs until Ctrl-C or SIGTERM.",
+    )
+    sim.add_argument("--plant", type=Path, help="plant file (default: paper model 4)")
+    sim.add_argument("--faults", type=Path, help="faults file (replaces the plant's faults:)")
+    sim.add_argument("--clock", choices=CLOCKS, default="realtime", help="board clock (default realtime)")
+    sim.add_argument("--json", type=Path, help="write the board's counters here when it stops")
+    sim.set_defaults(func=_board_sim)
+
+    cal = sub.add_parser(
+        "calibrate",
+        help="two-point calibration of the chip's Pt film (R0 and A)",
+        description="Fit r0_ohm and a_per_c from ADC codes at two known temperatures. Give each point "
+        "as 'T CODE', or as 'T' to measure the code now on --device (mean of --samples readings).",
+    )
+    cal.add_argument(
+        "--point",
+        nargs="+",
+        action="append",
+        required=True,
+        metavar="T [CODE]",
+        help="temperature (C) [ADC code]",
+    )
+    cal.add_argument("--base", type=Path, help="calibration whose electronics to keep (default: built-in)")
+    cal.add_argument("--samples", type=int, default=50, help="readings averaged per measured point (50)")
+    cal.add_argument("--no-prompt", action="store_true", help="measure at once, do not wait for Enter")
+    cal.add_argument("--out", type=Path, required=True, help="calibration YAML to write (JSON next to it)")
+    add_device_options(cal)
+    cal.set_defaults(func=_calibrate)
+
+
+def _board_sim(args: argparse.Namespace) -> int:
+    config = load_sim_config(args.plant)
+    if args.faults is not None:
+        config = config.replace(faults=load_faults(args.faults))
+    stop = threading.Event()
+
+    def on_signal(signum: int, frame: FrameType | None) -> None:
+        stop.set()
+
+    old = signal.signal(signal.SIGTERM, on_signal)
+    try:
+        with SimulatedBoard(config, args.clock) as board:
+            print(f"board-sim: port {board.port} (plant {config.name}, clock {args.clock})", flush=True)
+            try:
+                while not stop.wait(0.2):
+                    if board.error is not None:
+                        raise board.error
+            except KeyboardInterrupt:
+                pass
+            counters = asdict(board.counters)
+    finally:
+        signal.signal(signal.SIGTERM, old)
+    print("board-sim: stopped; " + ", ".join(f"{k} {v}" for k, v in counters.items() if v), file=sys.stderr)
+    if args.json:
+        write_json(args.json, {"port": board.port, "plant": config.to_dict(), "counters": counters})
+    return 0
+
+
+def _calibrate(args: argparse.Namespace) -> int:
+    base = load_calibration(args.base) if args.base else Calibration()
+    if args.samples < 1:
+        raise ConfigError(f"--samples = {args.samples}: expected >= 1")
+    points: list[tuple[float, float]] = []
+    to_measure: list[int] = []
+    for i, values in enumerate(args.point):
+        if len(values) > 2:
+            raise ConfigError(f"--point {' '.join(values)}: expected 'T' or 'T CODE'")
+        try:
+            nums = [float(x) for x in values]
+        except ValueError:
+            raise ConfigError(f"--point {' '.join(values)}: expected numbers") from None
+        points.append((nums[0], nums[1] if len(nums) == 2 else float("nan")))
+        if len(nums) == 1:
+            to_measure.append(i)
+    measured: dict[int, dict[str, float]] = {}
+    if to_measure:
+        with open_board(
+            args.device, plant=args.plant, faults=args.faults, clock=args.clock, calibration=base
+        ) as b:
+            for i in to_measure:
+                t = points[i][0]
+                if not args.no_prompt:
+                    input(
+                        f"bring the chip to {t:g} C (check with a reference thermometer), then press Enter "
+                    )
+                codes = [b.read().adc_code for _ in range(args.samples)]
+                mean = statistics.fmean(codes)
+                measured[i] = {"mean_code": mean, "std_code": statistics.pstdev(codes), "samples": len(codes)}
+                points[i] = (t, mean)
+                print(f"point {t:g} C: mean ADC code {mean:.1f} (std {measured[i]['std_code']:.1f})")
+    cal, fit = two_point(base, points)
+    cal = cal.replace(name=args.out.stem)
+    save_calibration(cal, args.out)
+    result = {
+        "points": [{"t_c": t, "code": c, **measured.get(i, {})} for i, (t, c) in enumerate(points)],
+        **fit,
+    }
+    result["calibration"] = cal.to_dict()
+    write_json(args.out.with_suffix(".json"), result)
+    print(f"R0 = {cal.r0_ohm:.4f} ohm, A = {cal.a_per_c:.6e} 1/C (B kept at {cal.b_per_c2:.4e})")
+    print(f"wrote {args.out} and {args.out.with_suffix('.json')}")
+    return 0
