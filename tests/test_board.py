@@ -100,7 +100,7 @@ def test_watchdog_switches_the_heater_off_when_the_host_goes_quiet() -> None:
         assert r.watchdog_tripped and r.dac_code == 0 and not r.heater_on
         assert not board.read().watchdog_tripped  # reported once
         assert board.exchange(2.0).heater_on  # a new command switches it on again
-    with open_board("sim") as board, pytest.raises(ValueError, match="0.01 .. 65.535"):
+    with open_board("sim") as board, pytest.raises(ValueError, match=r"0\.01 \.\. 65\.535"):
         board.configure_watchdog(0.001)
 
 

@@ -88,5 +88,5 @@ def test_yaml_round_trip_and_strict_keys(tmp_path: Path, repo: Path) -> None:
     with pytest.raises(ConfigError, match=r"bad.yaml: r0_ohms: unknown key \(did you mean 'r0_ohm'\?\)"):
         load_calibration(bad)
     bad.write_text("v_max_v: 6.0\n")
-    with pytest.raises(ConfigError, match="v_max_v = 6.0: expected <= dac_full_scale_v"):
+    with pytest.raises(ConfigError, match=r"v_max_v = 6\.0: expected <= dac_full_scale_v"):
         load_calibration(bad)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 from pathlib import Path
 
@@ -70,7 +71,7 @@ def test_gain_per_volt_squared_falls_as_the_chip_heats() -> None:
         plant.step(v, 0.05, fan_on=True, steps=4000)  # 200 s: > 10 slow time constants
         assert plant.t1 == pytest.approx(PARAMS.steady_temperature(v, True), abs=1e-6)
         gains.append((plant.t1 - PARAMS.ambient_c) / v**2)
-    assert all(g2 < g1 for g1, g2 in zip(gains, gains[1:], strict=False))
+    assert all(g2 < g1 for g1, g2 in itertools.pairwise(gains))
     # P = v^2 / R(T1): the fall is exactly R(Ta)/R(T1) relative to the small-signal gain
     g0 = PARAMS.steady_rise(1.0, True)[0] / PARAMS.resistance(PARAMS.ambient_c)
     t_hot = PARAMS.ambient_c + gains[-1] * 3.5**2
