@@ -1,0 +1,238 @@
+"""Experiment files (``configs/experiments/*.yaml``): what to apply, for how long, with which fan policy."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..config import ConfigReader
+from ..errors import ConfigError
+from . import signals
+
+FAN_POLICIES = ("always_on", "while_cooling", "off")
+INPUT_KINDS = ("step", "prbs", "multilevel", "schedule")
+TOP_KEYS = ("name", "description", "duration_s", "sample_time_s", "fan", "max_temperature_c", "input", "pi")
+INPUT_KEYS = {
+    "step": ("kind", "v0_v", "v1_v", "at_s"),
+    "prbs": ("kind", "low_v", "high_v", "bit_s", "order", "seed"),
+    "multilevel": ("kind", "levels_v", "hold_s", "seed"),
+    "schedule": ("kind", "points"),
+}
+PI_KEYS = ("kc_v2_per_c", "ti_s", "setpoints", "dither")
+DITHER_KEYS = ("amplitude_v2", "bit_s", "order", "seed")
+
+
+@dataclass(frozen=True)
+class PISettings:
+    """A simple PI on ``u = v^2`` with conditional-integration anti-windup.
+
+    ``u = kc (e + I / ti)``, ``v = sqrt(clip(u + dither, 0, v_max^2))``; the
+    integral ``I`` stops while ``u`` is clipped and ``e`` drives it further out.
+    """
+
+    kc_v2_per_c: float
+    ti_s: float
+    setpoints: tuple[tuple[float, float], ...]
+    dither_amplitude_v2: float = 0.0
+    dither_bit_s: float = 0.22
+    dither_order: int = 9
+    dither_seed: int = 1
+
+
+@dataclass(frozen=True)
+class ExperimentConfig:
+    """One experiment.
+
+    Parameters
+    ----------
+    name, description
+        Labels (the output files are named after ``name``).
+    duration_s
+        Length of the record.
+    sample_time_s
+        Host loop period (a lock-step board's own period wins, see ``docs/board.md``).
+    fan
+        ``always_on``, ``while_cooling`` (on while the heater command is 0 V) or ``off``.
+    max_temperature_c
+        Software limit: the run stops with the heater off above it.
+    input
+        Open-loop input: the mapping of ``input:`` (``None`` under PI).
+    pi
+        PI settings (``None`` in open loop).
+    source
+        The file it came from.
+    """
+
+    name: str
+    duration_s: float
+    sample_time_s: float = 0.055
+    fan: str = "always_on"
+    max_temperature_c: float = 110.0
+    input: dict[str, Any] | None = None
+    pi: PISettings | None = None
+    description: str = ""
+    source: str = ""
+
+    @property
+    def mode(self) -> str:
+        """``"open_loop"`` or ``"pi"``."""
+        return "pi" if self.pi is not None else "open_loop"
+
+    def n_samples(self, dt_s: float) -> int:
+        """Samples in ``duration_s`` at ``dt_s``."""
+        return max(1, round(self.duration_s / dt_s))
+
+    def voltage_plan(self, dt_s: float) -> np.ndarray:
+        """Open loop: the heater voltage of every sample."""
+        assert self.input is not None  # only called in open loop
+        n, i = self.n_samples(dt_s), self.input
+        kind = i["kind"]
+        if kind == "step":
+            return signals.step(n, dt_s, i["v0_v"], i["v1_v"], i["at_s"])
+        if kind == "prbs":
+            return signals.prbs(n, dt_s, i["low_v"], i["high_v"], i["bit_s"], i["order"], i["seed"])
+        if kind == "multilevel":
+            return signals.multilevel(n, dt_s, i["levels_v"], i["hold_s"], i["seed"])
+        return signals.schedule(n, dt_s, i["points"])
+
+    def setpoint_plan(self, dt_s: float) -> np.ndarray:
+        """PI: the set point of every sample."""
+        assert self.pi is not None  # only called under PI
+        return signals.schedule(self.n_samples(dt_s), dt_s, self.pi.setpoints)
+
+    def dither_plan(self, dt_s: float) -> np.ndarray:
+        """PI: the PRBS added to ``u`` (zeros without dither)."""
+        assert self.pi is not None
+        n, pi = self.n_samples(dt_s), self.pi
+        if pi.dither_amplitude_v2 == 0:
+            return np.zeros(n)
+        a = pi.dither_amplitude_v2
+        return signals.prbs(n, dt_s, -a, a, pi.dither_bit_s, pi.dither_order, pi.dither_seed)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Machine-readable form for the dataset sidecar."""
+        out: dict[str, Any] = {
+            "name": self.name,
+            "description": self.description,
+            "mode": self.mode,
+            "duration_s": self.duration_s,
+            "sample_time_s": self.sample_time_s,
+            "fan": self.fan,
+            "max_temperature_c": self.max_temperature_c,
+            "source": self.source,
+        }
+        if self.input is not None:
+            out["input"] = dict(self.input)
+        if self.pi is not None:
+            from dataclasses import asdict
+
+            out["pi"] = asdict(self.pi)
+        return out
+
+
+def _points(reader: ConfigReader, key: str, what: str) -> tuple[tuple[float, float], ...]:
+    value = reader.raw(key)
+    expected = f"a list of [time_s, {what}] pairs starting at time 0, times increasing"
+    if not isinstance(value, list) or not value:
+        raise reader.error(key, value, expected)
+    pts = []
+    for p in value:
+        if (
+            not isinstance(p, list | tuple)
+            or len(p) != 2
+            or not all(isinstance(x, int | float) and not isinstance(x, bool) for x in p)
+        ):
+            raise reader.error(key, value, expected)
+        pts.append((float(p[0]), float(p[1])))
+    times = [p[0] for p in pts]
+    if times[0] != 0 or any(b <= a for a, b in zip(times, times[1:], strict=False)):
+        raise reader.error(key, value, expected)
+    return tuple(pts)
+
+
+def _input(reader: ConfigReader, v_limit: float) -> dict[str, Any]:
+    kind = reader.choice("kind", INPUT_KINDS)
+    reader.check_keys(INPUT_KEYS[kind], required=INPUT_KEYS[kind][:2] if kind != "schedule" else ("points",))
+    volt = {"minimum": 0.0, "maximum": v_limit}
+    pos = {"minimum": 0.0, "exclusive_minimum": True}
+    if kind == "step":
+        return {
+            "kind": kind,
+            "v0_v": reader.number("v0_v", **volt),
+            "v1_v": reader.number("v1_v", **volt),
+            "at_s": reader.number("at_s", minimum=0.0),
+        }
+    if kind == "prbs":
+        order = reader.integer("order", 9, minimum=5)
+        if order not in signals.LFSR_TAPS:
+            raise reader.error("order", order, f"one of {', '.join(map(str, signals.LFSR_TAPS))}")
+        return {
+            "kind": kind,
+            "low_v": reader.number("low_v", **volt),
+            "high_v": reader.number("high_v", **volt),
+            "bit_s": reader.number("bit_s", **pos),
+            "order": order,
+            "seed": reader.integer("seed", 1, minimum=1),
+        }
+    if kind == "multilevel":
+        levels = reader.number_list("levels_v")
+        if len(levels) < 2 or not all(0 <= x <= v_limit for x in levels):
+            raise reader.error("levels_v", levels, f"at least 2 voltages in 0 .. {v_limit:g}")
+        return {
+            "kind": kind,
+            "levels_v": levels,
+            "hold_s": reader.number("hold_s", **pos),
+            "seed": reader.integer("seed", 1, minimum=0),
+        }
+    points = _points(reader, "points", "volts")
+    if not all(0 <= v <= v_limit for _, v in points):
+        raise reader.error("points", reader.raw("points"), f"voltages in 0 .. {v_limit:g}")
+    return {"kind": kind, "points": [list(p) for p in points]}
+
+
+def _pi(reader: ConfigReader) -> PISettings:
+    reader.check_keys(PI_KEYS, required=("kc_v2_per_c", "ti_s", "setpoints"))
+    dither = reader.section("dither", {})
+    dither.check_keys(DITHER_KEYS)
+    order = dither.integer("order", 9, minimum=5)
+    if order not in signals.LFSR_TAPS:
+        raise dither.error("order", order, f"one of {', '.join(map(str, signals.LFSR_TAPS))}")
+    return PISettings(
+        kc_v2_per_c=reader.number("kc_v2_per_c", minimum=0.0, exclusive_minimum=True),
+        ti_s=reader.number("ti_s", minimum=0.0, exclusive_minimum=True),
+        setpoints=_points(reader, "setpoints", "set point C"),
+        dither_amplitude_v2=dither.number("amplitude_v2", 0.0, minimum=0.0),
+        dither_bit_s=dither.number("bit_s", 0.22, minimum=0.0, exclusive_minimum=True),
+        dither_order=order,
+        dither_seed=dither.integer("seed", 1, minimum=1),
+    )
+
+
+def experiment_from_reader(reader: ConfigReader, name: str = "experiment") -> ExperimentConfig:
+    """Build an :class:`ExperimentConfig` (strict: unknown keys are errors)."""
+    reader.check_keys(TOP_KEYS, required=("duration_s",))
+    if reader.has("input") == reader.has("pi"):
+        raise ConfigError(
+            f"{reader.where()}: give exactly one of 'input' (open loop on the heater voltage) "
+            "or 'pi' (closed loop on set points)"
+        )
+    return ExperimentConfig(
+        name=reader.string("name", name),
+        description=reader.string("description", ""),
+        duration_s=reader.number("duration_s", minimum=0.0, exclusive_minimum=True),
+        sample_time_s=reader.number("sample_time_s", 0.055, minimum=0.005, maximum=10.0),
+        fan=reader.choice("fan", FAN_POLICIES, "always_on"),
+        max_temperature_c=reader.number("max_temperature_c", 110.0, minimum=30.0, maximum=150.0),
+        input=_input(reader.section("input"), 5.0) if reader.has("input") else None,
+        pi=_pi(reader.section("pi")) if reader.has("pi") else None,
+        source=str(reader.source or ""),
+    )
+
+
+def load_experiment(path: str | Path) -> ExperimentConfig:
+    """Read an experiment YAML file."""
+    path = Path(path)
+    return experiment_from_reader(ConfigReader.from_file(path), name=path.stem)
