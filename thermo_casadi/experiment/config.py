@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -148,7 +149,7 @@ def _points(reader: ConfigReader, key: str, what: str) -> tuple[tuple[float, flo
             raise reader.error(key, value, expected)
         pts.append((float(p[0]), float(p[1])))
     times = [p[0] for p in pts]
-    if times[0] != 0 or any(b <= a for a, b in zip(times, times[1:], strict=False)):
+    if times[0] != 0 or any(b <= a for a, b in itertools.pairwise(times)):
         raise reader.error(key, value, expected)
     return tuple(pts)
 
