@@ -56,7 +56,8 @@ class ExperimentConfig:
     sample_time_s
         Host loop period (a lock-step board's own period wins, see ``docs/board.md``).
     fan
-        ``always_on``, ``while_cooling`` (on while the heater command is 0 V) or ``off``.
+        ``always_on``, ``while_cooling`` (on while the heater command is 0 V or, under PI,
+        while the chip is more than 1 C above its set point) or ``off``.
     max_temperature_c
         Software limit: the run stops with the heater off above it.
     input

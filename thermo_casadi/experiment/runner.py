@@ -138,9 +138,12 @@ def run_experiment(
     error: BoardError | None = None
     max_late = 0.0
     every = max(1, n // 10) if lockstep else max(1, round(2.0 / dt))
+    last_t = math.nan
     try:
         for k in range(n):
-            want_fan = config.fan == "always_on" or (config.fan == "while_cooling" and v_cmd <= 0.0)
+            want_fan = config.fan == "always_on" or (
+                config.fan == "while_cooling" and _cooling(v_cmd, last_t, sp_plan[k])
+            )
             if want_fan != fan_on:
                 board.set_fan(want_fan)
                 fan_on = want_fan
@@ -162,6 +165,7 @@ def run_experiment(
                     r.t_s,
                 )
             )
+            last_t = r.temperature_c
             flags["retries"] += r.retries
             flags["watchdog_tripped"] += r.watchdog_tripped
             flags["reset_detected"] += r.reset_detected
@@ -200,6 +204,15 @@ def run_experiment(
         max_jitter_s=max_late,
         flags_seen=flags,
     )
+
+
+#: Under PI, "cooling" means the chip is this much above its set point.
+COOLING_BAND_C = 1.0
+
+
+def _cooling(v_cmd: float, temperature_c: float, setpoint_c: float) -> bool:
+    """The fan policy ``while_cooling``: heater off, or (PI) well above the set point."""
+    return v_cmd <= 0.0 or temperature_c - setpoint_c > COOLING_BAND_C  # NaN set point: False
 
 
 def _stop_reason(r: Reading, limit_c: float) -> str:
