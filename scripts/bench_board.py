@@ -128,6 +128,7 @@ def main() -> None:
     rt = bench_round_trip(args.samples)
     floor = bench_echo_floor(args.samples)
     rate, t_end = bench_closed_loop(args.samples)
+    assert 50.0 < t_end < 100.0, f"closed loop ended at {t_end} C: the PI did not track"  # sanity, not timing
     jit = bench_jitter(args.jitter_s, naive=False)
     empty = bench_empty_ticker(args.jitter_s)
     jit_naive = bench_jitter(min(args.jitter_s, 5.0), naive=True)
@@ -150,7 +151,8 @@ def main() -> None:
     print(f"    median {j50:.3f} ms   p99 {j99:.3f} ms   max {jmax:.3f} ms   (floor: p99 < 2 ms)")
     print(f"    ticks later than 2 ms: {n_late} of {len(jit)}")
     print("  baseline: the same Ticker with no I/O (the machine's own scheduling jitter):")
-    print(f"    median {e50:.3f} ms   p99 {e99:.3f} ms   max {emax:.3f} ms   ticks > 2 ms: {e_late} of {len(empty)}")
+    print(f"    median {e50:.3f} ms   p99 {e99:.3f} ms   max {emax:.3f} ms", end="")
+    print(f"   ticks > 2 ms: {e_late} of {len(empty)}")
     print(
         f"  baseline naive sleep(dt) loop: drifts {jit_naive[-1] * 1e3:.1f} ms in {len(jit_naive)} ticks "
         f"(mean period error {np.mean(naive_period_err) * 1e3:.3f} ms per tick)"
