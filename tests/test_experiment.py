@@ -126,7 +126,8 @@ def test_software_limit_stops_the_run_with_a_safety_trip(
 ) -> None:
     cfg = tmp_path / "hot.yaml"
     cfg.write_text(
-        "name: hot\nduration_s: 30\nmax_temperature_c: 80\ninput: {kind: step, v0_v: 3.5, v1_v: 3.5, at_s: 0}\n"
+        "name: hot\nduration_s: 30\nmax_temperature_c: 80\n"
+        "input: {kind: step, v0_v: 3.5, v1_v: 3.5, at_s: 0}\n"
     )
     assert main(["experiment", str(cfg), "--out", str(tmp_path), "--quiet"]) == 3
     assert "safety trip: over_temperature" in capsys.readouterr().err

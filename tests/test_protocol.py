@@ -112,3 +112,18 @@ def test_parser_never_crashes_and_resyncs_on_the_next_valid_frame(
     assert frames, "the valid frame after the garbage was lost"
     assert frames[-1].tag == tag and frames[-1].message() == message
     assert not parser.pending
+
+
+def test_every_byte_example_in_the_spec_decodes_and_re_encodes(repo) -> None:
+    import re
+
+    text = (repo / "docs" / "protocol.md").read_text()
+    examples = re.findall(r"^\| [^|]+ \| `(7e[0-9a-f ]+)` \|$", text, flags=re.M)
+    assert len(examples) == 18
+    kinds = set()
+    for hexbytes in examples:
+        data = bytes.fromhex(hexbytes)
+        tag, message = p.decode(data)
+        assert p.encode(message, tag) == data
+        kinds.add(type(message))
+    assert kinds == set(p.MESSAGE_TYPES.values())  # every frame type is documented
