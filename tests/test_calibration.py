@@ -90,3 +90,21 @@ def test_yaml_round_trip_and_strict_keys(tmp_path: Path, repo: Path) -> None:
     bad.write_text("v_max_v: 6.0\n")
     with pytest.raises(ConfigError, match=r"v_max_v = 6\.0: expected <= dac_full_scale_v"):
         load_calibration(bad)
+
+
+def test_calibrate_command_measures_on_the_simulated_chip(tmp_path: Path) -> None:
+    from thermo_casadi.cli import main
+
+    plant = tmp_path / "chip.yaml"
+    plant.write_text("kind: hammerstein\nnoise_std_c: 0.02\nsensor: {r0_ohm: 103.0, a_per_c: 0.00381}\n")
+    truth = Calibration(r0_ohm=103.0, a_per_c=0.00381)
+    code95 = str(truth.celsius_to_code(95.0))  # the second point as if read off a hot plate run
+    out = tmp_path / "chip_cal.yaml"
+    args = ["calibrate", "--point", "25", "--point", "95", code95, "--device", "sim", "--plant", str(plant)]
+    assert main([*args, "--no-prompt", "--samples", "200", "--out", str(out)]) == 0
+    cal = load_calibration(out)
+    assert cal.r0_ohm == pytest.approx(103.0, abs=0.01) and cal.a_per_c == pytest.approx(0.00381, rel=1e-3)
+    import json
+
+    result = json.loads(out.with_suffix(".json").read_text())
+    assert result["points"][0]["samples"] == 200 and result["points"][1]["code"] == float(code95)
