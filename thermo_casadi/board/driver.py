@@ -20,9 +20,8 @@ from __future__ import annotations
 import contextlib
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import serial
 
@@ -158,7 +157,6 @@ class BoardStats:
     bad_frames: int = 0
     stale_frames: int = 0
     resets: int = 0
-    extra: dict[str, Any] = field(default_factory=dict)
 
 
 class Board:

@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import contextlib
 import errno
-import math
 import os
 import random
 import select
@@ -32,7 +31,6 @@ from typing import Literal
 
 from .protocol import (
     PROTOCOL_VERSION,
-    REPLY,
     ClearLatchReply,
     Cmd,
     DacReply,
@@ -135,12 +133,6 @@ class Firmware:
         self._last: tuple[int, int, bytes, bytes] | None = None  # tag, code, payload, reply
         if not first:
             self.counters.resets += 1
-
-    def board_time_s(self, wall: float | None = None) -> float:
-        """Time the plant should be at now: virtual in lock-step, wall clock in real time."""
-        if self.clock == "lockstep":
-            return self.sim_time_s
-        return (time.monotonic() if wall is None else wall) - self._wall_start
 
     def sensor_fault(self) -> Status:
         """Open/short from the fault schedule (the ADC code shows it, too)."""
@@ -440,16 +432,3 @@ class SimulatedBoard:
                 return
             except OSError:
                 return
-
-
-def reply_code(request_code: int) -> int:
-    """Reply code of a request code."""
-    return request_code | REPLY
-
-
-def quantised_volts(config: SimConfig, volts: float) -> float:
-    """What the supply makes of a requested voltage through the board's DAC (for checks)."""
-    code = config.sensor.volts_to_dac(volts)
-    v = config.sensor.dac_to_volts(code)
-    v += config.supply_quadratic_per_v * v * v
-    return min(max(v, 0.0), config.v_max_v) if math.isfinite(v) else 0.0

@@ -56,7 +56,7 @@ def _experiment(args: argparse.Namespace) -> int:
     plant = load_sim_config(args.plant) if args.device == "sim" else None
     with open_board(
         args.device,
-        plant=plant,
+        plant=plant if args.device == "sim" else args.plant,  # a plant for a real port is refused there
         faults=args.faults,
         clock=args.clock,
         calibration=args.calibration,
@@ -112,7 +112,7 @@ def _meta(config: ExperimentConfig, board: Board, result: ExperimentResult, args
             "board_id": info.board_id if info else None,
             "simulated": info.simulated if info else None,
             "watchdog_s": args.watchdog,
-            "stats": {k: v for k, v in vars(board.stats).items() if k != "extra"},
+            "stats": vars(board.stats),
         },
         "calibration": board.calibration.to_dict(),
         "plant": plant.to_dict() if plant is not None else None,
