@@ -204,3 +204,83 @@ def test_board_sim_command_runs_as_its_own_process() -> None:
         proc.terminate()
         proc.wait(timeout=10)
     assert proc.returncode == 0
+
+
+def test_supply_limit_and_nonlinearity_shape_the_heating() -> None:
+    """The host asks 3.5 V on a chip whose supply saturates at 3.0 V and bends by +2 % per V."""
+    v_cmd = 3.5
+    runs = {}
+    hot_ok = QUIET.replace(overtemp_c=160.0)  # 3.5 V on model 4 settles at 138 C
+    for name, cfg in (
+        ("ideal", hot_ok),
+        ("limited", hot_ok.replace(v_max_v=3.0)),
+        ("bent", hot_ok.replace(supply_quadratic_per_v=0.02)),
+    ):
+        with open_board("sim", plant=cfg) as board:
+            runs[name] = [board.exchange(v_cmd if k < 400 else 2.0) for k in range(800)]
+    model = default_model()
+    cal = hot_ok.sensor
+    hot_q, cool_q = (cal.dac_to_volts(cal.volts_to_dac(v)) for v in (3.5, 2.0))  # what the 12-bit DAC makes
+    for name, hot_v, cool_v in (
+        ("ideal", hot_q, cool_q),
+        ("limited", 3.0, cool_q),
+        ("bent", min(3.5, hot_q + 0.02 * hot_q**2), cool_q + 0.02 * cool_q**2),  # bent, then limited
+    ):
+        v_true = np.r_[np.full(400, hot_v), np.full(400, cool_v)]
+        ref = model.simulate(v_true, x0="zero").temperature_c
+        got = np.array([r.temperature_c for r in runs[name]])
+        assert np.max(np.abs(got - ref)) < 0.004, name  # one ADC code
+    assert all(
+        r.voltage_v == pytest.approx(3.5, abs=0.002) for r in runs["limited"][:400]
+    )  # the host cannot see it
+
+
+def test_reply_delay_beyond_the_timeout_is_a_timeout_not_a_wrong_answer() -> None:
+    cfg = QUIET.replace(faults=Faults(delay_ms=60.0))
+    with open_board("sim", plant=cfg, timeout_s=0.2) as board:  # 60 ms < 200 ms: slow but fine
+        assert [board.exchange(1.0).seq for _ in range(3)] == [0, 1, 2]
+        board.timeout_s = 0.03  # now every reply comes too late
+        board.port.timeout = 0.03
+        board.retries = 0  # (with a retry, the first reply would arrive during it, and count)
+        with pytest.raises(BoardTimeout):
+            board.exchange(1.0)
+        time.sleep(0.3)
+        board.timeout_s = board.port.timeout = 0.5
+        r = board.exchange(1.0)  # the late replies of the failed call are discarded by their tag
+        assert board.stats.stale_frames >= 1 and r.seq == 4
+
+
+def test_driver_over_a_socket_url() -> None:
+    import select
+    import socket
+    import threading
+
+    with SimulatedBoard(QUIET) as sim:
+        server = socket.create_server(("127.0.0.1", 0))
+        port_no = server.getsockname()[1]
+        stop = threading.Event()
+
+        def bridge() -> None:  # a serial-to-TCP server, like ser2net in front of the board
+            conn, _ = server.accept()
+            ser = serial.serial_for_url(sim.port, timeout=0)
+            while not stop.is_set():
+                ready, _, _ = select.select([conn, ser.fileno()], [], [], 0.05)
+                if conn in ready:
+                    data = conn.recv(4096)
+                    if not data:
+                        break
+                    ser.write(data)
+                if ser.fileno() in ready:
+                    conn.sendall(ser.read(ser.in_waiting or 1))
+            conn.close()
+            ser.close()
+
+        th = threading.Thread(target=bridge, daemon=True)
+        th.start()
+        with open_board(f"socket://127.0.0.1:{port_no}", timeout_s=0.5) as board:
+            assert board.identify().simulated
+            readings = [board.exchange(3.0) for _ in range(40)]
+        stop.set()
+        th.join(timeout=2)
+        server.close()
+    assert readings[-1].temperature_c > readings[0].temperature_c + 40
