@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import contextlib
 import math
+import random
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -207,7 +208,9 @@ class Board:
         self.stats = BoardStats()
         self.info: BoardInfo | None = None
         self._parser = FrameParser()
-        self._tag = 0
+        # a random first tag: a new session's first request must not look like a retry of the
+        # last request of the previous one (the board answers a repeated tag from its cache)
+        self._tag = random.randrange(255)
         self._t0 = time.monotonic()
         self._last_seq: int | None = None
         self._closed = False
