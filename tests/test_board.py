@@ -240,12 +240,11 @@ def test_reply_delay_beyond_the_timeout_is_a_timeout_not_a_wrong_answer() -> Non
     with open_board("sim", plant=cfg, timeout_s=0.2) as board:  # 60 ms < 200 ms: slow but fine
         assert [board.exchange(1.0).seq for _ in range(3)] == [0, 1, 2]
         board.timeout_s = 0.03  # now every reply comes too late
-        board.port.timeout = 0.03
         board.retries = 0  # (with a retry, the first reply would arrive during it, and count)
         with pytest.raises(BoardTimeout):
             board.exchange(1.0)
         time.sleep(0.3)
-        board.timeout_s = board.port.timeout = 0.5
+        board.timeout_s = 0.5
         r = board.exchange(1.0)  # the late replies of the failed call are discarded by their tag
         assert board.stats.stale_frames >= 1 and r.seq == 4
 

@@ -20,6 +20,7 @@ from __future__ import annotations
 import contextlib
 import math
 import random
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -179,6 +180,11 @@ class Board:
     simulator
         The in-process simulated board behind ``port``, stopped on close.
 
+    Notes
+    -----
+    Requests are serialised by a lock, so a GUI thread may call :meth:`read`
+    while a control loop runs; each call still waits for its own reply.
+
     Raises
     ------
     ValueError
@@ -195,13 +201,10 @@ class Board:
         device: str = "",
         simulator: SimulatedBoard | None = None,
     ) -> None:
-        if not (math.isfinite(timeout_s) and timeout_s > 0):
-            raise ValueError(f"timeout_s = {timeout_s!r}: expected a number > 0")
         if retries < 0:
             raise ValueError(f"retries = {retries!r}: expected >= 0")
         self.port = port
         self.calibration = calibration or Calibration()
-        self.timeout_s = float(timeout_s)
         self.retries = int(retries)
         self.device = device or str(getattr(port, "port", "") or "")
         self.simulator = simulator
@@ -214,8 +217,8 @@ class Board:
         self._t0 = time.monotonic()
         self._last_seq: int | None = None
         self._closed = False
-        port.timeout = self.timeout_s
-        port.write_timeout = self.timeout_s
+        self._lock = threading.RLock()  # one request at a time, whichever thread asks
+        self.timeout_s = timeout_s
 
     # -- life cycle -------------------------------------------------------------
     def __enter__(self) -> Board:
@@ -242,6 +245,19 @@ class Board:
     def closed(self) -> bool:
         """Whether :meth:`close` was called."""
         return self._closed
+
+    @property
+    def timeout_s(self) -> float:
+        """Time to wait for each reply before re-sending (setting it reconfigures the port)."""
+        return self._timeout_s
+
+    @timeout_s.setter
+    def timeout_s(self, value: float) -> None:
+        if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
+            raise ValueError(f"timeout_s = {value!r}: expected a number > 0")
+        self._timeout_s = float(value)
+        self.port.timeout = self._timeout_s
+        self.port.write_timeout = self._timeout_s
 
     @property
     def max_call_time_s(self) -> float:
@@ -365,6 +381,10 @@ class Board:
         return self._tag
 
     def _request(self, request: Message) -> Message:
+        with self._lock:
+            return self._request_locked(request)
+
+    def _request_locked(self, request: Message) -> Message:
         if self._closed and not isinstance(request, SetDac):
             raise BoardError(f"{self.device}: board is closed")
         expected = REPLY_TYPES[type(request)]

@@ -75,6 +75,7 @@ def _experiment(args: argparse.Namespace) -> int:
     info = summary(result)
     info.update(files={"csv": csv, "sidecar": csv.with_suffix(".yaml"), "png": csv.with_suffix(".png")})
     info["experiment"] = config.name
+    info["fan_policy"] = config.fan
     write_json(csv.with_suffix(".json"), info)
     print(
         f"{config.name}: {result.stop_reason}, {result.samples} samples, T {info['temperature_c']['min']:.2f}"
