@@ -52,6 +52,16 @@ def test_lockstep_readings_are_the_model_simulation() -> None:
     assert readings[-1].board_time_s == pytest.approx(0.055 * (len(v) - 1))
 
 
+def test_a_model_object_is_a_plant() -> None:
+    model = default_model().replace(
+        params={**default_model().params, "b2": 1.118}, name="half_gain"
+    )  # half DC gain
+    with open_board("sim", plant=model) as board:
+        assert board.simulator.config.name == "half_gain"
+        readings = [board.exchange(2.0) for _ in range(2000)]
+    assert readings[-1].temperature_c == pytest.approx(model.steady_temperature(2.0), abs=0.1)
+
+
 def test_retries_recover_from_drops_corruption_and_garbage() -> None:
     """A bad line changes nothing: the same readings as on a clean line, only retries."""
     bad_line = Faults(drop_prob=0.15, corrupt_prob=0.15, garbage_prob=0.3)

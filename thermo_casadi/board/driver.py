@@ -28,6 +28,7 @@ from pathlib import Path
 import serial
 
 from ..errors import BoardError, BoardProtocolError, BoardTimeout, ConfigError
+from ..model import HammersteinModel
 from .calibration import Calibration, load_calibration
 from .faults import Faults, load_faults
 from .protocol import (
@@ -50,7 +51,7 @@ from .protocol import (
     Watchdog,
     encode,
 )
-from .simconfig import SimConfig, load_sim_config
+from .simconfig import SimConfig, default_sim_config, load_sim_config
 from .simulated import CLOCKS, Clock, SimulatedBoard
 
 DEFAULT_TIMEOUT_S = 0.2
@@ -472,9 +473,11 @@ class Board:
                 return "bad" if parser.errors > errors_before else "timeout"
 
 
-def _as_sim_config(plant: SimConfig | str | Path | None) -> SimConfig:
+def _as_sim_config(plant: SimConfig | HammersteinModel | str | Path | None) -> SimConfig:
     if isinstance(plant, SimConfig):
         return plant
+    if isinstance(plant, HammersteinModel):  # e.g. an identified model, with the default board around it
+        return default_sim_config().replace(model=plant, name=plant.name, source="in memory")
     return load_sim_config(plant)
 
 
@@ -493,7 +496,7 @@ def _as_calibration(calibration: Calibration | str | Path | None) -> Calibration
 def open_board(
     device: str,
     *,
-    plant: SimConfig | str | Path | None = None,
+    plant: SimConfig | HammersteinModel | str | Path | None = None,
     faults: Faults | str | Path | None = None,
     clock: Clock = "lockstep",
     calibration: Calibration | str | Path | None = None,
@@ -510,8 +513,10 @@ def open_board(
         ``"sim"`` for an in-process simulated board (a thread behind a real
         pseudo-terminal and the real protocol), or a pyserial device / URL.
     plant
-        ``"sim"`` only: a plant file, a :class:`SimConfig`, or ``None`` for
-        paper model 4 (``configs/plants/paper_model4.yaml``).
+        ``"sim"`` only: a plant file, a :class:`SimConfig`, a
+        :class:`~thermo_casadi.model.HammersteinModel` (simulated with the default
+        noise, limits and firmware), or ``None`` for paper model 4
+        (``configs/plants/paper_model4.yaml``).
     faults
         ``"sim"`` only: faults replacing the plant file's ``faults:`` (a file or :class:`Faults`).
     clock
