@@ -188,3 +188,22 @@ def test_shipped_experiment_configs_load() -> None:
     modes = {load_experiment(f).mode for f in files}
     assert modes == {"open_loop", "pi"}
     assert default_sim_config().kind == "hammerstein"
+
+
+def test_a_board_lost_mid_run_keeps_the_data_and_exits_2(
+    tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    faults = tmp_path / "dead.yaml"
+    faults.write_text("stop_answering_at_s: 3.0\n")
+    cfg = EXPERIMENTS / "step_model4.yaml"
+    assert main(["experiment", str(cfg), "--faults", str(faults), "--out", str(tmp_path), "--quiet"]) == 2
+    assert "no reply to Exchange" in capsys.readouterr().err
+    ds = read_dataset(tmp_path / "step_2v25_to_3v.csv")
+    assert len(ds) == 55 and ds.meta["stop_reason"] == "board_error"  # samples at 0 .. 2.97 s
+
+
+def test_plant_options_are_refused_for_a_real_port(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    cfg = EXPERIMENTS / "step_model4.yaml"
+    plant = EXPERIMENTS.parent / "plants" / "chip_network.yaml"
+    assert main(["experiment", str(cfg), "--device", "/dev/ttyUSB7", "--plant", str(plant)]) == 2
+    assert "plant and faults apply to device 'sim' only" in capsys.readouterr().err
