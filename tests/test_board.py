@@ -293,3 +293,18 @@ def test_driver_over_a_socket_url() -> None:
         th.join(timeout=2)
         server.close()
     assert readings[-1].temperature_c > readings[0].temperature_c + 40
+
+
+def test_seeded_noise_does_not_depend_on_other_commands() -> None:
+    runs = []
+    for chatty in (False, True):
+        with open_board("sim") as board:  # noise 0.02 C, seed 0
+            codes = []
+            for k in range(100):
+                if chatty and k % 10 == 0:
+                    board.set_fan(False)
+                    board.heartbeat()
+                codes.append(board.exchange(2.0).adc_code)
+            runs.append(codes)
+    assert runs[0] == runs[1]
+    assert len(set(np.diff(runs[0][60:]))) > 3  # there is noise to compare

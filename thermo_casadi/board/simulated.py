@@ -158,15 +158,19 @@ class Firmware:
         v += self.config.supply_quadratic_per_v * v * v
         return min(max(v, 0.0), self.config.v_max_v)
 
-    def adc_code(self) -> int:
-        """One ADC conversion of the (noisy) sensor."""
+    def adc_code(self, noise: bool = True) -> int:
+        """One ADC conversion of the sensor; ``noise=False`` for status-only replies.
+
+        Only samples draw noise, so the noise sequence (and a seeded run's data)
+        does not depend on how many fan or watchdog commands were sent.
+        """
         fault = self.sensor_fault()
         if fault == Status.SENSOR_OPEN:
             return self.sensor.adc_max
         if fault == Status.SENSOR_SHORT:
             return 0
         t = self.plant.temperature_c
-        if self.config.noise_std_c > 0:
+        if noise and self.config.noise_std_c > 0:
             t += self.noise.gauss(0.0, self.config.noise_std_c)
         return self.sensor.celsius_to_code(t)
 
@@ -267,7 +271,7 @@ class Firmware:
                 return ErrorReply(ErrorCode.BAD_VALUE, code)
             self.dac_code = 0 if self.latched else dac  # latched: the request is not even stored
             if code == Cmd.SET_DAC:
-                return DacReply(self.applied_dac(), self.status(self.adc_code()))
+                return DacReply(self.applied_dac(), self.status(self.adc_code(noise=False)))
             return self._sample(ExchangeReply, advance=True)
         if code == Cmd.READ:
             return self._sample(Sample, advance=False)
@@ -276,17 +280,17 @@ class Firmware:
             if on not in (0, 1):
                 return ErrorReply(ErrorCode.BAD_VALUE, code)
             self.fan = bool(on)
-            return FanReply(self.status(self.adc_code()))
+            return FanReply(self.status(self.adc_code(noise=False)))
         if code == Cmd.WATCHDOG:
             ms = msg.timeout_ms  # type: ignore[attr-defined]
             if ms < WATCHDOG_MIN_MS:
                 return ErrorReply(ErrorCode.BAD_VALUE, code)
             self.watchdog_ms = ms
-            return WatchdogReply(ms, self.status(self.adc_code()))
+            return WatchdogReply(ms, self.status(self.adc_code(noise=False)))
         if code == Cmd.HEARTBEAT:
-            return HeartbeatReply(self.status(self.adc_code()))
+            return HeartbeatReply(self.status(self.adc_code(noise=False)))
         # CLEAR_LATCH: only once the chip is well below the cutoff
-        adc = self.adc_code()
+        adc = self.adc_code(noise=False)
         if self.latched and self.sensor.celsius_to_code(self.plant.temperature_c) < self.clear_code:
             self.latched = False
         return ClearLatchReply(self.status(adc))
