@@ -87,3 +87,20 @@ def test_c_equals_casadi_on_10000_random_inputs(tmp_path) -> None:
     assert worst <= 1e-12
     assert np.any(V[0] == 0.0) and np.any(np.isclose(V[0], 3.3, atol=1e-12))
     compiled.close()
+
+
+def test_delay_compensation_keeps_the_delayed_loop_exact() -> None:
+    model = paper_model(4)
+    r = setpoint_steps(FIG10, 10.0, model.dt_s)
+
+    def run(delay_in_law: int) -> dict:
+        ctl = model_following_pi(model, GAINS, 3.5, delay_samples=delay_in_law)
+        res = simulate_closed_loop(model, ctl, r, initial_temperature_c=55.0, delay_samples=1)
+        return run_metrics(
+            {"t_s": res.t_s, "target_c": r, "temperature_c": res.temperature_c, "voltage_v": res.voltage_v}
+        )["run"]
+
+    compensated, naive = run(1), run(0)
+    assert compensated["worst_overshoot_c"] < 1e-9 and compensated["worst_error_after_s_c"] < 1e-6
+    assert compensated["mean_heating_c_per_s"] >= 30 and compensated["mean_cooling_c_per_s"] <= -20
+    assert naive["worst_overshoot_c"] > 0.5  # ignoring the loop's one-sample delay costs overshoot

@@ -61,8 +61,10 @@ class ClosedLoopResult:
 _MAX_CACHED = 8
 
 
-def _loop_function(controller: Controller, plant: HammersteinModel, n_samples: int) -> ca.Function:
-    key = ("loop", plant.structure, n_samples)
+def _loop_function(
+    controller: Controller, plant: HammersteinModel, n_samples: int, delay_samples: int = 0
+) -> ca.Function:
+    key = ("loop", plant.structure, n_samples, delay_samples)
     if key in controller._cache:
         return controller._cache[key]
     n = plant.structure.n
@@ -77,14 +79,34 @@ def _loop_function(controller: Controller, plant: HammersteinModel, n_samples: i
     ambient = ca.SX.sym("ambient")
     y = xp[n - 1] + ambient
     v, s_next, diag = law(r, y, s, P)
-    q = plant.structure.q_of_u(plant.structure.u_of_v(v), theta)
+    # with a delay the heater gets the voltage computed one sample earlier
+    v_pending = ca.SX.sym("v_pending")
+    v_heater = v_pending if delay_samples else v
+    q = plant.structure.q_of_u(plant.structure.u_of_v(v_heater), theta)
     x_next = ca.mtimes(Ad, xp) + Bd * q
-    step = ca.Function("loop_step", [xp, s, r, P, theta, Ad, Bd, ambient], [x_next, s_next, y, v, q, diag])
-    run = step.mapaccum("loop", n_samples, 2)
+    step = ca.Function(
+        "loop_step",
+        [xp, s, v_pending, r, P, theta, Ad, Bd, ambient],
+        [x_next, s_next, v, y, v_heater, q, diag],
+    )
+    run = step.mapaccum("loop", n_samples, 3)
     if len(controller._cache) >= _MAX_CACHED:  # PCR programs of many lengths: keep memory bounded
         controller._cache.pop(next(iter(controller._cache)))
     controller._cache[key] = run
     return run
+
+
+def _voltage_for_q(plant: HammersteinModel, q: float) -> float:
+    """The heater voltage whose q is ``q`` (bisection; q(v) increases over the heater's range)."""
+    if q <= 0:
+        return 0.0
+    lo, hi = 0.0, 1.0
+    while float(plant.q_of_v(hi)) < q and hi < 1e3:
+        hi *= 2
+    for _ in range(80):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if float(plant.q_of_v(mid)) < q else (lo, mid)
+    return 0.5 * (lo + hi)
 
 
 def plant_steady_state(plant: HammersteinModel, temperature_c: float) -> np.ndarray:
@@ -103,6 +125,7 @@ def simulate_closed_loop(
     x0: Sequence[float] | None = None,
     state0: Sequence[float] | None = None,
     params: Any = None,
+    delay_samples: int = 0,
 ) -> ClosedLoopResult:
     """Run ``controller`` on ``plant`` for a set-point sequence (one value per sample).
 
@@ -122,6 +145,11 @@ def simulate_closed_loop(
         Initial controller state (default: ``controller.initial_state`` — bumpless).
     params
         Controller parameter vector (default: ``controller.params``).
+    delay_samples
+        0: the voltage computed at sample ``k`` heats over ``[t_k, t_k+1)``;
+        1: over ``[t_k+1, t_k+2)``, as in the board loop (one exchange per
+        sample applies the previous sample's voltage). The heater starts with
+        the steady-state voltage of the initial temperature.
 
     Returns
     -------
@@ -145,8 +173,12 @@ def simulate_closed_loop(
     p = controller.params if params is None else np.asarray(params, dtype=float).ravel()
     s_init = controller.initial_state(r[0], y0, p) if state0 is None else np.asarray(state0, dtype=float)
     Ad, Bd = plant.discretise()
-    run = _loop_function(controller, plant, r.size)
-    X, S, Y, V, Q, D = run(x_init, s_init, r.reshape(1, -1), p, plant.theta, Ad, Bd, plant.ambient_c)
+    if delay_samples not in (0, 1):
+        raise ValueError(f"delay_samples = {delay_samples!r}: expected 0 or 1")
+    q0 = (y0 - plant.ambient_c) / plant.dc_gain()
+    v0 = _voltage_for_q(plant, q0)
+    run = _loop_function(controller, plant, r.size, delay_samples)
+    X, S, _, Y, V, Q, D = run(x_init, s_init, v0, r.reshape(1, -1), p, plant.theta, Ad, Bd, plant.ambient_c)
     D = np.array(D)
     return ClosedLoopResult(
         t_s=np.arange(r.size) * plant.dt_s,

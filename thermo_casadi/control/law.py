@@ -135,6 +135,13 @@ class ControllerOptions:
     reference_tau_s
         ``model_following`` only: time constant of the critically damped
         reference filter, in s (0.1 s: 55 -> 95 C in about 1.2 s on the paper's chip).
+    delay_samples
+        ``model_following`` only: samples between the measurement and the
+        moment its output reaches the heater. 0: the output acts at once (the
+        paper's assumption); 1: it acts from the next sample, as in our loop,
+        where one "set DAC then read ADC" exchange per sample applies the
+        voltage computed at the previous sample. With 1 the model copy
+        predicts one sample ahead, so the delay costs no overshoot.
     parameters
         ``"passed"``: gains and model numbers are the ``params`` input (change them
         without recompiling); ``"baked"``: constants in the function, ``params`` is empty.
@@ -150,6 +157,7 @@ class ControllerOptions:
     tracking_time_s: float | None = None
     operating_point_c: float = 55.0
     reference_tau_s: float = 0.1
+    delay_samples: int = 0
     parameters: ParameterMode = "passed"
     newton_iterations: int = DEFAULT_ITERATIONS
     name: str = "thermo_pi"
@@ -169,6 +177,8 @@ class ControllerOptions:
             raise ConfigError(f"tracking_time_s = {self.tracking_time_s!r}: expected a number > 0 or null")
         if not (isinstance(self.reference_tau_s, int | float) and 0 < self.reference_tau_s < math.inf):
             raise ConfigError(f"reference_tau_s = {self.reference_tau_s!r}: expected a number of seconds > 0")
+        if self.delay_samples not in (0, 1):
+            raise ConfigError(f"delay_samples = {self.delay_samples!r}: expected 0 or 1")
         if not isinstance(self.newton_iterations, int) or self.newton_iterations < 1:
             raise ConfigError(f"newton_iterations = {self.newton_iterations!r}: expected an integer >= 1")
         if not (isinstance(self.name, str) and self.name.isidentifier() and self.name.isascii()):
@@ -228,7 +238,7 @@ class Controller:
     @property
     def state_names(self) -> tuple[str, ...]:
         """Layout of the state vector."""
-        return state_names_for(self.options.kind, self.model.structure.n)
+        return state_names_for(self.options.kind, self.model.structure.n, self.options.delay_samples)
 
     @property
     def diagnostic_names(self) -> tuple[str, ...]:
@@ -255,10 +265,11 @@ class Controller:
         return np.array(self.init_function(setpoint_c, measurement_c, p)).ravel()
 
 
-def state_names_for(kind: str, n: int) -> tuple[str, ...]:
+def state_names_for(kind: str, n: int, delay_samples: int = 0) -> tuple[str, ...]:
     """State layout of a controller ``kind`` on a model of order ``n``."""
     if kind == "model_following":
-        return STATE_NAMES + REFERENCE_STATE_NAMES + tuple(f"xm{i + 1}" for i in range(n))
+        names = STATE_NAMES + REFERENCE_STATE_NAMES + tuple(f"xm{i + 1}" for i in range(n))
+        return names + (("q_pending",) if delay_samples else ())
     return STATE_NAMES
 
 
@@ -306,20 +317,32 @@ def _reference_step(tau, dt: float, ref, target):
     return ca.vertcat(pos_next, rate_next)
 
 
-def _model_copy(model: HammersteinModel, ref, xm, r, ambient, tau, q_max) -> tuple:
+def _model_copy(model: HammersteinModel, delay: int, z, r, ambient, tau, q_max) -> tuple:
     """Reference filter and model copy of ``model_following``.
 
-    Returns ``(q_ff, y_model_c, ref_next, xm_next)``: the feedforward that puts
-    the model copy's next output on the reference (clipped to ``[0, q_max]``),
-    the copy's current output in C, and the next filter and copy states.
+    ``z`` is the whole state ``[integral, reference (2), xm (n), (q_pending)]``.
+    Returns ``(q_ff, y_model_c, copy_next)``: the feedforward that puts the
+    model copy's output on the reference at the first sample it can affect
+    (clipped to ``[0, q_max]``), the copy's current output in C, and the next
+    reference and copy states (everything but the integral).
     """
     Ad, Bd = (ca.DM(a) for a in model.discretise())
     n = model.structure.n
+    ref, xm = z[1:3], z[3 : 3 + n]
     ref_next = _reference_step(tau, model.dt_s, ref, r - ambient)
-    free = ca.mtimes(Ad, xm)  # where the copy goes with q = 0
-    q_ff = (ref_next[0] - free[n - 1]) / float(Bd[n - 1])  # C Bd = b1 dt + ... > 0 for a zero
+    if delay:
+        x_start = ca.mtimes(Ad, xm) + Bd * z[3 + n]  # the copy when the new input starts to act
+        aim = _reference_step(tau, model.dt_s, ref_next, r - ambient)
+    else:
+        x_start, aim = xm, ref_next
+    free = ca.mtimes(Ad, x_start)  # where the copy goes with q = 0
+    q_ff = (aim[0] - free[n - 1]) / float(Bd[n - 1])  # C Bd = b1 dt + ... > 0 for a zero
     q_ff = ca.fmin(ca.fmax(q_ff, 0), q_max)
-    return q_ff, xm[n - 1] + ambient, ref_next, free + Bd * q_ff
+    if delay:
+        copy_next = ca.vertcat(ref_next, x_start, q_ff)
+    else:
+        copy_next = ca.vertcat(ref_next, free + Bd * q_ff)
+    return q_ff, xm[n - 1] + ambient, copy_next
 
 
 def _law(model: HammersteinModel, options: ControllerOptions, r, y, z, P) -> tuple:
@@ -335,8 +358,8 @@ def _law(model: HammersteinModel, options: ControllerOptions, r, y, z, P) -> tup
     zi = z[0]
     if following:
         # the PI only closes the gap between the model copy and the chip
-        q_ff, y_model, ref_next, xm_next = _model_copy(
-            model, z[1:3], z[3:], r, ambient, P[6 + structure.m - 1], upper
+        q_ff, y_model, copy_next = _model_copy(
+            model, options.delay_samples, z, r, ambient, P[6 + structure.m - 1], upper
         )
         e_pi = y_model - y
     else:
@@ -368,7 +391,7 @@ def _law(model: HammersteinModel, options: ControllerOptions, r, y, z, P) -> tup
     z_next = ca.if_else(finite, z_next, zi)
     diag = ca.vertcat(e, demand, applied, u, saturation, z_next)
     if following:
-        state_next = ca.if_else(finite, ca.vertcat(z_next, ref_next, xm_next), z)
+        state_next = ca.if_else(finite, ca.vertcat(z_next, copy_next), z)
         return v, state_next, diag
     return v, z_next, diag
 
@@ -386,7 +409,8 @@ def _init(model: HammersteinModel, options: ControllerOptions, r, y, P):
         # reference and model copy at rest at the measured temperature; PI idle
         Ad, Bd = model.discretise()
         x_unit = np.linalg.solve(np.eye(structure.n) - Ad, Bd.ravel())  # steady state per unit q
-        return ca.vertcat(0, y - ambient, 0, ca.DM(x_unit) * q_ss)
+        pending = [q_ss] if options.delay_samples else []
+        return ca.vertcat(0, y - ambient, 0, ca.DM(x_unit) * q_ss, *pending)
     if options.kind == "linearizing":
         target = q_ss
     else:
@@ -460,7 +484,7 @@ def build_controller(
         values["reference_tau_s"] = float(options.reference_tau_s)
     P = ca.SX.sym("params", len(values))
     r, y = ca.SX.sym("setpoint"), ca.SX.sym("measurement")
-    z = ca.SX.sym("state", len(state_names_for(options.kind, structure.n)))
+    z = ca.SX.sym("state", len(state_names_for(options.kind, structure.n, options.delay_samples)))
     v, z_next, diag = _law(model, options, r, y, z, P)
     z0 = _init(model, options, r, y, P)
     P_in = P

@@ -2,9 +2,11 @@
 
 ``default``
     ``model_following``: reference filter + model-inverse feedforward +
-    linearizing PI with conditional anti-windup (meets the PCR targets).
+    linearizing PI with conditional anti-windup, compensating the loop's
+    one-sample delay (meets the PCR targets).
 ``paper``
-    The paper's linearizing PI with conditional integration (Fig. 10).
+    The paper's linearizing PI with conditional integration (Fig. 10),
+    as published: it assumes the output acts at once.
 ``paper_no_antiwindup``
     The same without anti-windup (Fig. 11).
 ``linear_pi``
@@ -22,7 +24,9 @@ from ..model import HammersteinModel
 from .law import Controller, ControllerOptions, Gains, build_controller
 
 PRESETS: dict[str, ControllerOptions] = {
-    "default": ControllerOptions(kind="model_following", anti_windup="conditional", name="thermo_default"),
+    "default": ControllerOptions(
+        kind="model_following", anti_windup="conditional", delay_samples=1, name="thermo_default"
+    ),
     "paper": ControllerOptions(kind="linearizing", anti_windup="conditional", name="thermo_paper"),
     "paper_no_antiwindup": ControllerOptions(kind="linearizing", anti_windup="none", name="thermo_paper_naw"),
     "linear_pi": ControllerOptions(kind="linear_v", operating_point_c=55.0, name="thermo_linear_pi"),
