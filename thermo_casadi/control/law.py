@@ -338,10 +338,8 @@ def _model_copy(model: HammersteinModel, delay: int, z, r, ambient, tau, q_max) 
     free = ca.mtimes(Ad, x_start)  # where the copy goes with q = 0
     q_ff = (aim[0] - free[n - 1]) / float(Bd[n - 1])  # C Bd = b1 dt + ... > 0 for a zero
     q_ff = ca.fmin(ca.fmax(q_ff, 0), q_max)
-    if delay:
-        copy_next = ca.vertcat(ref_next, x_start, q_ff)
-    else:
-        copy_next = ca.vertcat(ref_next, free + Bd * q_ff)
+    # with a delay, the copy steps to x_start and remembers q_ff for the next sample
+    copy_next = ca.vertcat(ref_next, x_start, q_ff) if delay else ca.vertcat(ref_next, free + Bd * q_ff)
     return q_ff, xm[n - 1] + ambient, copy_next
 
 
