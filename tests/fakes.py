@@ -20,7 +20,7 @@ from thermo_casadi.runtime.loop import ControlOutput
 class Flags:
     sensor_open: bool = False
     sensor_short: bool = False
-    over_temperature: bool = False
+    over_temperature_latched: bool = False
     watchdog_tripped: bool = False
     reset_detected: bool = False
 
@@ -28,13 +28,18 @@ class Flags:
 @dataclass
 class FakeReading:
     temperature_c: float
+    voltage_v: float
     flags: Flags = field(default_factory=Flags)
     adc_code: int = 0
     dac_code: int = 0
 
 
 class ModelBoard:
-    """Lock-step board on a Hammerstein model: exchange(v) holds v for one sample."""
+    """Lock-step board on a Hammerstein model, with the real board's semantics.
+
+    ``exchange(v)`` sets the heater to ``v``, reads the temperature at once
+    (before ``v`` acts) and then lets one sample pass with ``v`` applied.
+    """
 
     def __init__(self, model: HammersteinModel | None = None, v_max: float = 3.5) -> None:
         self.model = model or paper_model(4)
@@ -60,15 +65,6 @@ class ModelBoard:
         if self.dead_after is not None and self.samples >= self.dead_after:
             raise BoardTimeout("no answer after 3 tries (fake)")
         self.voltage = min(max(voltage_v, 0.0), self.v_max)
-        v = self.voltage
-        if self.detached_after is not None and self.samples >= self.detached_after:
-            v = 0.0
-        if self.stuck_on_after is not None and self.samples >= self.stuck_on_after:
-            v = self.v_max
-        self.applied.append(self.voltage)
-        q = float(self.model.q_of_v(v))
-        self.x = self.Ad @ self.x + self.Bd.ravel() * q
-        self.samples += 1
         flags = Flags()
         temp = self.temperature()
         if self.sensor_open_after is not None and self.samples >= self.sensor_open_after:
@@ -76,7 +72,15 @@ class ModelBoard:
             temp = math.nan
         if self.offset_after is not None and self.samples >= self.offset_after[0]:
             temp += self.offset_after[1]
-        return FakeReading(temp, flags)
+        v = self.voltage
+        if self.detached_after is not None and self.samples >= self.detached_after:
+            v = 0.0
+        if self.stuck_on_after is not None and self.samples >= self.stuck_on_after:
+            v = self.v_max
+        self.applied.append(self.voltage)
+        self.x = self.Ad @ self.x + self.Bd.ravel() * float(self.model.q_of_v(v))
+        self.samples += 1
+        return FakeReading(temp, self.voltage, flags)
 
     def set_voltage(self, voltage_v: float) -> None:
         self.voltage = voltage_v

@@ -63,8 +63,9 @@ def test_completed_run_logs_one_row_per_sample_and_switches_heater_off(tmp_path:
     assert result.samples == len(rows) == math.ceil(5.0 / DT)
     times = [float(r["t_s"]) for r in rows]
     assert all(abs(b - a - DT) < 1e-9 for a, b in itertools.pairwise(times))
-    # the logged voltage is what the board then applied over the next sample
-    assert [float(r["voltage_v"]) for r in rows] == pytest.approx(board.applied[1:], abs=1e-9)
+    # voltage_v is what the board applied from each sample on; command_v reaches it one sample later
+    assert [float(r["voltage_v"]) for r in rows] == pytest.approx(board.applied[:-1], abs=1e-9)
+    assert [float(r["command_v"]) for r in rows] == pytest.approx(board.applied[1:], abs=1e-9)
     assert board.heater_off_calls == 1 and board.fan is True
     assert float(rows[-1]["temperature_c"]) > 55
     assert [e["event"] for e in evs] == ["start", "end"]
@@ -182,7 +183,7 @@ def test_safety_monitor_flags_and_rates() -> None:
     for flag, text in [
         ("sensor_short", "shorted"),
         ("watchdog_tripped", "watchdog"),
-        ("over_temperature", "cutoff"),
+        ("over_temperature_latched", "cutoff"),
         ("reset_detected", "reset"),
     ]:
         with pytest.raises(SafetyTrip, match=text):

@@ -3,14 +3,21 @@
 One sample ``k`` (due at ``t0 + k dt`` on the loop's clock, so timing never
 drifts):
 
-1. exchange with the board: set the DAC to the voltage computed at sample
-   ``k - 1`` and read the ADC (one round trip);
+1. one "set DAC then read ADC" exchange with the board: it applies the
+   voltage computed at sample ``k - 1`` and returns the temperature ``y_k``
+   measured as that voltage starts to act (one round trip per sample, so the
+   controller's output reaches the heater one sample after its measurement:
+   the ``default`` controller compensates that delay);
 2. the host interlocks check the reading (:mod:`.safety`);
 3. the schedule gives the set point for this sample (PCR sequencer, GUI);
-4. the controller computes the voltage for the coming sample;
-5. in real time that voltage is sent at once (``set_voltage``), so the DAC
-   does not wait a whole sample; in lock-step the next exchange applies it;
-6. one row is logged (``t_s`` is the nominal sample time ``k dt``).
+4. the controller computes the voltage for the next exchange;
+5. one row is logged: ``t_s = k dt``, the temperature, the voltage the board
+   applies from ``t_k`` (``voltage_v``, quantised, as a dataset wants it) and
+   the new command (``command_v``).
+
+In lock-step the simulated board advances one sample per exchange and the
+loop runs as fast as the board answers; in real time it waits for each
+deadline on the monotonic clock.
 
 Whatever ends the loop — the schedule finishing, a stop request, a safety
 trip, a lost board, Ctrl-C or a bug — the heater is switched off, the fan on
@@ -43,6 +50,7 @@ LOG_COLUMNS = (
     "target_c",
     "temperature_c",
     "voltage_v",
+    "command_v",
     "q",
     "integral",
     "saturated",
@@ -63,10 +71,6 @@ class BoardLike(Protocol):
 
     def exchange(self, voltage_v: float) -> Any:
         """Set the heater voltage and read one sample (attributes ``temperature_c`` etc.)."""
-        ...
-
-    def set_voltage(self, voltage_v: float) -> Any:
-        """Set the heater voltage without waiting for a sample."""
         ...
 
     def heater_off(self) -> None:
@@ -292,8 +296,6 @@ class ControlLoop:
                     started = True
                 out = self.controller.step(command.setpoint_c, temperature)
                 v = float(out.voltage_v)
-                if self.realtime:
-                    self.board.set_voltage(v)
                 want_fan = self._fan_for(command, temperature)
                 if want_fan != fan:
                     self.board.set_fan(want_fan)
@@ -304,7 +306,8 @@ class ControlLoop:
                         command.setpoint_c,
                         command.target_c,
                         temperature,
-                        v,
+                        float(getattr(reading, "voltage_v", math.nan)),  # applied from t_k on
+                        v,  # the command, applied from the next exchange on
                         out.q,
                         out.integral,
                         out.saturated,
@@ -315,7 +318,7 @@ class ControlLoop:
                         command.cycle,
                         command.step,
                         command.step_name,
-                        int(getattr(reading, "flag_bits", 0) or 0),
+                        int(getattr(reading, "status", 0) or 0),
                         late * 1e3,
                     )
                 )

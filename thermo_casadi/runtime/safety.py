@@ -122,7 +122,7 @@ class SafetyMonitor:
             Heater voltage held over the sample that ended with this reading.
         flags
             Object with boolean attributes ``sensor_open``, ``sensor_short``,
-            ``over_temperature``, ``watchdog_tripped``, ``reset_detected``
+            ``over_temperature_latched``, ``watchdog_tripped``, ``reset_detected``
             (any missing attribute counts as False).
 
         Raises
@@ -137,7 +137,7 @@ class SafetyMonitor:
                 raise SafetyTrip("sensor_fault", "sensor open: ADC at its upper rail")
             if getattr(flags, "sensor_short", False):
                 raise SafetyTrip("sensor_fault", "sensor shorted: ADC at its lower rail")
-            if getattr(flags, "over_temperature", False):
+            if getattr(flags, "over_temperature_latched", False):
                 raise SafetyTrip("board_fault", "the board's own over-temperature cutoff has latched")
             if getattr(flags, "watchdog_tripped", False):
                 raise SafetyTrip("board_fault", "the board's watchdog switched the heater off")
