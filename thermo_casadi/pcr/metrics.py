@@ -23,7 +23,7 @@ Definitions (also in ``docs/pcr.md``):
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import Any
 
 import numpy as np
@@ -125,7 +125,7 @@ def run_metrics(
     band: float = 0.5,
     fine_band: float = 0.1,
     error_after_s: float = 3.0,
-    heater_resistance_ohm: float | None = None,
+    heater_resistance_ohm: float | Callable[[np.ndarray], np.ndarray] | None = None,
     loop: Mapping[str, Any] | None = None,
     initial_c: float | None = None,
 ) -> dict[str, Any]:
@@ -139,7 +139,8 @@ def run_metrics(
     band, fine_band, error_after_s
         See :func:`transition_metrics`.
     heater_resistance_ohm
-        Heater resistance for the energy in J (``None``: only ``heater_v2_s``).
+        Heater resistance for the energy in J: ohms, or a function of the
+        temperature array (``None``: only ``heater_v2_s``).
     loop
         Loop statistics to copy into the result (jitter, overruns, retries).
     initial_c
@@ -173,6 +174,11 @@ def run_metrics(
             prev = float(target[a])
     dt = float(np.median(np.diff(t))) if t.size > 1 else 0.0
     v2_s = float(np.sum(volts**2) * dt)
+    energy = None
+    if callable(heater_resistance_ohm):
+        energy = float(np.sum(volts**2 / heater_resistance_ohm(temp)) * dt)
+    elif heater_resistance_ohm:
+        energy = v2_s / heater_resistance_ohm
     heating = [s["ramp_c_per_s"] for s in transitions if s["to_c"] > s["from_c"]]
     cooling = [s["ramp_c_per_s"] for s in transitions if s["to_c"] < s["from_c"]]
     run: dict[str, Any] = {
@@ -187,7 +193,7 @@ def run_metrics(
         "error_after_s": error_after_s,
         "unsettled_transitions": sum(1 for s in transitions if s["settle_s"] is None),
         "heater_v2_s": v2_s,
-        "energy_j": v2_s / heater_resistance_ohm if heater_resistance_ohm else None,
+        "energy_j": energy,
         "band_c": band,
         "fine_band_c": fine_band,
     }

@@ -55,7 +55,8 @@ class RunSettings:
     safety
         Host interlock thresholds.
     heater_resistance_ohm
-        For the energy metric (``None`` if unknown).
+        For the energy metric: ohms, or a function of the temperature array
+        (the Pt film heats and senses); ``None`` if unknown.
     """
 
     dt_s: float = 0.055
@@ -64,7 +65,7 @@ class RunSettings:
     fan_policy: FanPolicy = "always_on"
     final_hold_s: float | None = 10.0
     safety: SafetyLimits = field(default_factory=SafetyLimits)
-    heater_resistance_ohm: float | None = None
+    heater_resistance_ohm: float | Callable[[Any], Any] | None = None
 
 
 @dataclass(frozen=True)

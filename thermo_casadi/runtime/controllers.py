@@ -44,14 +44,18 @@ class LoopController:
         The controller it was generated from (names of parameters, model, kind).
     label
         Name shown in logs and the GUI (e.g. the preset name).
+    params
+        Parameter vector the law runs with (default: ``controller.params``).
     """
 
-    def __init__(self, law: Law, controller: Controller, label: str = "") -> None:
+    def __init__(
+        self, law: Law, controller: Controller, label: str = "", params: Sequence[float] | None = None
+    ) -> None:
         self.law = law
         self.controller = controller
         self.label = label or controller.name
         self._state: list[float] = [0.0] * len(controller.state_names)
-        self._params = np.array(controller.params, dtype=float)
+        self._params = np.array(controller.params if params is None else params, dtype=float)
         self._pending: np.ndarray | None = None
         self._lock = threading.Lock()
         self._q_domain = controller.options.kind in ("linearizing", "model_following")

@@ -259,6 +259,7 @@ class ControlLoop:
         k = 0
         v = 0.0
         fan: bool | None = None
+        setpoint = math.inf  # until the schedule has spoken, assume the chip wants heat
         wall0 = time.perf_counter()
         t_s = 0.0
         try:
@@ -283,7 +284,7 @@ class ControlLoop:
                     reading = self.board.exchange(v)
                 work0 = time.perf_counter()
                 temperature = float(reading.temperature_c)
-                self.safety.check(temperature, v, getattr(reading, "flags", reading))
+                self.safety.check(temperature, v, getattr(reading, "flags", reading), setpoint)
                 if self.stop_event.is_set():
                     status = "stopped"
                     events.log("stop", t_s, by="request")
@@ -291,6 +292,7 @@ class ControlLoop:
                 command = schedule.update(t_s, temperature)
                 if command is None:
                     break
+                setpoint = command.setpoint_c
                 if not started:
                     self.controller.reset(temperature, command.setpoint_c)
                     started = True

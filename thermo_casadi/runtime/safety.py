@@ -13,9 +13,11 @@ on. Checks:
     physically impossible rate of change (``max_rate_c_per_s``).
 ``cannot_control``
     the heater at >= ``near_max_fraction`` of its maximum for
-    ``runaway_window_s`` with less than ``min_rise_c`` of temperature rise
-    (heater detached, supply dead), or the temperature rising by more than
-    ``min_rise_c`` over that window while the heater is off (heater stuck on).
+    ``runaway_window_s`` while the chip stays more than ``min_rise_c`` below
+    the set point and rises less than ``min_rise_c`` (heater detached, supply
+    dead) — a heater near its maximum *at* the set point is normal while the
+    slow mode charges; or the temperature rising by more than ``min_rise_c``
+    over that window while the heater is off (heater stuck on).
 ``board_fault``
     the board reports its own over-temperature latch, a watchdog trip, or
     a reset (sequence number jump).
@@ -107,11 +109,13 @@ class SafetyMonitor:
         self.v_max = v_max
         self.dt_s = dt_s
         self._window = max(2, round(limits.runaway_window_s / dt_s))
-        self._history: deque[tuple[float, float]] = deque(maxlen=self._window + 1)
+        self._history: deque[tuple[float, float, float]] = deque(maxlen=self._window + 1)
         self._over = 0
         self._last: float | None = None
 
-    def check(self, temperature_c: float, applied_v: float, flags: Any = None) -> None:
+    def check(
+        self, temperature_c: float, applied_v: float, flags: Any = None, setpoint_c: float = math.inf
+    ) -> None:
         """Check one sample.
 
         Parameters
@@ -120,6 +124,8 @@ class SafetyMonitor:
             The measured temperature (NaN when the board reports a sensor fault).
         applied_v
             Heater voltage held over the sample that ended with this reading.
+        setpoint_c
+            The set point in force (``inf`` if unknown: the chip always "wants heat").
         flags
             Object with boolean attributes ``sensor_open``, ``sensor_short``,
             ``over_temperature_latched``, ``watchdog_tripped``, ``reset_detected``
@@ -161,7 +167,7 @@ class SafetyMonitor:
                     f"({lim.max_rate_c_per_s:g} C/s)",
                 )
         self._last = temperature_c
-        self._history.append((temperature_c, applied_v))
+        self._history.append((temperature_c, applied_v, setpoint_c))
         if len(self._history) > self._window:
             self._check_runaway()
 
@@ -169,9 +175,11 @@ class SafetyMonitor:
         lim = self.limits
         temps = [h[0] for h in self._history]
         volts = [h[1] for h in list(self._history)[:-1]]  # voltages that acted on this window
+        wants_heat = all(sp - t > lim.min_rise_c for t, _, sp in self._history)
         rise = temps[-1] - temps[0]
         window = self._window * self.dt_s
-        if all(v >= lim.near_max_fraction * self.v_max for v in volts) and rise < lim.min_rise_c:
+        at_max = all(v >= lim.near_max_fraction * self.v_max for v in volts)
+        if at_max and wants_heat and rise < lim.min_rise_c:
             raise SafetyTrip(
                 "cannot_control",
                 f"heater at maximum for {window:.2f} s but the temperature rose only {rise:.2f} C "

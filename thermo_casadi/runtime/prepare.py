@@ -1,0 +1,170 @@
+"""Turning "which controller" into a compiled law the loop can run.
+
+A user names a controller in one of three ways, and each ends in the same
+place — the law generated as C, compiled, loaded through ctypes and wrapped in
+a :class:`~thermo_casadi.runtime.controllers.LoopController`:
+
+* a preset name (``default``, ``paper``, ``paper_no_antiwindup``,
+  ``linear_pi``) with a model and gains;
+* a ``gains.json`` from ``thermo-casadi tune`` (its model and gains);
+* a folder written by ``thermo-casadi codegen`` (``codegen.json`` + library).
+
+If no C compiler is available the ``casadi.Function`` runs instead, and this
+is announced (a ``RuntimeWarning`` and the ``backend`` recorded in run.yaml).
+"""
+
+from __future__ import annotations
+
+import json
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from ..config import ConfigReader
+from ..control.codegen import build_and_load, load_controller
+from ..control.law import Controller, ControllerOptions, Gains, build_controller
+from ..control.presets import CONTROLLER_NAMES, build_named
+from ..control.tuning import TuneOptions, tune_itse
+from ..errors import CodegenError, ConfigError
+from ..model import HammersteinModel, default_model, model_from_reader
+from .controllers import LoopController
+
+
+@dataclass(frozen=True)
+class PreparedController:
+    """A loop-ready controller and where it came from (for run.yaml)."""
+
+    loop_controller: LoopController
+    description: dict[str, Any]
+
+
+def paper_tuned_gains(model: HammersteinModel) -> Gains:
+    """ITSE gains for ``model`` with the paper's settings (tau 0.2 s, horizon 1.25 s)."""
+    result = tune_itse(model, TuneOptions(dt_s=model.dt_s))
+    return Gains(result.kc, result.ti_s)
+
+
+def _compile(controller: Controller, workdir: Path, label: str, source: dict[str, Any]) -> PreparedController:
+    try:
+        law, manifest = build_and_load(controller, workdir, extra={"source": source})
+        backend = "compiled C (ctypes)"
+    except CodegenError as exc:
+        from ..control.codegen import announce_fallback
+
+        law, manifest = announce_fallback(controller, str(exc)), {}
+        backend = "casadi.Function (no C compiler)"
+    assert law is not None  # build_and_load compiles (compile=True) or raises
+    description = {
+        "name": label,
+        "kind": controller.options.kind,
+        "anti_windup": controller.options.anti_windup,
+        "delay_samples": controller.options.delay_samples,
+        "gains": {"kc": controller.gains.kc, "ti_s": controller.gains.ti_s},
+        "v_max_v": controller.v_max,
+        "model": controller.model.to_dict(),
+        "backend": backend,
+        "codegen_dir": str(workdir) if manifest else None,
+        **source,
+    }
+    return PreparedController(LoopController(law, controller, label), description)
+
+
+def prepare_controller(
+    spec: str | Path | None,
+    workdir: str | Path,
+    *,
+    law: str = "default",
+    model: HammersteinModel | None = None,
+    v_max: float = 3.5,
+) -> PreparedController:
+    """Build, generate, compile and load the controller a user asked for.
+
+    Parameters
+    ----------
+    spec
+        ``None`` (tune ``model`` with the paper's ITSE settings), a
+        ``gains.json`` path, or a codegen folder.
+    workdir
+        Folder for the generated C and library.
+    law
+        Preset name (see :mod:`thermo_casadi.control.presets`); ignored for a codegen folder.
+    model
+        Model for the law (default: the model in ``gains.json``, else paper model 4).
+    v_max
+        Heater limit in V (the board's).
+
+    Raises
+    ------
+    ConfigError
+        Unknown preset, unreadable gains file or codegen folder.
+    """
+    if law not in CONTROLLER_NAMES:
+        raise ConfigError(f"controller = {law!r}: expected one of {', '.join(CONTROLLER_NAMES)}")
+    workdir = Path(workdir)
+    if spec is not None and Path(spec).is_dir():
+        return _from_codegen_dir(Path(spec))
+    if spec is not None:
+        gains, gains_model = read_gains(Path(spec))
+        model = model or gains_model or default_model()
+        source = {"gains_file": str(spec)}
+    else:
+        model = model or default_model()
+        gains = paper_tuned_gains(model)
+        source = {"gains_file": None, "tuned": "ITSE, tau 0.2 s, horizon 1.25 s, integral before output"}
+    controller = build_named(law, model, gains, v_max)
+    return _compile(controller, workdir, law, source)
+
+
+def read_gains(path: Path) -> tuple[Gains, HammersteinModel | None]:
+    """``(gains, model or None)`` from a ``gains.json`` written by ``thermo-casadi tune``."""
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: gains file not found (write it with thermo-casadi tune)") from None
+    except (OSError, ValueError) as exc:
+        raise ConfigError(f"{path}: not a readable gains.json ({exc})") from None
+    if not isinstance(data, dict) or "kc" not in data or "ti_s" not in data:
+        raise ConfigError(f"{path}: expected a JSON object with kc and ti_s")
+    model = None
+    if isinstance(data.get("model"), dict):
+        entry = {k: v for k, v in data["model"].items() if k != "path"}
+        model = model_from_reader(ConfigReader(entry, source=path, prefix="model"))
+    return Gains(float(data["kc"]), float(data["ti_s"])), model
+
+
+def _from_codegen_dir(folder: Path) -> PreparedController:
+    """Load a codegen folder and rebuild the controller it was generated from."""
+    manifest_path = folder / "codegen.json"
+    try:
+        manifest = json.loads(manifest_path.read_text(encoding="utf-8"))
+        model = model_from_reader(ConfigReader(manifest["model"], source=manifest_path, prefix="model"))
+        options = ControllerOptions(**{k: v for k, v in manifest["options"].items()})
+        gains = Gains(manifest["gains"]["kc"], manifest["gains"]["ti_s"])
+        v_max = float(manifest["v_max_v"])
+    except FileNotFoundError:
+        raise ConfigError(
+            f"{folder}: not a codegen folder (no codegen.json; run thermo-casadi codegen)"
+        ) from None
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ConfigError(f"{manifest_path}: incomplete or unreadable ({exc})") from None
+    # the rebuilt controller gives the layout (kind, parameter and state names, model); the
+    # numbers the library runs with are the manifest's (linear_v's gains there are already in V/C)
+    controller = build_controller(model, gains, v_max, options)
+    with warnings.catch_warnings():
+        warnings.simplefilter("always")
+        law = load_controller(folder, fallback=controller)
+    backend = "compiled C (ctypes)" if getattr(law, "backend", "") == "compiled" else "casadi.Function"
+    description = {
+        "name": options.name,
+        "kind": options.kind,
+        "anti_windup": options.anti_windup,
+        "delay_samples": options.delay_samples,
+        "gains": manifest["gains"],
+        "v_max_v": v_max,
+        "model": manifest["model"],
+        "backend": backend,
+        "codegen_dir": str(folder),
+    }
+    loop = LoopController(law, controller, options.name, params=manifest.get("params"))
+    return PreparedController(loop, description)

@@ -1,0 +1,221 @@
+"""The scripting API: open a board, run PCR programs on it.
+
+::
+
+    from thermo_casadi.session import Session
+    from thermo_casadi.pcr.program import load_program
+
+    with Session.open("sim") as s:                     # or "/dev/ttyUSB0"
+        result = s.run(load_program("configs/pcr/paper_fig10.yaml"), out_dir="out/fig10")
+    print(result.status, result.metrics["run"]["worst_overshoot_c"])
+
+``Session.open("sim")`` starts the simulated board in-process, behind the
+real driver and protocol on a pseudo-terminal; it runs lock-step (as fast as
+possible) unless ``realtime=True``. A hardware port always runs in real time.
+"""
+
+from __future__ import annotations
+
+import tempfile
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import __version__
+from .board.driver import Board, open_board
+from .model import HammersteinModel
+from .pcr.program import Program
+from .pcr.runner import RunResult, RunSettings, run_program
+from .pcr.sequencer import ProgramSequencer
+from .runtime.loop import ControlLoop, Sample
+from .runtime.prepare import PreparedController, prepare_controller
+from .runtime.safety import SafetyLimits
+
+#: A lock-step host may pause (compiling, plotting) longer than the board's
+#: 0.5 s default watchdog, which runs on the wall clock; runs re-arm it.
+LOCKSTEP_WATCHDOG_S = 5.0
+#: Temperature assumed for the heater's resistance where a reading is missing.
+cal_default_c = 25.0
+
+
+class Session:
+    """A connection to one board, for running programs.
+
+    Parameters
+    ----------
+    board
+        An open :class:`~thermo_casadi.board.driver.Board`.
+    realtime
+        Whether runs wait for each sample's deadline.
+    description
+        What the board is (device, plant), recorded in every run.yaml.
+    """
+
+    def __init__(self, board: Board, *, realtime: bool, description: dict[str, Any]) -> None:
+        self.board = board
+        self.realtime = realtime
+        self.description = description
+        self.loop: ControlLoop | None = None
+
+    @classmethod
+    def open(
+        cls,
+        device: str = "sim",
+        *,
+        plant: Any = None,
+        faults: Any = None,
+        realtime: bool | None = None,
+        calibration: Any = None,
+    ) -> Session:
+        """Open ``device`` (``"sim"`` or a serial port / pyserial URL).
+
+        Parameters
+        ----------
+        device
+            ``"sim"`` for the built-in simulated board, else a port.
+        plant, faults
+            Simulated board only: plant and fault files (see ``docs/board.md``).
+        realtime
+            Simulated board: real time instead of lock-step (default False).
+            Hardware always runs in real time.
+        calibration
+            Calibration file or object (default: the simulated chip's, or built-in).
+        """
+        sim = device == "sim"
+        realtime = (not sim) or bool(realtime)
+        board = open_board(
+            device,
+            plant=plant,
+            faults=faults,
+            clock="realtime" if realtime else "lockstep",
+            calibration=calibration,
+        )
+        description: dict[str, Any] = {"device": device, "board": dict(vars(board.info))}
+        if sim and board.simulator is not None:
+            description["plant"] = board.simulator.config.to_dict()
+        return cls(board, realtime=realtime, description=description)
+
+    def __enter__(self) -> Session:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Heater off and close the board (idempotent)."""
+        self.board.close()
+
+    @property
+    def v_max(self) -> float:
+        """The heater limit in V, from the board's calibration."""
+        return float(self.board.calibration.v_max_v)
+
+    @property
+    def dt_s(self) -> float:
+        """The sample time: the lock-step board's, else 0.055 s."""
+        return float(self.board.info.sample_period_s or 0.055)
+
+    def prepare(
+        self,
+        controller: str | Path | None = None,
+        *,
+        law: str = "default",
+        model: HammersteinModel | None = None,
+        workdir: str | Path | None = None,
+    ) -> PreparedController:
+        """Build and compile a controller for this board (see :func:`prepare_controller`)."""
+        workdir = Path(workdir) if workdir else Path(tempfile.mkdtemp(prefix="thermo_casadi_codegen_"))
+        if model is not None and abs(model.dt_s - self.dt_s) > 1e-12:
+            model = model.replace(dt_s=self.dt_s)
+        return prepare_controller(controller, workdir, law=law, model=model, v_max=self.v_max)
+
+    def run(
+        self,
+        program: Program,
+        controller: PreparedController | str | Path | None = None,
+        *,
+        law: str = "default",
+        model: HammersteinModel | None = None,
+        out_dir: str | Path = "out/run",
+        final_hold_s: float | None = 10.0,
+        fan_policy: str = "always_on",
+        safety: SafetyLimits | None = None,
+        on_sample: Callable[[Sample], None] | None = None,
+        sequencer: ProgramSequencer | None = None,
+    ) -> RunResult:
+        """Run ``program`` and write the run folder ``out_dir``.
+
+        Parameters
+        ----------
+        program
+            The PCR program.
+        controller
+            A :class:`PreparedController`, a ``gains.json``, a codegen folder, or
+            ``None`` (tune ``model`` with the paper's settings).
+        law
+            Preset when the controller is built here (``default``, ``paper``, ...).
+        model
+            Model for a controller built here (default: paper model 4).
+        out_dir
+            Run folder.
+        final_hold_s
+            How long to hold a final ``hold_s: 0`` step (``None``: until stopped).
+        fan_policy
+            ``always_on``, ``cooling`` or ``off``.
+        safety
+            Host interlock limits.
+        on_sample
+            Called after every sample (progress, GUI).
+        sequencer
+            A prepared sequencer to edit live (GUI).
+        """
+        out = Path(out_dir)
+        prepared = (
+            controller
+            if isinstance(controller, PreparedController)
+            else self.prepare(controller, law=law, model=model, workdir=out / "codegen")
+        )
+        settings = RunSettings(
+            dt_s=self.dt_s,
+            v_max=self.v_max,
+            realtime=self.realtime,
+            fan_policy=fan_policy,  # type: ignore[arg-type]
+            final_hold_s=final_hold_s,
+            safety=safety or SafetyLimits(),
+            heater_resistance_ohm=self._heater_resistance,
+        )
+        if not self.realtime:
+            self.board.configure_watchdog(LOCKSTEP_WATCHDOG_S)
+        self.board.heartbeat()  # clear a watchdog flag from the time spent preparing
+        return run_program(
+            program,
+            self.board,
+            prepared.loop_controller,
+            out,
+            settings,
+            metadata={
+                **self.description,
+                "controller": prepared.description,
+                "software_version": __version__,
+            },
+            on_sample=on_sample,
+            sequencer=sequencer,
+            retries=lambda: self.board.stats.retries,
+            loop_hook=self._keep_loop,
+        )
+
+    def _heater_resistance(self, temperature_c: np.ndarray) -> np.ndarray:
+        """The Pt film is the heater too: its resistance at each temperature (calibration's CVD)."""
+        cal = self.board.calibration
+        t = np.nan_to_num(np.asarray(temperature_c, dtype=float), nan=cal_default_c)
+        return cal.r0_ohm * (1 + cal.a_per_c * t + cal.b_per_c2 * t * t)
+
+    def _keep_loop(self, loop: ControlLoop) -> None:
+        self.loop = loop
+
+    def stop(self) -> None:
+        """Stop a running program at the next sample (thread-safe); the heater goes off."""
+        if self.loop is not None:
+            self.loop.request_stop()
