@@ -130,9 +130,8 @@ def run_program(
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     events = EventLog(out / "events.jsonl")
-    seq = sequencer or ProgramSequencer(
-        program, final_hold_s=settings.final_hold_s, on_event=lambda kind, t, **f: events.log(kind, t, **f)
-    )
+    seq = sequencer or ProgramSequencer(program, final_hold_s=settings.final_hold_s)
+    seq.attach_events(lambda kind, t, **f: events.log(kind, t, **f))
     started = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
     write_yaml(
         out / "run.yaml",

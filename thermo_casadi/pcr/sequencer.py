@@ -41,6 +41,8 @@ class ProgramSequencer:
     on_event
         Called as ``on_event(kind, t_s, **fields)`` for ``step``, ``hold_start``,
         ``pause``, ``resume`` and ``done``.
+    auto_resume
+        Leave pause steps at once (when nobody is there to resume them).
     """
 
     def __init__(
@@ -50,6 +52,7 @@ class ProgramSequencer:
         hold_band_c: float | None = None,
         final_hold_s: float | None = None,
         on_event: EventSink | None = None,
+        auto_resume: bool = False,
     ) -> None:
         if isinstance(steps, Program):
             band = steps.hold_band_c if hold_band_c is None else hold_band_c
@@ -63,6 +66,7 @@ class ProgramSequencer:
         self.final_hold_s = final_hold_s
         self._steps: list[FlatStep] = flat
         self._on_event = on_event or (lambda *a, **k: None)
+        self.auto_resume = auto_resume
         self._lock = threading.Lock()
         self._index = 0
         self._entered = False  # step started (set point initialised)
@@ -86,6 +90,10 @@ class ProgramSequencer:
     def index(self) -> int:
         """Index of the running step."""
         return self._index
+
+    def attach_events(self, sink: EventSink) -> None:
+        """Send events to ``sink`` from now on (the runner's event log)."""
+        self._on_event = sink
 
     def resume(self) -> None:
         """Leave a pause step, or end a :meth:`freeze` (thread-safe)."""
@@ -226,7 +234,8 @@ class ProgramSequencer:
     def _step_done(self, step: FlatStep, t_s: float, temperature_c: float) -> bool:
         if step.pause is not None:
             after = step.pause.resume_after_s
-            if self._resume.is_set() or (after is not None and t_s - self._step_start >= after):
+            timed_out = after is not None and t_s - self._step_start >= after
+            if self._resume.is_set() or timed_out or self.auto_resume:
                 self._on_event("resume", t_s, step=step.index)
                 return True
             return False

@@ -1,0 +1,125 @@
+"""``thermo-casadi run PROGRAM``: run a PCR program on a board with the compiled controller."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import threading
+from pathlib import Path
+
+from ..control.presets import CONTROLLER_NAMES
+from ..model import load_model
+from ..pcr.program import load_program
+from ..pcr.progress import ProgressLine
+from ..pcr.runner import RunResult
+from ..pcr.sequencer import ProgramSequencer
+from ..runtime.loop import FAN_POLICIES
+from ..session import Session
+from .board_cmd import add_device_options
+
+#: Block cycler used for the comparison the run prints.
+COMMERCIAL_RATE_C_PER_S = 3.0
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add the ``run`` command."""
+    p = sub.add_parser(
+        "run",
+        help="run a PCR program on the simulated or a real board",
+        description="Run a PCR program in the real-time loop with the compiled controller. "
+        "On --device sim the board runs lock-step (as fast as possible) unless --realtime. "
+        "Writes log.csv, events.jsonl, run.yaml, metrics.json and report.png into --out.",
+    )
+    p.add_argument("program", type=Path, help="PCR program YAML (configs/pcr/)")
+    add_device_options(p)
+    p.add_argument(
+        "--controller",
+        type=Path,
+        help="gains.json (from tune) or a codegen folder (default: ITSE-tune the model now)",
+    )
+    p.add_argument(
+        "--law",
+        choices=CONTROLLER_NAMES,
+        default="default",
+        help="controller when built here: default (ours), paper, paper_no_antiwindup, linear_pi",
+    )
+    p.add_argument(
+        "--model", type=Path, help="model YAML for the controller (default: gains.json's, else model 4)"
+    )
+    speed = p.add_mutually_exclusive_group()
+    speed.add_argument("--realtime", action="store_true", help="sim: run in real time")
+    speed.add_argument("--fast", action="store_true", help="sim: lock-step, as fast as possible (default)")
+    p.add_argument(
+        "--final-hold",
+        type=float,
+        default=None,
+        help="seconds to keep a final 'hold_s: 0' step (default: 10 s fast, until Ctrl-C real time)",
+    )
+    p.add_argument("--fan", choices=FAN_POLICIES, default="always_on", help="fan policy (always_on)")
+    p.add_argument("--out", type=Path, default=Path("out/run"), help="run folder (default out/run)")
+    p.set_defaults(func=run, clock=None)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the program; exit 0 if it completed, 3 after a safety trip, 130 on Ctrl-C."""
+    program = load_program(args.program)
+    model = load_model(args.model) if args.model else None
+    realtime = bool(args.realtime) or args.device != "sim" or args.clock == "realtime"
+    # (--clock comes with the shared device options; --realtime / --fast say the same more plainly)
+    final_hold = args.final_hold if args.final_hold is not None else (None if realtime else 10.0)
+    chip = program.estimate_duration_s(start_c=25.0)
+    block = program.estimate_duration_s(COMMERCIAL_RATE_C_PER_S, COMMERCIAL_RATE_C_PER_S, start_c=25.0)
+    print(
+        f"{program.name}: {len(program.flatten())} steps, about {chip / 60:.1f} min on the chip "
+        f"({block / 60:.1f} min on a {COMMERCIAL_RATE_C_PER_S:g} C/s block cycler)"
+    )
+    with Session.open(
+        args.device, plant=args.plant, faults=args.faults, realtime=realtime, calibration=args.calibration
+    ) as session:
+        interactive = sys.stdin is not None and sys.stdin.isatty()
+        sequencer = ProgramSequencer(program, final_hold_s=final_hold, auto_resume=not interactive)
+        prepared = session.prepare(args.controller, law=args.law, model=model, workdir=args.out / "codegen")
+        print(
+            f"controller: {prepared.description['name']} ({prepared.description['kind']}), "
+            f"{prepared.description['backend']}"
+        )
+        progress = ProgressLine(program, sequencer)
+        if interactive and any(s.pause is not None for s in program.flatten()):
+            threading.Thread(target=_resume_on_enter, args=(sequencer,), daemon=True).start()
+            print("pause steps: press Enter to resume")
+        try:
+            result = session.run(
+                program,
+                prepared,
+                out_dir=args.out,
+                final_hold_s=final_hold,
+                fan_policy=args.fan,
+                on_sample=progress,
+                sequencer=sequencer,
+            )
+        finally:
+            progress.close()
+    return _report(result)
+
+
+def _resume_on_enter(sequencer: ProgramSequencer) -> None:
+    """Each line typed on the terminal resumes the pause step in force."""
+    for _ in sys.stdin:
+        sequencer.resume()
+
+
+def _report(result: RunResult) -> int:
+    m = result.metrics["run"]
+    fmt = lambda v, f: "-" if v is None else f.format(v)  # noqa: E731
+    print(
+        f"{result.status}: {m['samples']} samples, {m['total_time_s']:.1f} s; heating "
+        f"{fmt(m['mean_heating_c_per_s'], '{:+.1f}')} C/s, cooling {fmt(m['mean_cooling_c_per_s'], '{:+.1f}')} "
+        f"C/s, worst overshoot {fmt(m['worst_overshoot_c'], '{:.2f}')} C, worst error 3 s after a step "
+        f"{fmt(m['worst_error_after_s_c'], '{:.3f}')} C"
+    )
+    if result.loop.trip_reason:
+        print(
+            f"SAFETY TRIP: {result.loop.trip_reason}: {result.loop.trip_detail} (heater off)", file=sys.stderr
+        )
+    print(f"wrote {result.out_dir}/ (log.csv, events.jsonl, run.yaml, metrics.json, report.png)")
+    return {"completed": 0, "stopped": 0, "tripped": 3, "interrupted": 130}.get(result.status, 1)
