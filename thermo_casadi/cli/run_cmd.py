@@ -113,8 +113,9 @@ def _report(result: RunResult) -> int:
     fmt = lambda v, f: "-" if v is None else f.format(v)  # noqa: E731
     print(
         f"{result.status}: {m['samples']} samples, {m['total_time_s']:.1f} s; heating "
-        f"{fmt(m['mean_heating_c_per_s'], '{:+.1f}')} C/s, cooling {fmt(m['mean_cooling_c_per_s'], '{:+.1f}')} "
-        f"C/s, worst overshoot {fmt(m['worst_overshoot_c'], '{:.2f}')} C, worst error 3 s after a step "
+        f"{fmt(m['mean_heating_c_per_s'], '{:+.1f}')} C/s, cooling "
+        f"{fmt(m['mean_cooling_c_per_s'], '{:+.1f}')} C/s, worst overshoot "
+        f"{fmt(m['worst_overshoot_c'], '{:.2f}')} C, worst error 3 s after a step "
         f"{fmt(m['worst_error_after_s_c'], '{:.3f}')} C"
     )
     if result.loop.trip_reason:
