@@ -1,0 +1,141 @@
+"""PCR runs end to end on the simulated board: real driver, real protocol, compiled controller."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from thermo_casadi.board.faults import Faults
+from thermo_casadi.cli import main
+from thermo_casadi.pcr.program import program_from_dict
+from thermo_casadi.pcr.runlog import read_run_log
+from thermo_casadi.session import Session
+
+DT = 0.055
+#: 30 cycles with short holds: the whole program in a few seconds of lock-step.
+THIRTY = {
+    "name": "30 cycles, short holds",
+    "stages": [
+        {"name": "initial", "steps": [{"name": "denature", "temperature_c": 95, "hold_s": 2}]},
+        {
+            "name": "cycling",
+            "cycles": 30,
+            "steps": [
+                {"name": "denature", "temperature_c": 95, "hold_s": 1},
+                {"name": "anneal", "temperature_c": 55, "hold_s": 1},
+                {"name": "extend", "temperature_c": 72, "hold_s": 1},
+            ],
+        },
+        {"name": "final", "steps": [{"name": "hold", "temperature_c": 50, "hold_s": 0}]},
+    ],
+}
+
+
+@pytest.fixture(scope="module")
+def prepared(tmp_path_factory: pytest.TempPathFactory):
+    """The default controller, compiled once for the module."""
+    with Session.open("sim") as s:
+        return s.prepare(workdir=tmp_path_factory.mktemp("codegen"))
+
+
+def independent_ramp_rate(t: np.ndarray, y: np.ndarray, y0: float, y1: float) -> float:
+    """10-90 % rate by the sample-by-sample definition (first samples past the levels, interpolated)."""
+
+    def cross(level: float) -> float:
+        above = (y - level) * np.sign(y1 - y0) >= 0
+        k = int(np.argmax(above))
+        return t[k - 1] + (level - y[k - 1]) / (y[k] - y[k - 1]) * (t[k] - t[k - 1])
+
+    return 0.8 * (y1 - y0) / (cross(y0 + 0.9 * (y1 - y0)) - cross(y0 + 0.1 * (y1 - y0)))
+
+
+def test_thirty_cycles_complete_with_holds_inside_the_band(tmp_path: Path, prepared) -> None:  # noqa: ANN001
+    program = program_from_dict(THIRTY)
+    with Session.open("sim") as s:
+        result = s.run(program, prepared, out_dir=tmp_path, final_hold_s=2.0)
+    assert result.status == "completed"
+    log = read_run_log(tmp_path / "log.csv")
+    # one row per sample, no gaps
+    assert np.allclose(np.diff(log["t_s"]), DT) and log["t_s"][0] == 0.0
+    assert result.loop.samples == log["t_s"].size
+    # every step ran, in order
+    assert int(log["step"].max()) == len(program.flatten()) - 1
+    assert np.all(np.diff(log["step"]) >= 0)
+    # hold timers start inside the band
+    holds = [
+        e
+        for e in map(json.loads, (tmp_path / "events.jsonl").read_text().splitlines())
+        if e["event"] == "hold_start"
+    ]
+    assert len(holds) == len(program.flatten())
+    targets = {s.index: s.temperature_c for s in program.flatten()}
+    assert all(abs(h["temperature_c"] - targets[h["step"]]) <= 0.5 for h in holds)
+    # metrics from the log agree with an independent calculation
+    metrics = json.loads((tmp_path / "metrics.json").read_text())
+    k = np.flatnonzero(np.diff(log["target_c"]))[3] + 1  # the 4th target change: 95 -> 55 of cycle 2
+    end = np.flatnonzero(np.diff(log["target_c"]))[4] + 1
+    seg = metrics["transitions"][4]
+    assert (seg["from_c"], seg["to_c"]) == (95.0, 55.0)
+    t, y = log["t_s"][k:end], log["temperature_c"][k:end]
+    assert seg["ramp_c_per_s"] == pytest.approx(independent_ramp_rate(t, y, 95.0, 55.0), rel=1e-9)
+    assert seg["overshoot_c"] == pytest.approx(max(0.0, float(np.max(55.0 - y))), abs=1e-12)
+    v = log["voltage_v"]
+    assert metrics["run"]["heater_v2_s"] == pytest.approx(float(np.sum(v**2) * DT), rel=1e-9)
+    # and the default controller meets the paper's figures on the default plant
+    assert metrics["run"]["worst_overshoot_c"] <= 0.8
+    assert metrics["run"]["mean_heating_c_per_s"] >= 30 and metrics["run"]["mean_cooling_c_per_s"] <= -20
+
+
+@pytest.mark.parametrize(
+    ("faults", "reason"),
+    [
+        (Faults(stop_answering_at_s=4.0), "lost_board"),
+        (Faults(sensor_open_at_s=4.0), "sensor_fault"),
+        (Faults(sensor_short_at_s=4.0), "sensor_fault"),
+        (Faults(heater_detached_at_s=4.0), "cannot_control"),
+        (Faults(reset_at_s=4.0), "board_fault"),
+    ],
+)
+def test_faults_mid_run_end_safely(tmp_path: Path, prepared, faults: Faults, reason: str) -> None:  # noqa: ANN001
+    program = program_from_dict(
+        {"stages": [{"steps": [{"temperature_c": 60, "hold_s": 2}, {"temperature_c": 95, "hold_s": 30}]}]}
+    )
+    if reason == "cannot_control":  # heater off the chip while heating from 60 to 95 C
+        program = program_from_dict(
+            {
+                "stages": [
+                    {"steps": [{"temperature_c": 60, "hold_s": 3.9}, {"temperature_c": 95, "hold_s": 30}]}
+                ]
+            }
+        )
+    with Session.open("sim", faults=faults) as s:
+        result = s.run(program, prepared, out_dir=tmp_path)
+        sim = s.board.simulator
+        assert result.status == "tripped" and result.loop.trip_reason == reason
+        # heater off on the board: nothing applied after the trip (a dead board's own watchdog)
+        if reason != "lost_board":
+            assert sim.firmware.applied_dac() == 0
+    rows = list(csv.reader((tmp_path / "log.csv").open()))
+    assert all(len(r) == len(rows[0]) for r in rows)  # no torn rows
+    t = np.array([float(r[0]) for r in rows[1:]])
+    assert np.allclose(np.diff(t), DT) and t[-1] < 4.0 + 2.5  # log up to the fault, no further
+    if reason in ("sensor_fault", "lost_board", "board_fault"):
+        assert t[-1] <= 4.0 + DT + 1e-9  # the trip came within one sample of the fault
+    metrics = json.loads((tmp_path / "metrics.json").read_text())
+    assert metrics["trip"]["reason"] == reason and (tmp_path / "report.png").exists()
+
+
+def test_run_command_end_to_end(tmp_path: Path, repo: Path, capsys: pytest.CaptureFixture) -> None:
+    out = tmp_path / "run"
+    code = main(["run", str(repo / "configs" / "pcr" / "paper_fig10.yaml"), "--out", str(out)])
+    assert code == 0
+    text = capsys.readouterr().out
+    assert "completed" in text and "compiled C" in text
+    metrics = json.loads((out / "metrics.json").read_text())
+    run = metrics["run"]
+    assert run["worst_overshoot_c"] <= 0.8 and run["worst_error_after_s_c"] <= 0.1
+    assert (out / "codegen" / "codegen.json").exists() and (out / "run.yaml").exists()
