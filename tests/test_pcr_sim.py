@@ -53,7 +53,7 @@ def independent_ramp_rate(t: np.ndarray, y: np.ndarray, y0: float, y1: float) ->
     return 0.8 * (y1 - y0) / (cross(y0 + 0.9 * (y1 - y0)) - cross(y0 + 0.1 * (y1 - y0)))
 
 
-def test_thirty_cycles_complete_with_holds_inside_the_band(tmp_path: Path, prepared) -> None:  # noqa: ANN001
+def test_thirty_cycles_complete_with_holds_inside_the_band(tmp_path: Path, prepared) -> None:
     program = program_from_dict(THIRTY)
     with Session.open("sim") as s:
         result = s.run(program, prepared, out_dir=tmp_path, final_hold_s=2.0)
@@ -100,7 +100,7 @@ def test_thirty_cycles_complete_with_holds_inside_the_band(tmp_path: Path, prepa
         (Faults(reset_at_s=4.0), "board_fault"),
     ],
 )
-def test_faults_mid_run_end_safely(tmp_path: Path, prepared, faults: Faults, reason: str) -> None:  # noqa: ANN001
+def test_faults_mid_run_end_safely(tmp_path: Path, prepared, faults: Faults, reason: str) -> None:
     program = program_from_dict(
         {"stages": [{"steps": [{"temperature_c": 60, "hold_s": 2}, {"temperature_c": 95, "hold_s": 30}]}]}
     )

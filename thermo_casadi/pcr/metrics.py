@@ -19,6 +19,10 @@ Definitions (also in ``docs/pcr.md``):
   time spent within ``+-fine_band`` (default 0.1 C).
 * **Energy**: ``sum v^2 / R dt`` when the heater resistance ``R`` is known;
   ``heater_v2_s = sum v^2 dt`` always.
+* The first segment (from the temperature the run started at, usually
+  ambient, to the first target) is the **warm-up**: it is listed with
+  ``"warmup": true`` and left out of the run's rates and worst cases, which
+  describe the program's own transitions.
 """
 
 from __future__ import annotations
@@ -170,6 +174,7 @@ def run_metrics(
                 fine_band=fine_band,
                 error_after_s=error_after_s,
             )
+            seg["warmup"] = not transitions
             transitions.append(seg)
             prev = float(target[a])
     dt = float(np.median(np.diff(t))) if t.size > 1 else 0.0
@@ -179,19 +184,21 @@ def run_metrics(
         energy = float(np.sum(volts**2 / heater_resistance_ohm(temp)) * dt)
     elif heater_resistance_ohm:
         energy = v2_s / heater_resistance_ohm
-    heating = [s["ramp_c_per_s"] for s in transitions if s["to_c"] > s["from_c"]]
-    cooling = [s["ramp_c_per_s"] for s in transitions if s["to_c"] < s["from_c"]]
+    program = [s for s in transitions if not s["warmup"]] or transitions
+    heating = [s["ramp_c_per_s"] for s in program if s["to_c"] > s["from_c"]]
+    cooling = [s["ramp_c_per_s"] for s in program if s["to_c"] < s["from_c"]]
     run: dict[str, Any] = {
         "total_time_s": float(t[-1] - t[0] + dt) if t.size else 0.0,
         "samples": int(t.size),
         "transitions": len(transitions),
         "mean_heating_c_per_s": _stat(heating, np.mean),
         "mean_cooling_c_per_s": _stat(cooling, np.mean),
-        "worst_overshoot_c": _stat([s["overshoot_c"] for s in transitions], max),
-        "worst_hold_error_c": _stat([s["hold"]["max_abs_error_c"] for s in transitions], max),
-        "worst_error_after_s_c": _stat([s["hold"]["max_error_after_s_c"] for s in transitions], max),
+        "worst_overshoot_c": _stat([s["overshoot_c"] for s in program], max),
+        "worst_hold_error_c": _stat([s["hold"]["max_abs_error_c"] for s in program], max),
+        "worst_error_after_s_c": _stat([s["hold"]["max_error_after_s_c"] for s in program], max),
         "error_after_s": error_after_s,
-        "unsettled_transitions": sum(1 for s in transitions if s["settle_s"] is None),
+        "unsettled_transitions": sum(1 for s in program if s["settle_s"] is None),
+        "warmup_s": transitions[0]["settle_s"] if transitions else None,
         "heater_v2_s": v2_s,
         "energy_j": energy,
         "band_c": band,
