@@ -49,8 +49,9 @@ def main() -> None:
     )
     print(
         f"  heating {run['mean_heating_c_per_s']:+.1f} C/s, "
-        f"cooling {run['mean_cooling_c_per_s']:+.1f} C/s, worst overshoot {run['worst_overshoot_c']:.3f} C, worst error 3 s after a step "
-        f"{run['worst_error_after_s_c']:.3f} C"
+        f"cooling {run['mean_cooling_c_per_s']:+.1f} C/s, "
+        f"worst overshoot {run['worst_overshoot_c']:.3f} C, "
+        f"worst error 3 s after a step {run['worst_error_after_s_c']:.3f} C"
     )
 
 
