@@ -126,3 +126,11 @@ def test_freeze_stops_the_hold_timer_until_resumed() -> None:
     after = drive(seq, lambda t, sp: 60.0, 10, k0=55)
     # 0.4 s of the hold ran before the freeze and 0.1 s from the last frozen sample on: 0.5 s to go
     assert [c.step for c in after].index(1) == 5
+
+
+def test_steps_added_after_a_final_hold_are_run() -> None:
+    seq = ProgramSequencer(program({"temperature_c": 60, "hold_s": 0}), final_hold_s=None)
+    drive(seq, lambda t, sp: 60.0, 10)
+    assert seq.steps[0].final_hold
+    seq.set_steps(program({"temperature_c": 70, "hold_s": 1}).flatten())
+    assert seq.update(1.0, 60.0).target_c == 70  # the endless hold gave way to the new step

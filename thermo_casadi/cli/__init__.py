@@ -14,10 +14,10 @@ from collections.abc import Sequence
 
 from .. import __version__
 from ..errors import SafetyTrip, ThermoCasadiError
-from . import board_cmd, codegen_cmd, compare_cmd, experiment_cmd, model_cmd, run_cmd, tune_cmd
+from . import board_cmd, codegen_cmd, compare_cmd, experiment_cmd, gui_cmd, model_cmd, run_cmd, tune_cmd
 
 #: Modules that contribute sub-commands, in the order ``--help`` lists them.
-COMMAND_MODULES = [model_cmd, board_cmd, experiment_cmd, tune_cmd, codegen_cmd, run_cmd, compare_cmd]
+COMMAND_MODULES = [model_cmd, board_cmd, experiment_cmd, tune_cmd, codegen_cmd, run_cmd, compare_cmd, gui_cmd]
 
 
 def build_parser() -> argparse.ArgumentParser:

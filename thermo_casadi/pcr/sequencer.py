@@ -117,10 +117,16 @@ class ProgramSequencer:
             self._jump = index
 
     def set_steps(self, future: Sequence[FlatStep]) -> None:
-        """Replace every step after the running one (thread-safe)."""
+        """Replace every step after the running one (thread-safe).
+
+        A running "hold until stopped" step with new steps after it becomes
+        an ordinary zero-length hold: the schedule goes on to them.
+        """
         with self._lock:
             head = self._steps[: self._index + 1]
             tail = [replace(s, index=len(head) + i) for i, s in enumerate(future)]
+            if tail and head and head[-1].final_hold:
+                head[-1] = replace(head[-1], final_hold=False)
             self._steps = head + tail
 
     def hold_remaining_s(self) -> float | None:

@@ -226,6 +226,8 @@ class ControlLoop:
         self.stop_event = threading.Event()
         #: Set from another thread (the GUI's fan switch) to force the fan on or off.
         self.fan_override: bool | None = None
+        #: Live figures for a status line (read from other threads; updated every sample).
+        self.live: dict[str, float] = {"samples": 0, "overruns": 0, "late_ms": 0.0, "worst_late_ms": 0.0}
 
     def request_stop(self) -> None:
         """Ask the loop to stop at the next sample (thread-safe)."""
@@ -325,6 +327,12 @@ class ControlLoop:
                     )
                 )
                 overhead.append(time.perf_counter() - work0)
+                self.live = {
+                    "samples": k + 1,
+                    "overruns": overruns,
+                    "late_ms": late * 1e3,
+                    "worst_late_ms": max(self.live["worst_late_ms"], late * 1e3),
+                }
                 if on_sample is not None:
                     on_sample(Sample(k, t_s, command, temperature, out, fan, reading))
                 k += 1

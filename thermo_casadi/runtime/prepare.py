@@ -45,7 +45,10 @@ def paper_tuned_gains(model: HammersteinModel) -> Gains:
     return Gains(result.kc, result.ti_s)
 
 
-def _compile(controller: Controller, workdir: Path, label: str, source: dict[str, Any]) -> PreparedController:
+def compile_prepared(
+    controller: Controller, workdir: Path, label: str, source: dict[str, Any]
+) -> PreparedController:
+    """Generate, compile and load ``controller`` (announced fallback without a compiler)."""
     try:
         law, manifest = build_and_load(controller, workdir, extra={"source": source})
         backend = "compiled C (ctypes)"
@@ -113,7 +116,7 @@ def prepare_controller(
         gains = paper_tuned_gains(model)
         source = {"gains_file": None, "tuned": "ITSE, tau 0.2 s, horizon 1.25 s, integral before output"}
     controller = build_named(law, model, gains, v_max)
-    return _compile(controller, workdir, law, source)
+    return compile_prepared(controller, workdir, law, source)
 
 
 def read_gains(path: Path) -> tuple[Gains, HammersteinModel | None]:

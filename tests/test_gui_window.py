@@ -1,0 +1,79 @@
+"""A real window under Xvfb: launch, run the simulated board, screenshot, close mid-run."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+pytestmark = pytest.mark.skipif(
+    shutil.which("Xvfb") is None, reason="Xvfb not installed (.ci/run installs it)"
+)
+
+
+@pytest.fixture
+def display():
+    number = 90 + os.getpid() % 50
+    proc = subprocess.Popen(
+        ["Xvfb", f":{number}", "-screen", "0", "1400x900x24", "-nolisten", "tcp"],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    socket = Path(f"/tmp/.X11-unix/X{number}")
+    deadline = time.monotonic() + 10
+    while not socket.exists() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    yield f":{number}"
+    proc.terminate()
+    proc.wait(5)
+
+
+def test_window_runs_screenshots_and_closes_mid_run_safely(tmp_path: Path, display: str, repo: Path) -> None:
+    from PIL import Image
+
+    shot = tmp_path / "gui.png"
+    out = tmp_path / "runs"
+    env = {**os.environ, "DISPLAY": display}
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "thermo_casadi",
+            "gui",
+            "--program",
+            str(repo / "configs/pcr/paper_fig10.yaml"),
+            "--autostart",
+            "--screenshot",
+            str(shot),
+            "--screenshot-after",
+            "5",
+            "--quit-after",
+            "6",
+            "--no-dialogs",
+            "--out",
+            str(out),
+        ],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert proc.returncode == 0, proc.stderr
+    image = Image.open(shot).convert("RGB")
+    assert image.size[0] >= 1000 and image.size[1] >= 600
+    colors = image.getcolors(maxcolors=1 << 20)
+    assert colors is not None and len(colors) > 100  # plots, text, widgets: not a blank window
+    # closing the window mid-run: the run stopped, heater off, and its folder is complete
+    (run_dir,) = [p for p in out.iterdir() if p.name != "codegen"]
+    metrics = json.loads((run_dir / "metrics.json").read_text())
+    assert metrics["status"] == "stopped" and metrics["run"]["samples"] > 50
+    events = [json.loads(x) for x in (run_dir / "events.jsonl").read_text().splitlines()]
+    assert events[-1]["event"] == "end" and not any(e["event"] == "heater_off_failed" for e in events)
+    lines = (run_dir / "log.csv").read_text().splitlines()
+    assert len(lines) - 1 == metrics["run"]["samples"]

@@ -1,0 +1,64 @@
+"""``thermo-casadi gui``: the live window (needs a display; Tk)."""
+
+from __future__ import annotations
+
+import argparse
+import os
+from pathlib import Path
+
+from ..errors import ThermoCasadiError
+from ..model import load_model
+from ..pcr.program import load_program
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add the ``gui`` command."""
+    p = sub.add_parser(
+        "gui",
+        help="the live window: plots, schedule, tuning, start/stop",
+        description="Open the GUI: live temperature / set point and heater voltage / q plots, a schedule "
+        "you can edit while it runs, controller and gains set by hand, start / stop / emergency stop, fan "
+        "switch. Runs record to --out like 'thermo-casadi run'. The simulated board runs in real time.",
+    )
+    p.add_argument("--device", default="sim", help="'sim' (default) or a serial port / pyserial URL")
+    p.add_argument("--plant", type=Path, help="sim only: plant file (default: paper model 4)")
+    p.add_argument("--faults", type=Path, help="sim only: faults file")
+    p.add_argument("--program", type=Path, help="PCR program to load (default: hold 55 C)")
+    p.add_argument("--model", type=Path, help="model for the controllers (default: paper model 4)")
+    p.add_argument("--out", type=Path, default=Path("out/gui"), help="run folders go here (out/gui)")
+    p.add_argument("--fast", action="store_true", help="sim: lock-step instead of real time")
+    p.add_argument("--autostart", action="store_true", help="start the schedule when the window opens")
+    p.add_argument("--screenshot", type=Path, help="save a PNG of the window after --screenshot-after s")
+    p.add_argument("--screenshot-after", type=float, default=5.0, help="seconds (5)")
+    p.add_argument("--quit-after", type=float, help="close the window after this many seconds")
+    p.add_argument("--no-dialogs", action="store_true", help="no message boxes (for automation)")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Open the window; returns when it is closed."""
+    if not os.environ.get("DISPLAY"):
+        raise ThermoCasadiError("no display: set DISPLAY (e.g. run under Xvfb: xvfb-run thermo-casadi gui)")
+    from ..gui.app import run_app  # Tk only when a window is wanted
+    from ..gui.live import LiveRun
+
+    live = LiveRun(
+        args.device,
+        plant=args.plant,
+        faults=args.faults,
+        realtime=not args.fast,
+        model=load_model(args.model) if args.model else None,
+        out_root=args.out,
+        program=load_program(args.program) if args.program else None,
+    )
+    try:
+        return run_app(
+            live,
+            autostart=args.autostart,
+            screenshot=args.screenshot,
+            screenshot_after_s=args.screenshot_after,
+            quit_after_s=args.quit_after,
+            dialogs=not args.no_dialogs,
+        )
+    finally:
+        live.close()
