@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 import threading
 from pathlib import Path
@@ -84,6 +85,8 @@ def run(args: argparse.Namespace) -> int:
             f"{prepared.description['backend']}"
         )
         progress = ProgressLine(program, sequencer)
+        # SIGTERM (a service manager, `timeout`, CI) stops like Ctrl-C: heater off, folder written
+        previous = signal.signal(signal.SIGTERM, lambda _sig, _frame: session.stop())
         if interactive and any(s.pause is not None for s in program.flatten()):
             threading.Thread(target=_resume_on_enter, args=(sequencer,), daemon=True).start()
             print("pause steps: press Enter to resume")
@@ -98,6 +101,7 @@ def run(args: argparse.Namespace) -> int:
                 sequencer=sequencer,
             )
         finally:
+            signal.signal(signal.SIGTERM, previous)
             progress.close()
     return _report(result)
 

@@ -78,8 +78,8 @@ class App:
         self.ax_v.set_title("controller output")
         for ax in (self.ax_t, self.ax_v):
             ax.grid(True, alpha=0.3)
-        self.ax_t.legend(loc="upper left")
-        self.ax_v.legend(handles=[self.line_v, self.line_q], loc="upper left")
+        self.ax_t.legend(loc="lower right")
+        self.ax_v.legend(handles=[self.line_v, self.line_q], loc="upper right")
         self.canvas = FigureCanvasTkAgg(self.figure, master=self.root)
         self.canvas.get_tk_widget().grid(row=0, column=0, sticky="nsew")
 
