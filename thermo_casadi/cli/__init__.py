@@ -14,10 +14,10 @@ from collections.abc import Sequence
 
 from .. import __version__
 from ..errors import SafetyTrip, ThermoCasadiError
-from . import model_cmd
+from . import identify_cmd, model_cmd
 
 #: Modules that contribute sub-commands, in the order ``--help`` lists them.
-COMMAND_MODULES = [model_cmd]
+COMMAND_MODULES = [model_cmd, identify_cmd]
 
 
 def build_parser() -> argparse.ArgumentParser:

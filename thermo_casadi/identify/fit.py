@@ -1,0 +1,361 @@
+"""``fit``: identify one Hammerstein structure from one or more experiments."""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ..dataset import Dataset
+from ..errors import IdentificationError
+from ..model import HammersteinModel, Structure
+from ..model.discretize import squarings_for
+from .data import Experiment, check_dataset, check_experiments
+from .functions import INITIAL_STATES, phi_names, prediction_function
+from .ipopt import solve_ipopt
+from .lm import LMOptions, levenberg_marquardt
+from .problem import SQUARINGS_MARGIN, PredictionErrorProblem, companion_norm
+from .result import IdentificationResult, Trace
+from .start import equation_error_start
+from .stats import correlation, covariance, fit_metrics, residual_tests
+
+SOLVERS = ("lm", "gn", "ipopt")
+
+
+@dataclass(frozen=True)
+class FitOptions:
+    """How to fit.
+
+    Attributes
+    ----------
+    initial_state
+        ``"steady"``: each experiment starts in the steady state of its first
+        voltage; ``"zero"``: at the baseline (state 0); ``"estimate"``: the
+        initial state of each experiment is estimated too.
+    ambient_c
+        ``None`` to estimate the output baseline, or its fixed value in C.
+    solver
+        ``"lm"`` (Levenberg-Marquardt), ``"gn"`` (Gauss-Newton) or ``"ipopt"``.
+    start
+        Start values by parameter name (all of them, or none for the automatic
+        equation-error start); may include ``ambient_c``.
+    fixed
+        Parameters held at a value (``a1: 2.6``); they are not estimated.
+    bounds
+        ``name -> (lower, upper)`` for estimated parameters (and ``ambient_c``).
+    max_iterations
+        Iteration limit of the solver.
+    gtol, xtol, ftol
+        Levenberg-Marquardt / Gauss-Newton stopping tolerances (see :mod:`~thermo_casadi.identify.lm`).
+    ipopt_tol
+        IPOPT's ``tol``.
+    verbose
+        Print the iteration log.
+    """
+
+    initial_state: str = "steady"
+    ambient_c: float | None = None
+    solver: str = "lm"
+    start: Mapping[str, float] = field(default_factory=dict)
+    fixed: Mapping[str, float] = field(default_factory=dict)
+    bounds: Mapping[str, tuple[float, float]] = field(default_factory=dict)
+    max_iterations: int = 200
+    gtol: float = 1e-12
+    xtol: float = 1e-10
+    ftol: float = 1e-12
+    ipopt_tol: float = 1e-10
+    verbose: bool = False
+
+    def __post_init__(self) -> None:
+        if self.initial_state not in INITIAL_STATES:
+            raise IdentificationError(
+                f"initial_state = {self.initial_state!r}: expected one of {', '.join(INITIAL_STATES)}"
+            )
+        if self.solver not in SOLVERS:
+            raise IdentificationError(f"solver = {self.solver!r}: expected one of {', '.join(SOLVERS)}")
+        if self.ambient_c is not None and not math.isfinite(float(self.ambient_c)):
+            raise IdentificationError(f"ambient_c = {self.ambient_c!r}: expected a finite number or None")
+        for name, pair in self.bounds.items():
+            lo, hi = pair
+            if not lo < hi:
+                raise IdentificationError(f"bounds.{name} = {pair!r}: expected lower < upper")
+
+    def replace(self, **changes: Any) -> FitOptions:
+        """A copy with some fields changed."""
+        return FitOptions(**{**asdict(self), **changes})
+
+
+def fit(
+    structure: Structure,
+    datasets: Sequence[Dataset] | Dataset,
+    options: FitOptions | None = None,
+    *,
+    validation: Sequence[Dataset] = (),
+    name: str = "model",
+) -> IdentificationResult:
+    """Fit a Hammerstein structure by the (output-error) prediction-error method.
+
+    Minimises ``V = 0.5 / N * sum (y - yhat)^2`` over all estimation
+    experiments jointly, ``yhat`` being the simulated model output (paper eqs.
+    16-21), with exact CasADi Jacobians.
+
+    Parameters
+    ----------
+    structure
+        The model structure to fit.
+    datasets
+        One or several estimation experiments (same sample time).
+    options
+        :class:`FitOptions` (defaults: steady initial state, ambient estimated, LM).
+    validation
+        Held-out datasets: the fitted model is simulated on them (their initial
+        state handled as in ``options``) and scored.
+    name
+        Name of the model in reports.
+
+    Returns
+    -------
+    IdentificationResult
+
+    Raises
+    ------
+    IdentificationError
+        If the data cannot identify the structure, the start cannot be
+        simulated, or the options do not match the structure.
+    """
+    t_wall = time.perf_counter()
+    opt = options or FitOptions()
+    _check_names(structure, opt)
+    if isinstance(datasets, Dataset):
+        datasets = [datasets]
+    n_exp = len(datasets)
+    names = phi_names(structure, n_exp, opt.initial_state)
+    free = np.array([k not in opt.fixed for k in names])
+    if opt.ambient_c is not None:
+        free[structure.n_params] = False
+    experiments = check_experiments(datasets, int(free.sum()), structure.input)
+
+    t_start = time.perf_counter()
+    theta0, amb0, start_info = _start(structure, experiments, opt)
+    phi0 = np.concatenate([theta0, [amb0], _x0_start(structure, experiments, theta0, amb0, opt)])
+    for k, value in opt.fixed.items():
+        phi0[names.index(k)] = float(value)
+    if opt.ambient_c is not None:
+        phi0[structure.n_params] = float(opt.ambient_c)
+    start_info = {**start_info, "values": dict(zip(names, phi0.tolist(), strict=True))}
+    start_s = time.perf_counter() - t_start
+
+    problem = PredictionErrorProblem(structure, experiments, opt.initial_state, phi0, free, opt.bounds)
+    z0 = problem.z_start
+    if opt.solver == "ipopt":
+        z, report = solve_ipopt(problem, z0, opt.max_iterations, opt.ipopt_tol)
+    else:
+        lm_opt = LMOptions(
+            max_iterations=opt.max_iterations,
+            gtol=opt.gtol,
+            xtol=opt.xtol,
+            ftol=opt.ftol,
+            damped=opt.solver == "lm",
+        )
+        z, report = levenberg_marquardt(
+            problem.residual, problem.residual_jacobian, z0, problem.lower, problem.upper, lm_opt, opt.verbose
+        )
+    report = _with_build(report, problem.build_s)
+
+    r, Jz = problem.residual_jacobian(z)
+    if not np.all(np.isfinite(r)):
+        raise IdentificationError(
+            f"{name} ({structure.label()}): the fit ended at a model that cannot be simulated "
+            f"({report.termination}); give start values or bounds"
+        )
+    phi = problem.phi_of(z)
+    yhat = problem.y - r
+    n_free = problem.n_free
+    metrics = fit_metrics(problem.split(problem.y), problem.split(yhat), problem.dt_s, n_free)
+    J_phi = -Jz / problem.scale  # d yhat / d phi_free in the parameters' own units
+    cov, cond = covariance(J_phi, metrics["sigma2"])
+    std = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+
+    model = HammersteinModel.from_theta(
+        structure,
+        phi[: structure.n_params],
+        ambient_c=float(phi[structure.n_params]),
+        dt_s=problem.dt_s,
+        name=name,
+        source=f"identified by thermo_casadi ({report.solver}, output error) from "
+        f"{', '.join(e.name for e in experiments)}",
+    )
+    x0s = _initial_states(problem, phi)
+    traces = [
+        Trace(e.name, "estimation", e.t_s, e.voltage_v, e.temperature_c, yh)
+        for e, yh in zip(experiments, problem.split(yhat), strict=True)
+    ]
+    inputs = [structure.u_of_v(e.voltage_v) for e in experiments]
+    tests = residual_tests(problem.split(r), inputs)
+    val_metrics, val_traces = _validate(model, validation, opt, n_free)
+
+    return IdentificationResult(
+        name=name,
+        model=model,
+        estimated=dict(zip(problem.free_names, phi[problem.free].tolist(), strict=True)),
+        std=dict(zip(problem.free_names, std.tolist(), strict=True)),
+        correlation=correlation(cov),
+        condition=cond,
+        initial_states=tuple(tuple(x) for x in x0s),
+        metrics=metrics,
+        validation=tuple(val_metrics),
+        residual_tests=tests,
+        solver=report,
+        start={**start_info, "wall_s": start_s},
+        options=_plain_options(opt),
+        wall_s=time.perf_counter() - t_wall,
+        traces=tuple(traces + val_traces),
+    )
+
+
+def simulate_experiment(
+    model: HammersteinModel, experiment: Experiment, initial_state: str
+) -> tuple[np.ndarray, np.ndarray]:
+    """Simulate ``model`` on one experiment's voltages: ``(predicted_c, x0)``.
+
+    ``initial_state="estimate"`` fits only the initial state (parameters
+    held), which is how a model with estimated initial states is validated.
+    """
+    if initial_state == "estimate":
+        n = model.structure.n
+        names = phi_names(model.structure, 1, "estimate")
+        theta = np.asarray(model.theta)
+        x0_guess = _x0_start(model.structure, [experiment], theta, model.ambient_c, FitOptions("estimate"))
+        phi0 = np.concatenate([theta, [model.ambient_c], x0_guess])
+        free = np.array([k.startswith("x0_") for k in names])
+        problem = PredictionErrorProblem(model.structure, [experiment], "estimate", phi0, free)
+        z, _ = levenberg_marquardt(problem.residual, problem.residual_jacobian, problem.z_start)
+        phi = problem.phi_of(z)
+        x0 = phi[-n:]
+    else:
+        x0 = (
+            model.steady_state(experiment.voltage_v[0])
+            if initial_state == "steady"
+            else np.zeros(model.structure.n)
+        )
+    sim = model.replace(dt_s=experiment.dt_s).simulate(experiment.voltage_v, x0=x0)
+    return sim.temperature_c, np.asarray(x0)
+
+
+# -- helpers -------------------------------------------------------------------
+def _check_names(structure: Structure, opt: FitOptions) -> None:
+    allowed = (*structure.param_names, "ambient_c")
+    for what, mapping in (("fixed", opt.fixed), ("bounds", opt.bounds), ("start", opt.start)):
+        for key in mapping:
+            if key not in allowed:
+                raise IdentificationError(
+                    f"{what}.{key}: not a parameter of ({structure.label()}); its parameters are "
+                    f"{', '.join(allowed)}"
+                )
+    if "ambient_c" in opt.fixed and opt.ambient_c is None:
+        pass  # fixing ambient_c through `fixed` is the same as giving it a number
+    if opt.start and not all(k in opt.start for k in structure.param_names):
+        missing = [k for k in structure.param_names if k not in opt.start]
+        raise IdentificationError(
+            f"start: give all parameters or none (automatic start); missing {', '.join(missing)}"
+        )
+
+
+def _start(structure: Structure, experiments: Sequence[Experiment], opt: FitOptions):
+    known_amb = opt.ambient_c if opt.ambient_c is not None else opt.fixed.get("ambient_c")
+    if opt.start:
+        theta = np.array([float(opt.start[k]) for k in structure.param_names])
+        for k, value in opt.fixed.items():
+            if k in structure.param_names:
+                theta[structure.param_names.index(k)] = float(value)
+        amb = known_amb if known_amb is not None else opt.start.get("ambient_c")
+        if amb is None:
+            amb = float(min(e.temperature_c[0] for e in experiments))
+        return theta, float(amb), {"method": "given"}
+    mode = "steady" if opt.initial_state == "estimate" else opt.initial_state
+    lengths = tuple(len(e) for e in experiments)
+    v = np.concatenate([e.voltage_v for e in experiments]).reshape(1, -1)
+    y = np.concatenate([e.temperature_c for e in experiments])
+    dt = experiments[0].dt_s
+
+    def simulated_cost(theta: np.ndarray, amb: float) -> float:
+        for k, value in opt.fixed.items():
+            if k in structure.param_names:
+                theta = theta.copy()
+                theta[structure.param_names.index(k)] = float(value)
+        s = squarings_for(companion_norm(structure, theta, dt)) + SQUARINGS_MARGIN
+        f = prediction_function(structure, dt, s, lengths, mode)
+        r = y - np.asarray(f(np.concatenate([theta, [amb]]), v)).ravel()
+        value = 0.5 * float(r @ r) / r.size
+        return value if math.isfinite(value) else math.inf
+
+    theta, amb, info = equation_error_start(structure, experiments, known_amb, simulated_cost)
+    for k, value in opt.fixed.items():
+        if k in structure.param_names:
+            theta[structure.param_names.index(k)] = float(value)
+    return theta, amb, {"method": "equation_error", **info}
+
+
+def _x0_start(structure, experiments, theta, amb, opt: FitOptions) -> np.ndarray:
+    """Initial-state guesses for ``initial_state: estimate``: the steady state, scaled to ``y_0``."""
+    if opt.initial_state != "estimate":
+        return np.zeros(0)
+    model = HammersteinModel.from_theta(structure, theta, ambient_c=amb)
+    out = []
+    for e in experiments:
+        x = model.steady_state(float(e.voltage_v[0]))
+        dev = float(e.temperature_c[0]) - amb
+        x = x * (dev / x[-1]) if abs(x[-1]) > 1e-9 else np.r_[x[:-1], dev]
+        out.append(np.where(np.isfinite(x), x, 0.0))
+    return np.concatenate(out)
+
+
+def _initial_states(problem: PredictionErrorProblem, phi: np.ndarray) -> list[np.ndarray]:
+    structure = problem.structure
+    n = structure.n
+    theta = phi[: structure.n_params]
+    model = HammersteinModel.from_theta(structure, theta)
+    out = []
+    for i, e in enumerate(problem.experiments):
+        if problem.initial_state == "estimate":
+            start = structure.n_params + 1 + i * n
+            out.append(phi[start : start + n])
+        elif problem.initial_state == "steady":
+            out.append(model.steady_state(float(e.voltage_v[0])))
+        else:
+            out.append(np.zeros(n))
+    return out
+
+
+def _validate(model, validation: Sequence[Dataset], opt: FitOptions, n_free: int):
+    metrics, traces = [], []
+    for i, d in enumerate(validation):
+        e = check_dataset(d, d.path.name if d.path else str(d.meta.get("name", f"<validation {i + 1}>")))
+        if abs(e.dt_s - model.dt_s) > 0.01 * model.dt_s:
+            raise IdentificationError(
+                f"{e.name}: validation sample time {e.dt_s:.6g} s differs from the estimation data's "
+                f"{model.dt_s:.6g} s"
+            )
+        yhat, _ = simulate_experiment(model, e, opt.initial_state)
+        m = fit_metrics([e.temperature_c], [yhat], e.dt_s, n_free)
+        metrics.append({"name": e.name, **m})
+        traces.append(Trace(e.name, "validation", e.t_s, e.voltage_v, e.temperature_c, yhat))
+    return metrics, traces
+
+
+def _with_build(report, build_s: float):
+    from dataclasses import replace
+
+    return replace(report, build_s=report.build_s + build_s)
+
+
+def _plain_options(opt: FitOptions) -> dict:
+    out = asdict(opt)
+    out["start"] = dict(opt.start)
+    out["fixed"] = dict(opt.fixed)
+    out["bounds"] = {k: list(v) for k, v in opt.bounds.items()}
+    return out

@@ -1,0 +1,388 @@
+"""YAML identification jobs: datasets, structures to try, solver, model selection.
+
+A job file (paths relative to it)::
+
+    name: paper_table1
+    datasets:
+      estimation: [data/a.csv]          # or {synthetic: {seed: 1, duration_s: 300}}
+      validation: [data/b.csv]          # optional
+    structures:
+      - {name: m4, n: 2, m: 2, input: v2, zero: true}
+      - {name: m5, n: 2, m: 3, bounds: {p2: [-1, 1]}, fixed: {}, start: {}}
+    solver: lm                          # lm | gn | ipopt
+    initial_state: steady               # zero | steady | estimate
+    ambient_c: estimate                 # or a number (C)
+    solver_options: {max_iterations: 200, gtol: 1.0e-12, xtol: 1.0e-10, ftol: 1.0e-12, ipopt_tol: 1.0e-10}
+    selection: {rule: simplest, within_percent: 5, metric: auto}
+    plots: true
+
+Every key is checked by :class:`~thermo_casadi.config.ConfigReader`: unknown
+keys are errors with a "did you mean" hint, and values are reported with file,
+key and what is allowed.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+from ..config import ConfigReader, check_number
+from ..dataset import Dataset, read_dataset, write_dataset
+from ..errors import ConfigError
+from ..model import Structure, load_model, structure_from_reader
+from ..model.io import STRUCTURE_KEYS
+from .fit import SOLVERS, FitOptions, fit
+from .functions import INITIAL_STATES
+from .report import comparison_table, write_outputs
+from .result import IdentificationResult
+from .synthetic import ClosedLoopSettings, closed_loop_dataset
+
+JOB_KEYS = (
+    "name",
+    "datasets",
+    "structures",
+    "solver",
+    "initial_state",
+    "ambient_c",
+    "solver_options",
+    "selection",
+    "plots",
+)
+DATASET_KEYS = ("estimation", "validation")
+MODEL_SPEC_KEYS = ("name", *STRUCTURE_KEYS, "fixed", "bounds", "start")
+SOLVER_OPTION_KEYS = ("max_iterations", "gtol", "xtol", "ftol", "ipopt_tol")
+SELECTION_KEYS = ("rule", "within_percent", "metric")
+SELECTION_RULES = ("lowest", "simplest")
+SELECTION_METRICS = ("auto", "validation", "estimation")
+SYNTHETIC_KEYS = ("plant", "write", *(f.name for f in fields(ClosedLoopSettings) if f.repr))
+
+
+@dataclass(frozen=True)
+class ModelSpec:
+    """One structure to try, with its own fixed values, bounds and start.
+
+    Attributes
+    ----------
+    name
+        Label in tables and file names.
+    structure
+        The structure.
+    fixed, bounds, start
+        Per-model additions to the job's :class:`~thermo_casadi.identify.FitOptions`.
+    """
+
+    name: str
+    structure: Structure
+    fixed: dict[str, float] = field(default_factory=dict)
+    bounds: dict[str, tuple[float, float]] = field(default_factory=dict)
+    start: dict[str, float] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Selection:
+    """How the model is chosen.
+
+    Attributes
+    ----------
+    rule
+        ``"lowest"``: lowest ISE; ``"simplest"``: fewest estimated parameters
+        among the models within ``within_percent`` of the lowest ISE (the
+        paper's reasoning for model 4).
+    within_percent
+        Tolerance of the ``simplest`` rule.
+    metric
+        ``"validation"`` ISE, ``"estimation"`` ISE, or ``"auto"`` (validation when given).
+    """
+
+    rule: str = "simplest"
+    within_percent: float = 5.0
+    metric: str = "auto"
+
+
+@dataclass(frozen=True)
+class Job:
+    """A parsed identification job.
+
+    Attributes
+    ----------
+    name
+        Job name (default: the file's stem).
+    estimation, validation
+        Datasets.
+    models
+        Structures to fit.
+    options
+        Fit options shared by all models.
+    selection
+        Model selection rule.
+    plots
+        Whether to write PNGs.
+    source
+        The job file, if any.
+    generated
+        Synthetic datasets to write next to the results: ``(file name, dataset)``.
+    """
+
+    name: str
+    estimation: tuple[Dataset, ...]
+    validation: tuple[Dataset, ...]
+    models: tuple[ModelSpec, ...]
+    options: FitOptions
+    selection: Selection = Selection()
+    plots: bool = True
+    source: Path | None = None
+    generated: tuple[tuple[str, Dataset], ...] = ()
+
+
+@dataclass(frozen=True)
+class JobResult:
+    """Results of :func:`run_job`: every model, the selected one, what was written.
+
+    Attributes
+    ----------
+    results
+        One :class:`~thermo_casadi.identify.IdentificationResult` per model, in job order.
+    selected
+        Name of the selected model.
+    table
+        The printed comparison table.
+    written
+        Paths written, by kind.
+    """
+
+    results: tuple[IdentificationResult, ...]
+    selected: str
+    table: str
+    written: dict[str, Any]
+
+
+def load_job(path: str | Path) -> Job:
+    """Read and validate a job file.
+
+    Raises
+    ------
+    ConfigError
+        Naming file, key, value and what is allowed (datasets are read too,
+        so a missing file or column is reported here).
+    """
+    path = Path(path)
+    reader = ConfigReader.from_file(path)
+    reader.check_keys(JOB_KEYS, required=("datasets", "structures"))
+    ds = reader.section("datasets")
+    ds.check_keys(DATASET_KEYS, required=("estimation",))
+    generated: list[tuple[str, Dataset]] = []
+    estimation = _datasets(ds, "estimation", generated)
+    validation = _datasets(ds, "validation", generated) if ds.has("validation") else ()
+    if not estimation:
+        raise ConfigError(f"{ds.where('estimation')}: empty list; give at least one dataset")
+    models = _models(reader)
+    options = job_options(reader)
+    sel = reader.section("selection", {})
+    sel.check_keys(SELECTION_KEYS)
+    selection = Selection(
+        rule=sel.choice("rule", SELECTION_RULES, "simplest"),
+        within_percent=sel.number("within_percent", 5.0, minimum=0.0),
+        metric=sel.choice("metric", SELECTION_METRICS, "auto"),
+    )
+    return Job(
+        name=reader.string("name", path.stem),
+        estimation=estimation,
+        validation=validation,
+        models=models,
+        options=options,
+        selection=selection,
+        plots=reader.boolean("plots", True),
+        source=path,
+        generated=tuple(generated),
+    )
+
+
+def job_options(reader: ConfigReader) -> FitOptions:
+    """The shared :class:`FitOptions` from a job's top level."""
+    so = reader.section("solver_options", {})
+    so.check_keys(SOLVER_OPTION_KEYS)
+    return FitOptions(
+        initial_state=reader.choice("initial_state", INITIAL_STATES, "steady"),
+        ambient_c=parse_ambient(reader.raw("ambient_c", "estimate"), reader.where("ambient_c")),
+        solver=reader.choice("solver", SOLVERS, "lm"),
+        max_iterations=so.integer("max_iterations", 200, minimum=1),
+        gtol=so.number("gtol", 1e-12, minimum=0.0),
+        xtol=so.number("xtol", 1e-10, minimum=0.0),
+        ftol=so.number("ftol", 1e-12, minimum=0.0),
+        ipopt_tol=so.number("ipopt_tol", 1e-10, minimum=0.0, exclusive_minimum=True),
+    )
+
+
+def parse_ambient(value: Any, where: str) -> float | None:
+    """``"estimate"`` -> ``None``; a number -> that baseline in C."""
+    if value == "estimate":
+        return None
+    if isinstance(value, str):
+        raise ConfigError(f"{where} = {value!r}: expected 'estimate' or a number (C)")
+    return check_number(value, where)
+
+
+def select_model(results: Sequence[IdentificationResult], selection: Selection) -> str:
+    """Name of the model chosen by ``selection`` (see :class:`Selection`)."""
+    use_val = selection.metric == "validation" or (
+        selection.metric == "auto" and all(r.validation for r in results)
+    )
+    if selection.metric == "validation" and not all(r.validation for r in results):
+        raise ConfigError("selection.metric = 'validation' but the job has no validation datasets")
+    score = {r.name: (r.validation_ise if use_val else r.ise) for r in results}
+    best = min(score.values())
+    if selection.rule == "lowest":
+        return min(results, key=lambda r: score[r.name]).name
+    close = [r for r in results if score[r.name] <= best * (1 + selection.within_percent / 100)]
+    return min(close, key=lambda r: (r.n_free, score[r.name])).name
+
+
+def run_job(job: Job, out_dir: str | Path | None = None, verbose: bool = False) -> JobResult:
+    """Fit every model of ``job``, select one, and write the outputs.
+
+    Parameters
+    ----------
+    job
+        From :func:`load_job` (or built in code).
+    out_dir
+        Output folder (default ``out/identify/<job name>``).
+    verbose
+        Print each solver's iteration log.
+    """
+    out = Path(out_dir) if out_dir is not None else Path("out") / "identify" / job.name
+    t0 = time.perf_counter()
+    results = []
+    for spec in job.models:
+        opt = job.options.replace(fixed=spec.fixed, bounds=spec.bounds, start=spec.start, verbose=verbose)
+        results.append(fit(spec.structure, job.estimation, opt, validation=job.validation, name=spec.name))
+    selected = select_model(results, job.selection)
+    data_written = [str(write_dataset(d, out / "data" / fname)) for fname, d in job.generated]
+    extra = {
+        "job": {"name": job.name, "file": job.source, "selection": vars(job.selection)},
+        "datasets": {
+            "estimation": [d.label if d.path else d.meta.get("name", "<synthetic>") for d in job.estimation],
+            "validation": [d.label if d.path else d.meta.get("name", "<synthetic>") for d in job.validation],
+            "generated": data_written,
+        },
+        "total_wall_s": time.perf_counter() - t0,
+    }
+    written = write_outputs(results, selected, out, extra, plots=job.plots)
+    written["data"] = data_written
+    return JobResult(tuple(results), selected, comparison_table(results, selected), written)
+
+
+# -- parsing helpers -------------------------------------------------------------------
+def _datasets(reader: ConfigReader, key: str, generated: list) -> tuple[Dataset, ...]:
+    items = reader.raw(key)
+    if not isinstance(items, list):
+        raise reader.error(key, items, "a list of dataset CSV paths or {synthetic: {...}} entries")
+    out = []
+    for i, item in enumerate(items):
+        where = f"{key}[{i}]"
+        if isinstance(item, str):
+            p = Path(item).expanduser()
+            out.append(read_dataset(p if p.is_absolute() else reader.base_dir / p))
+        elif isinstance(item, dict):
+            sub = ConfigReader(item, reader.source, f"{reader.prefix}.{where}")
+            sub.check_keys(("synthetic",), required=("synthetic",))
+            d, fname = _synthetic(sub.section("synthetic"), f"{key}_{i + 1}.csv")
+            out.append(d)
+            generated.append((fname, d))
+        else:
+            raise reader.error(where, item, "a CSV path or a {synthetic: {...}} mapping")
+    return tuple(out)
+
+
+def _synthetic(reader: ConfigReader, default_name: str) -> tuple[Dataset, str]:
+    reader.check_keys(SYNTHETIC_KEYS)
+    kwargs: dict[str, Any] = {}
+    for f in fields(ClosedLoopSettings):
+        if not f.repr or not reader.has(f.name):
+            continue
+        if f.name == "seed":
+            kwargs["seed"] = reader.integer("seed", minimum=0)
+        elif isinstance(f.default, tuple):
+            values = reader.number_list(f.name)
+            if len(values) != 2:
+                raise reader.error(f.name, reader.raw(f.name), "a list of two numbers [low, high]")
+            kwargs[f.name] = tuple(values)
+        else:
+            kwargs[f.name] = reader.number(f.name)
+    try:
+        settings = ClosedLoopSettings(**kwargs)
+    except ConfigError as exc:
+        raise ConfigError(f"{reader.where()}: {exc}") from None
+    plant = load_model(reader.path("plant")) if reader.has("plant") else None
+    d = closed_loop_dataset(settings, plant)
+    name = reader.string("write", default_name)
+    return Dataset(d.t_s, d.voltage_v, d.temperature_c, d.columns, {**d.meta, "name": name}), name
+
+
+def _models(reader: ConfigReader) -> tuple[ModelSpec, ...]:
+    items = reader.raw("structures")
+    if not isinstance(items, list) or not items:
+        raise reader.error("structures", items, "a non-empty list of {name, n, m, input, zero} mappings")
+    specs, seen = [], set()
+    for i, item in enumerate(items):
+        sub = ConfigReader(item, reader.source, f"structures[{i}]")
+        sub.check_keys(MODEL_SPEC_KEYS, required=("n",))
+        structure = structure_from_reader(
+            ConfigReader({k: v for k, v in item.items() if k in STRUCTURE_KEYS}, reader.source, sub.prefix)
+        )
+        name = sub.string("name", f"model{i + 1}")
+        if name in seen:
+            raise sub.error("name", name, "a name not used by another structure of this job")
+        seen.add(name)
+        allowed = (*structure.param_names, "ambient_c")
+        fixed = _named_numbers(sub, "fixed", allowed)
+        start = _named_numbers(sub, "start", allowed)
+        if start and not all(k in start for k in structure.param_names):
+            missing = [k for k in structure.param_names if k not in start]
+            raise ConfigError(
+                f"{sub.where('start')}: give all parameters or none; missing {', '.join(missing)}"
+            )
+        bounds = {}
+        bsec = sub.section("bounds", {})
+        for k in bsec.data:
+            if k not in allowed:
+                raise ConfigError(
+                    f"{bsec.where(str(k))}: not a parameter of ({structure.label()}); "
+                    f"allowed: {', '.join(allowed)}"
+                )
+            pair = bsec.raw(k)
+            if not isinstance(pair, list) or len(pair) != 2:
+                raise bsec.error(k, pair, "[lower, upper] (use .inf for no bound)")
+            lo, hi = (_bound(x, bsec.where(k)) for x in pair)
+            if not lo < hi:
+                raise bsec.error(k, pair, "lower < upper")
+            bounds[k] = (lo, hi)
+        specs.append(ModelSpec(name, structure, fixed, bounds, start))
+    return tuple(specs)
+
+
+def _named_numbers(reader: ConfigReader, key: str, allowed: Sequence[str]) -> dict[str, float]:
+    sec = reader.section(key, {})
+    for k in sec.data:
+        if k not in allowed:
+            raise ConfigError(
+                f"{sec.where(str(k))}: not a parameter of this structure{_hint(k, allowed)}; "
+                f"allowed: {', '.join(allowed)}"
+            )
+    return {k: sec.number(k) for k in sec.data}
+
+
+def _bound(x: Any, where: str) -> float:
+    """A bound: a number, or +-infinity (YAML ``.inf``)."""
+    if isinstance(x, float) and math.isinf(x):
+        return x
+    return check_number(x, where)
+
+
+def _hint(word: str, allowed: Sequence[str]) -> str:
+    from ..config import did_you_mean
+
+    return did_you_mean(word, allowed)

@@ -1,0 +1,265 @@
+"""Levenberg-Marquardt with Nielsen's damping update; Gauss-Newton as the undamped case.
+
+Minimises ``V(z) = 0.5 / N * ||r(z)||^2`` given ``r`` and its exact Jacobian.
+The step solves ``(J^T J + mu I) h = -J^T r`` (the problem's parameters are
+column-scaled, so ``mu I`` acts like Marquardt's diagonal scaling). Nielsen's
+rule (Madsen, Nielsen & Tingleff, *Methods for non-linear least squares
+problems*, 2004) grows ``mu`` by ``nu`` (doubling) after a rejected step and
+shrinks it by ``max(1/3, 1 - (2 rho - 1)^3)`` after an accepted one, where
+``rho`` is the actual over the predicted decrease. Bounds are kept by
+projecting each trial point onto the box.
+
+Stopping rules (the first that holds ends the run; its name is the
+termination reason):
+
+* ``gradient``: ``||J^T r / N||_inf <= gtol``;
+* ``step``: ``||h|| <= xtol (||z|| + xtol)``;
+* ``cost``: an accepted step lowered ``V`` by less than ``ftol * V``;
+* ``zero_residual``: ``V <= 1e-30``;
+* ``max_iterations`` / ``no_progress`` (Gauss-Newton: no descent even after halving the step).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+ResidualFn = Callable[[np.ndarray], np.ndarray]
+ResidualJacFn = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
+
+
+@dataclass(frozen=True)
+class LMOptions:
+    """Settings of :func:`levenberg_marquardt`.
+
+    Attributes
+    ----------
+    max_iterations
+        Most Jacobian evaluations (outer iterations).
+    gtol
+        Gradient tolerance on ``||J^T r / N||_inf`` (scaled parameters).
+    xtol
+        Relative step tolerance.
+    ftol
+        Relative cost-decrease tolerance of an accepted step.
+    tau
+        Initial damping ``mu = tau * max(diag(J^T J))``.
+    damped
+        ``False`` runs Gauss-Newton (``mu = 0``, step halving if the cost rises).
+    """
+
+    max_iterations: int = 200
+    gtol: float = 1e-12
+    xtol: float = 1e-10
+    ftol: float = 1e-12
+    tau: float = 1e-3
+    damped: bool = True
+
+
+@dataclass(frozen=True)
+class SolverReport:
+    """What a solver did.
+
+    Attributes
+    ----------
+    solver
+        ``"lm"``, ``"gn"`` or ``"ipopt"``.
+    converged
+        Whether a convergence rule (not a limit) ended the run.
+    termination
+        Name of the rule that ended it.
+    iterations
+        Outer iterations (Jacobian evaluations for LM/GN; IPOPT's count).
+    evaluations
+        Residual evaluations.
+    wall_s
+        Solver time in s (without building functions).
+    build_s
+        Time spent building CasADi functions for this fit (0 when cached).
+    log
+        One entry per iteration: ``{iteration, cost, mu, step, gradient, accepted}``.
+    """
+
+    solver: str
+    converged: bool
+    termination: str
+    iterations: int
+    evaluations: int
+    wall_s: float
+    build_s: float = 0.0
+    log: tuple[dict, ...] = field(default=(), repr=False)
+
+    def as_dict(self, with_log: bool = False) -> dict:
+        """Plain form for ``result.json``."""
+        out = {
+            "name": self.solver,
+            "converged": self.converged,
+            "termination": self.termination,
+            "iterations": self.iterations,
+            "evaluations": self.evaluations,
+            "wall_s": self.wall_s,
+            "build_s": self.build_s,
+        }
+        if with_log:
+            out["log"] = list(self.log)
+        return out
+
+
+def levenberg_marquardt(
+    residual: ResidualFn,
+    residual_jacobian: ResidualJacFn,
+    z0: np.ndarray,
+    lower: np.ndarray | None = None,
+    upper: np.ndarray | None = None,
+    options: LMOptions | None = None,
+    verbose: bool = False,
+) -> tuple[np.ndarray, SolverReport]:
+    """Minimise ``0.5 / N ||r(z)||^2`` from ``z0``.
+
+    Parameters
+    ----------
+    residual
+        ``z -> r`` (non-finite entries mark an unusable point).
+    residual_jacobian
+        ``z -> (r, dr/dz)``.
+    z0
+        Start.
+    lower, upper
+        Optional bounds on ``z``.
+    options
+        :class:`LMOptions` (defaults if ``None``).
+    verbose
+        Print one line per iteration.
+
+    Returns
+    -------
+    z, report
+        The solution and a :class:`SolverReport`.
+    """
+    opt = options or LMOptions()
+    n = z0.size
+    lo = np.full(n, -np.inf) if lower is None else np.asarray(lower, dtype=float)
+    hi = np.full(n, np.inf) if upper is None else np.asarray(upper, dtype=float)
+    t0 = time.perf_counter()
+    z = np.clip(np.asarray(z0, dtype=float), lo, hi)
+    r, J = residual_jacobian(z)
+    N = r.size
+    cost = 0.5 * float(r @ r) / N
+    if not math.isfinite(cost):
+        return z, SolverReport(opt_name(opt), False, "start_not_finite", 0, 1, time.perf_counter() - t0)
+    A = J.T @ J / N
+    g = J.T @ r / N
+    mu = opt.tau * float(np.max(np.diag(A))) if opt.damped else 0.0
+    nu = 2.0
+    evaluations, iteration, accepted_any = 1, 0, True
+    log: list[dict] = []
+    termination = "max_iterations"
+    while iteration < opt.max_iterations:
+        gnorm = float(np.max(np.abs(g)))
+        if cost <= 1e-30:
+            termination = "zero_residual"
+            break
+        if gnorm <= opt.gtol:
+            termination = "gradient"
+            break
+        h = _solve(A, g, mu)
+        step = float(np.linalg.norm(h))
+        if step <= opt.xtol * (float(np.linalg.norm(z)) + opt.xtol):
+            termination = "step"
+            break
+        z_new, r_new, cost_new, tries = _trial(residual, z, h, lo, hi, N, opt.damped, cost)
+        evaluations += tries
+        h = z_new - z
+        predicted = 0.5 * float(h @ (mu * h - g)) if opt.damped else -float(g @ h) - 0.5 * float(h @ A @ h)
+        accepted = math.isfinite(cost_new) and cost_new < cost
+        entry = {"iteration": iteration + 1, "cost": cost, "mu": mu, "step": step, "gradient": gnorm}
+        if accepted:
+            rho = (cost - cost_new) / predicted if predicted > 0 else 0.0
+            small = cost - cost_new <= opt.ftol * cost
+            z, r, cost = z_new, r_new, cost_new
+            r, J = residual_jacobian(z)
+            evaluations += 1
+            A = J.T @ J / N
+            g = J.T @ r / N
+            if opt.damped:
+                mu *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
+                nu = 2.0
+            entry["accepted"] = True
+            entry["cost_after"] = cost
+            log.append(entry)
+            iteration += 1
+            if verbose:
+                _print(entry)
+            if small:
+                termination = "cost"
+                break
+        else:
+            entry["accepted"] = False
+            log.append(entry)
+            if verbose:
+                _print(entry)
+            if not opt.damped:
+                termination = "no_progress"
+                accepted_any = False
+                break
+            mu *= nu
+            nu *= 2.0
+            if not math.isfinite(mu) or mu > 1e300:
+                termination = "no_progress"
+                break
+            iteration += 1
+    converged = termination in ("gradient", "step", "cost", "zero_residual") and accepted_any
+    report = SolverReport(
+        solver=opt_name(opt),
+        converged=converged,
+        termination=termination,
+        iterations=iteration,
+        evaluations=evaluations,
+        wall_s=time.perf_counter() - t0,
+        log=tuple(log),
+    )
+    return z, report
+
+
+def opt_name(opt: LMOptions) -> str:
+    """``"lm"`` or ``"gn"``."""
+    return "lm" if opt.damped else "gn"
+
+
+def _solve(A: np.ndarray, g: np.ndarray, mu: float) -> np.ndarray:
+    M = A + mu * np.eye(A.shape[0])
+    try:
+        L = np.linalg.cholesky(M)
+        return -np.linalg.solve(L.T, np.linalg.solve(L, g))
+    except np.linalg.LinAlgError:
+        return -np.linalg.lstsq(M, g, rcond=None)[0]
+
+
+def _trial(residual: ResidualFn, z, h, lo, hi, N: int, damped: bool, cost0: float):
+    """Evaluate the projected trial point; Gauss-Newton halves the step until the cost falls."""
+    tries = 0
+    for _ in range(1 if damped else 30):
+        z_new = np.clip(z + h, lo, hi)
+        r_new = residual(z_new)
+        tries += 1
+        cost_new = 0.5 * float(r_new @ r_new) / N
+        if not math.isfinite(cost_new):
+            cost_new = math.inf
+        if damped:
+            return z_new, r_new, cost_new, tries
+        if cost_new < cost0:
+            return z_new, r_new, cost_new, tries
+        h = h / 2.0
+    return z_new, r_new, cost_new, tries
+
+
+def _print(entry: dict) -> None:
+    mark = "+" if entry.get("accepted") else "-"
+    print(
+        f"  {entry['iteration']:4d} {mark} V={entry['cost']:.6e} mu={entry['mu']:.2e} "
+        f"|h|={entry['step']:.2e} |g|={entry['gradient']:.2e}"
+    )

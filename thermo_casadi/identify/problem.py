@@ -1,0 +1,196 @@
+"""The prediction-error problem in scaled free parameters.
+
+:class:`PredictionErrorProblem` turns a structure, checked experiments and the
+fit options into residuals ``r(z) = y - yhat`` and their exact Jacobian in the
+*scaled free* parameters ``z``: fixed entries of ``phi`` are held, and every
+free entry is divided by the norm of its Jacobian column at the start, so all
+columns have the same size and the solvers see a well-scaled problem.
+
+The exact ZOH uses ``squarings`` chosen at the start with a margin. When the
+parameters move so far during a fit that the augmented matrix outgrows that
+margin, the functions are rebuilt with more squarings (and cached again).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+
+from ..errors import IdentificationError
+from ..model.discretize import squarings_for
+from ..model.structure import Structure
+from .data import Experiment
+from .functions import phi_names, prediction_function, prediction_jacobian_function
+
+#: Extra squarings over what the start needs: room for the norm of the
+#: augmented matrix to grow 2^margin times before a rebuild.
+SQUARINGS_MARGIN = 1
+
+
+class PredictionErrorProblem:
+    """Residuals and Jacobians of one output-error fit.
+
+    Parameters
+    ----------
+    structure
+        Model structure.
+    experiments
+        Checked experiments (see :func:`~thermo_casadi.identify.data.check_experiments`).
+    initial_state
+        ``"zero"``, ``"steady"`` or ``"estimate"``.
+    phi_start
+        Start (and fixed) values of the full vector ``phi``, in :attr:`names` order.
+    free
+        Boolean mask over ``phi``: which entries are estimated.
+    bounds
+        ``name -> (lower, upper)`` for free entries (``-inf``/``inf`` allowed).
+    """
+
+    def __init__(
+        self,
+        structure: Structure,
+        experiments: Sequence[Experiment],
+        initial_state: str,
+        phi_start: np.ndarray,
+        free: np.ndarray,
+        bounds: Mapping[str, tuple[float, float]] | None = None,
+    ) -> None:
+        self.structure = structure
+        self.experiments = tuple(experiments)
+        self.initial_state = initial_state
+        self.dt_s = float(self.experiments[0].dt_s)
+        self.lengths = tuple(len(e) for e in self.experiments)
+        self.names = phi_names(structure, len(self.experiments), initial_state)
+        self.v = np.concatenate([e.voltage_v for e in self.experiments]).reshape(1, -1)
+        self.y = np.concatenate([e.temperature_c for e in self.experiments])
+        self.n_samples = self.y.size
+        self.phi_base = np.asarray(phi_start, dtype=float).copy()
+        self.free = np.asarray(free, dtype=bool).copy()
+        if self.phi_base.size != len(self.names) or self.free.size != len(self.names):
+            raise ValueError(f"phi_start and free need {len(self.names)} entries ({', '.join(self.names)})")
+        self.free_names = tuple(n for n, f in zip(self.names, self.free, strict=True) if f)
+        if not self.free_names:
+            raise IdentificationError("every parameter is fixed: nothing to estimate")
+        self.build_s = 0.0
+        self.rebuilds = 0
+        self.squarings = -1
+        self._ensure_squarings(self.phi_base, margin=SQUARINGS_MARGIN)
+        self.scale = self._column_scale()
+        self.lower, self.upper = self._scaled_bounds(bounds or {})
+
+    # -- vectors -----------------------------------------------------------
+    @property
+    def n_free(self) -> int:
+        """Number of estimated entries."""
+        return int(self.free.sum())
+
+    def phi_of(self, z: np.ndarray) -> np.ndarray:
+        """Full parameter vector for scaled free values ``z``."""
+        phi = self.phi_base.copy()
+        phi[self.free] = np.asarray(z, dtype=float) * self.scale
+        return phi
+
+    def z_of(self, phi: np.ndarray) -> np.ndarray:
+        """Scaled free values of a full parameter vector."""
+        return np.asarray(phi, dtype=float)[self.free] / self.scale
+
+    @property
+    def z_start(self) -> np.ndarray:
+        """Scaled free values at the start."""
+        return self.z_of(self.phi_base)
+
+    # -- evaluation ----------------------------------------------------------
+    def residual(self, z: np.ndarray) -> np.ndarray:
+        """``r = y - yhat`` at ``z`` (non-finite when the model blows up)."""
+        phi = self.phi_of(z)
+        if not self._ensure_squarings(phi):
+            return np.full(self.n_samples, np.inf)
+        yhat = np.asarray(self._predict(phi, self.v)).ravel()
+        return self.y - yhat
+
+    def residual_jacobian(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(r, dr/dz)`` at ``z``: exact, from CasADi's AD."""
+        phi = self.phi_of(z)
+        if not self._ensure_squarings(phi):
+            return np.full(self.n_samples, np.inf), np.zeros((self.n_samples, self.n_free))
+        yhat, jac = self._predict_jac(phi, self.v)
+        jac = np.asarray(jac)[:, self.free] * self.scale
+        return self.y - np.asarray(yhat).ravel(), -jac
+
+    def cost(self, r: np.ndarray) -> float:
+        """``V = 0.5 / N * sum r^2`` (inf if any residual is not finite)."""
+        value = 0.5 * float(np.dot(r, r)) / self.n_samples
+        return value if np.isfinite(value) else np.inf
+
+    def predict(self, phi: np.ndarray) -> np.ndarray:
+        """Predicted temperatures of all experiments (stacked) at a full vector ``phi``."""
+        self._ensure_squarings(phi)
+        return np.asarray(self._predict(phi, self.v)).ravel()
+
+    def split(self, stacked: np.ndarray) -> list[np.ndarray]:
+        """Split a stacked per-sample array into one array per experiment."""
+        return np.split(np.asarray(stacked), np.cumsum(self.lengths)[:-1])
+
+    # -- squarings and building ------------------------------------------------
+    def _ensure_squarings(self, phi: np.ndarray, margin: int = SQUARINGS_MARGIN) -> bool:
+        """Rebuild the functions if ``phi`` needs more squarings; False if ``phi`` is not usable."""
+        theta = phi[: self.structure.n_params]
+        if not np.all(np.isfinite(theta)):
+            return False
+        norm = companion_norm(self.structure, theta, self.dt_s)
+        if not np.isfinite(norm):
+            return False
+        need = squarings_for(norm)
+        if need <= self.squarings:
+            return True
+        if self.squarings >= 0:
+            self.rebuilds += 1
+        self.squarings = need + margin
+        t0 = time.perf_counter()
+        key = (self.structure, self.dt_s, self.squarings, self.lengths, self.initial_state)
+        self._predict = prediction_function(*key)
+        self._predict_jac = prediction_jacobian_function(*key)
+        self.build_s += time.perf_counter() - t0
+        return True
+
+    def _column_scale(self) -> np.ndarray:
+        _, jac = self._predict_jac(self.phi_base, self.v)
+        norms = np.linalg.norm(np.asarray(jac)[:, self.free], axis=0) / np.sqrt(self.n_samples)
+        if not np.all(np.isfinite(norms)):
+            raise IdentificationError(
+                "the model cannot be simulated at the start values (non-finite sensitivities); "
+                "give other start values or check the data"
+            )
+        dead = [
+            n for n, s in zip(self.free_names, norms, strict=True) if s <= 1e-12 * max(norms.max(), 1e-300)
+        ]
+        if dead:
+            raise IdentificationError(
+                f"not identifiable: {', '.join(dead)} do(es) not affect the predicted output on these data "
+                f"(fix them, or use data that excites them)"
+            )
+        return 1.0 / norms
+
+    def _scaled_bounds(self, bounds: Mapping[str, tuple[float, float]]) -> tuple[np.ndarray, np.ndarray]:
+        lower = np.full(self.n_free, -np.inf)
+        upper = np.full(self.n_free, np.inf)
+        for name, (lo, hi) in bounds.items():
+            if name not in self.free_names:
+                continue
+            i = self.free_names.index(name)
+            lower[i], upper[i] = lo / self.scale[i], hi / self.scale[i]
+        return lower, upper
+
+
+def companion_norm(structure: Structure, theta: np.ndarray, dt_s: float) -> float:
+    """1-norm of ``[[A, B], [0, 0]] * dt`` for the observer-canonical form, without building it.
+
+    The columns of ``A`` are the unit sub-diagonal and ``-a_n .. -a_1``; ``B`` is ``b_n .. b_1``.
+    """
+    a, b, _ = structure.split(np.asarray(theta, dtype=float))
+    cols = [float(np.sum(np.abs(a))), float(np.sum(np.abs(np.asarray(b, dtype=float))))]
+    if structure.n > 1:
+        cols.append(1.0)
+    return dt_s * max(cols)

@@ -1,0 +1,181 @@
+"""Human and machine output of identification: the Table-1-style table, plots, ``result.json``."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..model import save_model
+from ..plotting import new_figure, save_figure
+from ..serialize import write_json
+from .result import IdentificationResult
+
+
+def comparison_table(results: Sequence[IdentificationResult], selected: str | None = None) -> str:
+    """A plain-text table like the paper's Table 1, one row per model.
+
+    Columns: structure, every parameter that any model has, ISE on the
+    estimation data, validation ISE (if any), fit %, AIC, solver iterations
+    and fit time. The selected model is marked with ``*``.
+    """
+    names: list[str] = []
+    for r in results:
+        for k in r.params:
+            if k not in names:
+                names.append(k)
+    names.sort(key=lambda k: ("abp".index(k[0]), int(k[1:])))
+    has_val = any(r.validation for r in results)
+    head = [
+        "",
+        "name",
+        "structure",
+        *names,
+        "ISE",
+        *(["val ISE"] if has_val else []),
+        "fit %",
+        "AIC",
+        "it",
+        "s",
+    ]
+    rows = []
+    for r in results:
+        row = ["*" if r.name == selected else "", r.name, r.structure.label()]
+        row += [_num(r.params[k]) if k in r.params else "" for k in names]
+        row.append(f"{r.ise:.2f}")
+        if has_val:
+            row.append(f"{r.validation_ise:.2f}" if r.validation else "")
+        row += [
+            f"{r.metrics['fit_percent']:.2f}",
+            f"{r.metrics['aic']:.0f}",
+            str(r.solver.iterations),
+            f"{r.wall_s:.2f}",
+        ]
+        rows.append(row)
+    widths = [max(len(str(x)) for x in col) for col in zip(head, *rows, strict=True)]
+    lines = [
+        "  ".join(
+            str(x).rjust(w) if i > 2 else str(x).ljust(w)
+            for i, (x, w) in enumerate(zip(r, widths, strict=True))
+        )
+        for r in [head, *rows]
+    ]
+    lines.insert(1, "  ".join("-" * w for w in widths))
+    return "\n".join(lines)
+
+
+def _num(x: float) -> str:
+    if x == 0:
+        return "0"
+    if abs(x) >= 1e5 or abs(x) < 1e-3:
+        return f"{x:.3e}"
+    return f"{x:.4g}"
+
+
+def plot_fit(result: IdentificationResult, path: str | Path) -> Path:
+    """Measured vs predicted temperature and the residual, per experiment (paper Figs. 5-8)."""
+    traces = result.traces
+    fig, axes = new_figure(2, len(traces), width=max(9.0, 6.5 * len(traces)), height=6.5, sharex=False)
+    top, bottom = axes[: len(traces)], axes[len(traces) :]
+    for i, tr in enumerate(traces):
+        ax, axr = top[i], bottom[i]
+        ax.plot(tr.t_s, tr.measured_c, color="0.25", lw=1.0, label="measured")
+        ax.plot(tr.t_s, tr.predicted_c, color="tab:red", lw=1.0, ls="--", label="model (simulated)")
+        ise = float(np.sum(tr.residual_c**2) * (tr.t_s[1] - tr.t_s[0]))
+        ax.set_title(f"{tr.role}: {tr.name} -- ISE {ise:.2f} C$^2$s")
+        ax.set_ylabel("temperature (C)")
+        ax.legend(loc="upper right", fontsize=8)
+        axr.plot(tr.t_s, tr.residual_c, color="tab:blue", lw=0.8)
+        axr.axhline(0.0, color="0.4", lw=0.8)
+        axr.set_ylabel("measured - model (C)")
+        axr.set_xlabel("time (s)")
+        axr.sharex(ax)
+    fig.suptitle(
+        f"{result.name}: {result.structure.label()}  (fit {result.metrics['fit_percent']:.2f} %, "
+        f"RMSE {result.metrics['rmse_c']:.3f} C)"
+    )
+    return save_figure(fig, path)
+
+
+def plot_residual_tests(result: IdentificationResult, path: str | Path) -> Path:
+    """Residual autocorrelation and residual-input cross-correlation with their 99 % bands."""
+    t = result.residual_tests
+    fig, (a1, a2) = new_figure(2, 1, width=8.0, height=6.0, sharex=False)
+    band = t["band"]
+    a1.bar(t["lags"][1:], t["autocorrelation"][1:], width=0.6, color="tab:blue")
+    a1.set_title(
+        f"{result.name}: residual autocorrelation, lags 1-{t['lags'][-1]} "
+        f"({t['autocorr_outside']} outside the 99 % band)"
+    )
+    a1.set_xlabel("lag (samples)")
+    a1.set_ylabel("normalised R_ee")
+    a2.bar(t["cross_lags"], t["cross_correlation"], width=0.6, color="tab:orange")
+    input_name = "v^2" if result.structure.input == "v2" else "v"
+    a2.set_title(
+        f"residual vs input u = {input_name} ({t['cross_outside']} of {len(t['cross_lags'])} "
+        f"lags outside; lags < 0: feedback)"
+    )
+    a2.set_xlabel("lag (samples; > 0: input leads)")
+    a2.set_ylabel("normalised R_eu")
+    for ax in (a1, a2):
+        ax.axhspan(-band, band, color="0.85", zorder=0, label="99 % band")
+        ax.legend(loc="upper right", fontsize=8)
+    return save_figure(fig, path)
+
+
+def plot_comparison(results: Sequence[IdentificationResult], selected: str | None, path: str | Path) -> Path:
+    """ISE of every model (log scale), estimation and validation side by side."""
+    fig, (ax,) = new_figure(1, 1, width=8.0, height=4.5)
+    x = np.arange(len(results))
+    est = [r.ise for r in results]
+    ax.bar(x - 0.2, est, width=0.4, label="estimation ISE", color="tab:blue")
+    if any(r.validation for r in results):
+        val = [r.validation_ise or math.nan for r in results]
+        ax.bar(x + 0.2, val, width=0.4, label="validation ISE", color="tab:orange")
+    ax.set_xticks(
+        x,
+        [f"{r.name}{' *' if r.name == selected else ''}\n{r.structure.label()}" for r in results],
+        fontsize=7,
+    )
+    ax.set_yscale("log")
+    ax.set_ylabel("ISE (C$^2$ s), log scale")
+    ax.set_title("model comparison (* = selected)")
+    ax.legend(fontsize=8)
+    return save_figure(fig, path)
+
+
+def write_outputs(
+    results: Sequence[IdentificationResult],
+    selected: str | None,
+    out_dir: str | Path,
+    extra: Mapping[str, Any] | None = None,
+    plots: bool = True,
+) -> dict[str, Any]:
+    """Write ``result.json``, ``models/<name>.yaml``, plots and ``table.txt`` into ``out_dir``.
+
+    Returns
+    -------
+    dict
+        The paths written, by kind.
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    written: dict[str, Any] = {"models": {}, "plots": {}}
+    for r in results:
+        written["models"][r.name] = str(save_model(r.model, out / "models" / f"{r.name}.yaml"))
+        if plots:
+            written["plots"][r.name] = [
+                str(plot_fit(r, out / f"{r.name}_fit.png")),
+                str(plot_residual_tests(r, out / f"{r.name}_residuals.png")),
+            ]
+    if plots and len(results) > 1:
+        written["plots"]["comparison"] = str(plot_comparison(results, selected, out / "comparison.png"))
+    table = comparison_table(results, selected)
+    (out / "table.txt").write_text(table + "\n", encoding="utf-8")
+    payload = {"models": [r.as_dict() for r in results], "selected": selected, **(extra or {})}
+    written["result"] = str(write_json(out / "result.json", payload))
+    written["table"] = str(out / "table.txt")
+    return written

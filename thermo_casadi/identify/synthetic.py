@@ -1,0 +1,177 @@
+"""Paper-like identification data: a Hammerstein plant under a roughly tuned PI.
+
+The paper logged its Table 1 data "using a roughly tuned PI controller" on the
+chip. Until the simulated DAQ board's ``experiment`` command is available,
+this module makes such records in software, with the same signal chain the
+board has:
+
+* a plant :class:`~thermo_casadi.model.HammersteinModel` (default: paper model 4),
+  stepped by its exact zero-order hold;
+* a PI on the *voltage* (not the linearizing one: that needs the model we
+  are about to identify) with clamping anti-windup and ``0 <= v <= v_max``;
+* a 12-bit DAC (the voltage is held at ``code * v_full / 4095``);
+* Gaussian sensor noise and a 16-bit ADC over ``adc_range_c``;
+* set-point steps of random level and hold time, starting with the heater
+  off at ambient (so ``initial_state: zero`` and ``steady`` both hold).
+
+Everything is seeded, so a job can regenerate the same record.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from ..dataset import Dataset
+from ..errors import ConfigError
+from ..model import HammersteinModel, paper_model
+
+
+@dataclass(frozen=True)
+class ClosedLoopSettings:
+    """Settings of :func:`closed_loop_dataset`.
+
+    Attributes
+    ----------
+    seed
+        Seed of the set-point sequence and the noise.
+    duration_s
+        Length of the record (s).
+    kc_v_per_c, ti_s
+        Gain (V per C) and integral time (s) of the rough PI on the voltage.
+    v_max
+        Heater voltage limit (V).
+    v_full_scale
+        DAC full scale (V), 12 bits.
+    adc_range_c
+        ``(low, high)`` temperature range of the 16-bit ADC (C).
+    noise_std_c
+        Standard deviation of the sensor noise (C), before quantisation.
+    setpoint_range_c
+        Range of the random set-point levels (C).
+    hold_range_s
+        Range of the random hold times (s).
+    warmup_s
+        Time with the heater off at the start (s).
+    """
+
+    seed: int = 1
+    duration_s: float = 300.0
+    kc_v_per_c: float = 0.08
+    ti_s: float = 2.0
+    v_max: float = 3.5
+    v_full_scale: float = 5.0
+    adc_range_c: tuple[float, float] = (0.0, 150.0)
+    noise_std_c: float = 0.05
+    setpoint_range_c: tuple[float, float] = (40.0, 95.0)
+    hold_range_s: tuple[float, float] = (6.0, 20.0)
+    warmup_s: float = 2.0
+    dac_bits: int = field(default=12, repr=False)
+    adc_bits: int = field(default=16, repr=False)
+
+    def __post_init__(self) -> None:
+        checks = {
+            "duration_s": self.duration_s > 0,
+            "kc_v_per_c": self.kc_v_per_c > 0,
+            "ti_s": self.ti_s > 0,
+            "v_max": 0 < self.v_max <= self.v_full_scale,
+            "noise_std_c": self.noise_std_c >= 0,
+            "adc_range_c": self.adc_range_c[0] < self.adc_range_c[1],
+            "setpoint_range_c": self.setpoint_range_c[0] <= self.setpoint_range_c[1],
+            "hold_range_s": 0 < self.hold_range_s[0] <= self.hold_range_s[1],
+        }
+        for key, ok in checks.items():
+            if not ok:
+                raise ConfigError(f"synthetic.{key} = {getattr(self, key)!r}: out of range")
+
+
+def setpoint_schedule(settings: ClosedLoopSettings, dt_s: float, ambient_c: float) -> np.ndarray:
+    """Random set-point steps (one value per sample), ambient during the warm-up."""
+    rng = np.random.default_rng(settings.seed)
+    n = max(2, round(settings.duration_s / dt_s))
+    sp = np.empty(n)
+    k = min(n, round(settings.warmup_s / dt_s))
+    sp[:k] = ambient_c
+    lo, hi = settings.setpoint_range_c
+    while k < n:
+        hold = max(1, round(rng.uniform(*settings.hold_range_s) / dt_s))
+        sp[k : k + hold] = rng.uniform(lo, hi)
+        k += hold
+    return sp
+
+
+def closed_loop_dataset(
+    settings: ClosedLoopSettings | None = None, plant: HammersteinModel | None = None
+) -> Dataset:
+    """Simulate the plant under the rough PI and log it like the board would.
+
+    Parameters
+    ----------
+    settings
+        :class:`ClosedLoopSettings` (defaults if ``None``).
+    plant
+        The true system (default: paper model 4 at 0.055 s, ambient 25 C).
+
+    Returns
+    -------
+    Dataset
+        Columns ``t_s, voltage_v, temperature_c, setpoint_c, dac_code, adc_code``;
+        the metadata records the generator, its settings and the plant.
+    """
+    cfg = settings or ClosedLoopSettings()
+    plant = plant or paper_model(4)
+    dt = plant.dt_s
+    rng = np.random.default_rng(cfg.seed + 10_000)
+    sp = setpoint_schedule(cfg, dt, plant.ambient_c)
+    n = sp.size
+    Ad, Bd = plant.discretise()
+    bd = Bd.ravel()
+    dac_max = 2**cfg.dac_bits - 1
+    adc_max = 2**cfg.adc_bits - 1
+    lo, hi = cfg.adc_range_c
+    x = np.zeros(plant.structure.n)  # heater off, at ambient
+    integral = 0.0
+    t_meas = np.empty(n)
+    volts = np.empty(n)
+    dac = np.empty(n)
+    adc = np.empty(n)
+    warm = round(cfg.warmup_s / dt)
+    for k in range(n):
+        true_c = plant.ambient_c + x[-1]
+        code = round((true_c + cfg.noise_std_c * rng.standard_normal() - lo) / (hi - lo) * adc_max)
+        code = min(adc_max, max(0, code))
+        measured = lo + code * (hi - lo) / adc_max
+        error = sp[k] - measured
+        v = cfg.kc_v_per_c * (error + integral / cfg.ti_s)
+        if k < warm:
+            v = 0.0
+        elif 0.0 < v < cfg.v_max or (v >= cfg.v_max and error < 0) or (v <= 0 and error > 0):
+            integral += error * dt  # clamping anti-windup: integrate only when it helps leave saturation
+        v = min(cfg.v_max, max(0.0, v))
+        dcode = round(v / cfg.v_full_scale * dac_max)
+        v_held = dcode * cfg.v_full_scale / dac_max
+        t_meas[k], volts[k], dac[k], adc[k] = measured, v_held, dcode, code
+        x = Ad @ x + bd * float(plant.q_of_v(v_held))
+    meta = {
+        "dt_s": dt,
+        "source": "thermo_casadi.identify.synthetic.closed_loop_dataset",
+        "generator": {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(cfg).items()},
+        "plant": plant.to_dict(),
+        "board": f"software: {cfg.dac_bits}-bit DAC over 0..{cfg.v_full_scale} V, "
+        f"{cfg.adc_bits}-bit ADC over {lo}..{hi} C",
+    }
+    return Dataset(
+        t_s=np.arange(n) * dt,
+        voltage_v=volts,
+        temperature_c=t_meas,
+        columns={"setpoint_c": sp, "dac_code": dac, "adc_code": adc},
+        meta=meta,
+    )
+
+
+def round_trip_tolerance(settings: ClosedLoopSettings) -> float:
+    """Temperature resolution of the simulated ADC (C per code)."""
+    lo, hi = settings.adc_range_c
+    return (hi - lo) / (2**settings.adc_bits - 1) if math.isfinite(hi - lo) else math.nan
