@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -164,7 +164,12 @@ def fit(
         z, report = levenberg_marquardt(
             problem.residual, problem.residual_jacobian, z0, problem.lower, problem.upper, lm_opt, opt.verbose
         )
-    report = _with_build(report, problem.build_s)
+    report = replace(
+        report,
+        build_s=report.build_s + problem.build_s,
+        squarings=problem.squarings,
+        rebuilds=problem.rebuilds,
+    )
 
     r, Jz = problem.residual_jacobian(z)
     if not np.all(np.isfinite(r)):
@@ -198,12 +203,14 @@ def fit(
     tests = residual_tests(problem.split(r), inputs)
     val_metrics, val_traces = _validate(model, validation, opt, n_free)
 
+    corr = correlation(cov)
+    warnings = identifiability_warnings(problem.free_names, corr, report)
     return IdentificationResult(
         name=name,
         model=model,
         estimated=dict(zip(problem.free_names, phi[problem.free].tolist(), strict=True)),
         std=dict(zip(problem.free_names, std.tolist(), strict=True)),
-        correlation=correlation(cov),
+        correlation=corr,
         condition=cond,
         initial_states=tuple(tuple(x) for x in x0s),
         metrics=metrics,
@@ -213,6 +220,7 @@ def fit(
         start={**start_info, "wall_s": start_s},
         options=_plain_options(opt),
         wall_s=time.perf_counter() - t_wall,
+        warnings=tuple(warnings),
         traces=tuple(traces + val_traces),
     )
 
@@ -244,6 +252,22 @@ def simulate_experiment(
         )
     sim = model.replace(dt_s=experiment.dt_s).simulate(experiment.voltage_v, x0=x0)
     return sim.temperature_c, np.asarray(x0)
+
+
+def identifiability_warnings(names: Sequence[str], corr: np.ndarray, report) -> list[str]:
+    """Plain-language warnings: no convergence, nearly collinear pairs of estimates."""
+    out = []
+    if not report.converged:
+        out.append(f"the solver did not converge ({report.termination}); the estimate may not be the optimum")
+    limit = 0.9999
+    for i in range(len(names)):
+        for j in range(i + 1, len(names)):
+            if abs(corr[i, j]) > limit:
+                out.append(
+                    f"{names[i]} and {names[j]} are correlated by {corr[i, j]:+.6f}: the data hardly tell "
+                    f"them apart (fix one, or use a richer input)"
+                )
+    return out
 
 
 # -- helpers -------------------------------------------------------------------
@@ -345,12 +369,6 @@ def _validate(model, validation: Sequence[Dataset], opt: FitOptions, n_free: int
         metrics.append({"name": e.name, **m})
         traces.append(Trace(e.name, "validation", e.t_s, e.voltage_v, e.temperature_c, yhat))
     return metrics, traces
-
-
-def _with_build(report, build_s: float):
-    from dataclasses import replace
-
-    return replace(report, build_s=report.build_s + build_s)
 
 
 def _plain_options(opt: FitOptions) -> dict:

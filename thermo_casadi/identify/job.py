@@ -285,7 +285,10 @@ def _datasets(reader: ConfigReader, key: str, generated: list) -> tuple[Dataset,
         where = f"{key}[{i}]"
         if isinstance(item, str):
             p = Path(item).expanduser()
-            out.append(read_dataset(p if p.is_absolute() else reader.base_dir / p))
+            try:
+                out.append(read_dataset(p if p.is_absolute() else reader.base_dir / p))
+            except ConfigError as exc:
+                raise ConfigError(f"{reader.where(where)} = {item!r}: {exc}") from None
         elif isinstance(item, dict):
             sub = ConfigReader(item, reader.source, f"{reader.prefix}.{where}")
             sub.check_keys(("synthetic",), required=("synthetic",))

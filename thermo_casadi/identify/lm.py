@@ -80,6 +80,10 @@ class SolverReport:
         Solver time in s (without building functions).
     build_s
         Time spent building CasADi functions for this fit (0 when cached).
+    squarings
+        ZOH squarings of the functions at the end of the fit.
+    rebuilds
+        How often the functions were rebuilt with more squarings during the fit.
     log
         One entry per iteration: ``{iteration, cost, mu, step, gradient, accepted}``.
     """
@@ -91,6 +95,8 @@ class SolverReport:
     evaluations: int
     wall_s: float
     build_s: float = 0.0
+    squarings: int = 0
+    rebuilds: int = 0
     log: tuple[dict, ...] = field(default=(), repr=False)
 
     def as_dict(self, with_log: bool = False) -> dict:
@@ -103,6 +109,8 @@ class SolverReport:
             "evaluations": self.evaluations,
             "wall_s": self.wall_s,
             "build_s": self.build_s,
+            "squarings": self.squarings,
+            "rebuilds": self.rebuilds,
         }
         if with_log:
             out["log"] = list(self.log)

@@ -73,6 +73,8 @@ class IdentificationResult:
         The fit options as plain values.
     wall_s
         Whole fit time in s (checks, start, build, solve, statistics).
+    warnings
+        Problems found with the estimate (e.g. nearly collinear parameters).
     traces
         Measured vs predicted per experiment (for plots; not written to JSON).
     """
@@ -91,6 +93,7 @@ class IdentificationResult:
     start: Mapping[str, Any]
     options: Mapping[str, Any]
     wall_s: float
+    warnings: tuple[str, ...] = ()
     traces: tuple[Trace, ...] = field(default=(), repr=False)
 
     @property
@@ -149,4 +152,5 @@ class IdentificationResult:
             "residual_tests": dict(self.residual_tests),
             "start": dict(self.start),
             "options": dict(self.options),
+            "warnings": list(self.warnings),
         }

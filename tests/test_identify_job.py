@@ -1,0 +1,142 @@
+"""Identification jobs and the ``identify`` command: validation, selection, outputs."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+import yaml
+from identify_helpers import model4, simulated_dataset
+
+from thermo_casadi.cli import main
+from thermo_casadi.dataset import write_dataset
+from thermo_casadi.errors import ConfigError
+from thermo_casadi.identify.job import Selection, load_job, run_job, select_model
+from thermo_casadi.identify.synthetic import ClosedLoopSettings, closed_loop_dataset
+from thermo_casadi.model import load_model
+
+
+@pytest.fixture(scope="module")
+def data_dir(tmp_path_factory):
+    d = tmp_path_factory.mktemp("data")
+    truth = model4()
+    write_dataset(simulated_dataset(truth, n=1500, seed=61, noise_c=0.05), d / "est.csv")
+    write_dataset(simulated_dataset(truth, n=1500, seed=62, noise_c=0.05), d / "val.csv")
+    return d
+
+
+def _job(path, **overrides):
+    job = {
+        "datasets": {"estimation": ["est.csv"], "validation": ["val.csv"]},
+        "structures": [
+            {"name": "m3", "n": 2, "m": 1, "input": "v2"},
+            {"name": "m4", "n": 2, "m": 2, "input": "v2"},
+            {"name": "m5", "n": 2, "m": 3, "input": "v2"},
+        ],
+        "solver": "lm",
+        "initial_state": "steady",
+        "ambient_c": "estimate",
+    }
+    job.update(overrides)
+    path.write_text(yaml.safe_dump(job), encoding="utf-8")
+    return path
+
+
+def test_job_fits_every_structure_selects_the_simplest_good_one_and_writes_result_json(data_dir, tmp_path):
+    job = load_job(_job(data_dir / "job.yaml"))
+    out = tmp_path / "out"
+    res = run_job(job, out)
+    assert res.selected == "m4"  # m5 is within 5 % of m4 with one more parameter; m3 is far worse
+    doc = json.loads((out / "result.json").read_text())
+    assert doc["selected"] == "m4"
+    entry = doc["models"][1]
+    for key in (
+        "name",
+        "structure",
+        "params",
+        "std",
+        "ise",
+        "fit_percent",
+        "rmse_c",
+        "aic",
+        "solver",
+        "wall_s",
+    ):
+        assert key in entry
+    assert entry["structure"] == {"n": 2, "m": 2, "input": "v2", "zero": True}
+    assert set(entry["std"]) == set(entry["params"]) == {"a1", "a2", "b1", "b2", "p1"}
+    assert entry["solver"]["name"] == "lm" and entry["solver"]["converged"]
+    assert entry["validation"][0]["name"] == "val.csv"
+    truth = model4()
+    saved = load_model(out / "models" / "m4.yaml")
+    for k, v in truth.params.items():
+        assert saved.params[k] == pytest.approx(v, rel=0.05)
+    assert (out / "m4_fit.png").stat().st_size > 10_000 and (out / "comparison.png").exists()
+    lowest = select_model(res.results, Selection(rule="lowest"))
+    assert lowest in ("m4", "m5")
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        ({"solvr": "lm"}, "solvr: unknown key (did you mean 'solver'?)"),
+        ({"solver": "levenberg"}, "solver = 'levenberg': expected one of lm, gn, ipopt"),
+        ({"initial_state": "steddy"}, "did you mean 'steady'"),
+        ({"ambient_c": "room"}, "ambient_c = 'room': expected 'estimate' or a number"),
+        ({"structures": [{"n": 2, "m": 0}]}, "structures[0].m = 0: expected an integer >= 1"),
+        ({"structures": [{"n": 2, "fixed": {"p1": 0.0}}]}, "structures[0].fixed.p1: not a parameter"),
+        ({"structures": [{"n": 2, "bounds": {"a1": [3, 1]}}]}, "expected lower < upper"),
+        ({"datasets": {"estimation": ["nothere.csv"]}}, "nothere.csv: dataset file not found"),
+        ({"selection": {"rule": "best"}}, "selection.rule = 'best': expected one of lowest, simplest"),
+        ({"solver_options": {"max_iter": 3}}, "did you mean 'max_iterations'"),
+    ],
+)
+def test_job_mistakes_name_the_file_key_and_value(data_dir, change, message):
+    path = _job(data_dir / "bad.yaml", **change)
+    with pytest.raises(ConfigError) as err:
+        load_job(path)
+    assert "bad.yaml" in str(err.value)
+    assert message in str(err.value)
+
+
+def test_cli_without_a_job_file(data_dir, tmp_path, capsys):
+    out = tmp_path / "cli"
+    code = main(
+        [
+            "identify",
+            "--data",
+            str(data_dir / "est.csv"),
+            "--structure",
+            "n=2,m=2,input=v2,name=m4",
+            "--solver",
+            "ipopt",
+            "--out",
+            str(out),
+        ]
+    )
+    assert code == 0
+    text = capsys.readouterr().out
+    assert "selected: m4" in text and "ISE" in text
+    doc = json.loads((out / "result.json").read_text())
+    assert doc["models"][0]["solver"]["name"] == "ipopt"
+    assert doc["models"][0]["params"]["p1"] == pytest.approx(0.0129, rel=0.05)
+
+
+def test_cli_reports_a_bad_structure_spec(data_dir, capsys):
+    code = main(["identify", "--data", str(data_dir / "est.csv"), "--structure", "n=2,k=3"])
+    assert code == 2
+    assert "--structure[0].k: unknown key" in capsys.readouterr().err
+
+
+def test_synthetic_closed_loop_data_is_quantised_and_follows_the_set_point():
+    cfg = ClosedLoopSettings(seed=3, duration_s=60.0)
+    d = closed_loop_dataset(cfg)
+    lsb_v = 5.0 / 4095
+    assert abs(d.voltage_v / lsb_v - (d.voltage_v / lsb_v).round()).max() < 1e-9  # 12-bit DAC steps
+    assert d.voltage_v.max() <= 3.5 + 1e-12 and d.voltage_v.min() >= 0.0
+    lsb_c = 150.0 / 65535
+    assert abs(d.temperature_c / lsb_c - (d.temperature_c / lsb_c).round()).max() < 1e-6  # 16-bit ADC
+    sp = d.column("setpoint_c")
+    settled = abs(d.temperature_c - sp)[-20:]  # the rough PI gets there by the end of a hold
+    assert settled.max() < 3.0
+    assert closed_loop_dataset(cfg).temperature_c.tolist() == d.temperature_c.tolist()  # seeded
