@@ -16,6 +16,7 @@ from __future__ import annotations
 from functools import lru_cache
 
 import casadi as ca
+import numpy as np
 
 from ..model.simulate import simulation_function, steady_state_function
 from ..model.structure import Structure
@@ -75,4 +76,44 @@ def prediction_jacobian_function(
 ) -> ca.Function:
     """``(phi, v) -> (yhat[N], d yhat / d phi [N x n_phi])`` with exact (AD) derivatives."""
     phi, V, yhat = _prediction(structure, dt_s, squarings, lengths, initial_state)
-    return ca.Function("predict_jac", [phi, V], [yhat, ca.jacobian(yhat, phi)], ["phi", "v"], ["yhat", "jac"])
+    # dense, so that the caller can read it straight into a numpy buffer (column-major)
+    jac = ca.densify(ca.jacobian(yhat, phi))
+    return ca.Function("predict_jac", [phi, V], [yhat, jac], ["phi", "v"], ["yhat", "jac"])
+
+
+class BufferedCall:
+    """Evaluate a CasADi function into preallocated numpy arrays (no DM conversion).
+
+    Converting a dense ``N x p`` DM result to numpy costs about half as much
+    as evaluating it; ``Function.buffer`` writes into our arrays instead.
+    Outputs are returned as views that the next call overwrites.
+
+    Parameters
+    ----------
+    function
+        A function whose inputs are ``(phi, v)`` and whose outputs are dense.
+    v
+        The voltage row (fixed for this problem).
+    """
+
+    def __init__(self, function: ca.Function, v: np.ndarray) -> None:
+        self._buf, self._eval = function.buffer()
+        self._phi = np.zeros(function.size1_in(0))
+        self._v = np.ascontiguousarray(np.asarray(v, dtype=float).ravel())
+        self._out = []
+        for i in range(function.n_out()):
+            sp = function.sparsity_out(i)
+            if not sp.is_dense():
+                raise ValueError(f"{function.name()}: output {i} is not dense")
+            # CasADi stores column-major: an (r x c) matrix is a C-ordered (c, r) array
+            self._out.append(np.zeros((sp.size2(), sp.size1())))
+        self._buf.set_arg(0, memoryview(self._phi))
+        self._buf.set_arg(1, memoryview(self._v))
+        for i, arr in enumerate(self._out):
+            self._buf.set_res(i, memoryview(arr))
+
+    def __call__(self, phi: np.ndarray) -> list[np.ndarray]:
+        """Outputs at ``phi``, each as a ``(rows, cols)`` view (overwritten by the next call)."""
+        self._phi[:] = phi
+        self._eval()
+        return [arr.T for arr in self._out]

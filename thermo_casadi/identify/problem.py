@@ -22,7 +22,7 @@ from ..errors import IdentificationError
 from ..model.discretize import squarings_for
 from ..model.structure import Structure
 from .data import Experiment
-from .functions import phi_names, prediction_function, prediction_jacobian_function
+from .functions import BufferedCall, phi_names, prediction_function, prediction_jacobian_function
 
 #: Extra squarings over what the start needs: room for the norm of the
 #: augmented matrix to grow 2^margin times before a rebuild.
@@ -76,6 +76,7 @@ class PredictionErrorProblem:
         self.build_s = 0.0
         self.rebuilds = 0
         self.squarings = -1
+        self._cache: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._ensure_squarings(self.phi_base, margin=SQUARINGS_MARGIN)
         self.scale = self._column_scale()
         self.lower, self.upper = self._scaled_bounds(bounds or {})
@@ -105,19 +106,33 @@ class PredictionErrorProblem:
     def residual(self, z: np.ndarray) -> np.ndarray:
         """``r = y - yhat`` at ``z`` (non-finite when the model blows up)."""
         phi = self.phi_of(z)
+        if self._cached(phi):
+            return self._cache[1].copy()
         if not self._ensure_squarings(phi):
             return np.full(self.n_samples, np.inf)
-        yhat = np.asarray(self._predict(phi, self.v)).ravel()
-        return self.y - yhat
+        (yhat,) = self._predict(phi)
+        return self.y - yhat.ravel()
 
     def residual_jacobian(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``(r, dr/dz)`` at ``z``: exact, from CasADi's AD."""
+        """``(r, dr/dz)`` at ``z``: exact, from CasADi's AD (the last one is remembered)."""
         phi = self.phi_of(z)
-        if not self._ensure_squarings(phi):
-            return np.full(self.n_samples, np.inf), np.zeros((self.n_samples, self.n_free))
-        yhat, jac = self._predict_jac(phi, self.v)
-        jac = np.asarray(jac)[:, self.free] * self.scale
-        return self.y - np.asarray(yhat).ravel(), -jac
+        if not self._cached(phi):
+            if not self._ensure_squarings(phi):
+                return np.full(self.n_samples, np.inf), np.zeros((self.n_samples, self.n_free))
+            self._evaluate_jacobian(phi)
+        _, r, jac = self._cache
+        return r.copy(), -jac * self.scale
+
+    def _evaluate_jacobian(self, phi: np.ndarray) -> None:
+        yhat, jac = self._predict_jac(phi)
+        self._cache = (phi.copy(), self.y - yhat.ravel(), jac[:, self.free].copy())
+
+    def _cached(self, phi: np.ndarray) -> bool:
+        """Whether the last Jacobian was evaluated at ``phi`` (to the rounding of ``z * scale``)."""
+        if self._cache is None:
+            return False
+        old = self._cache[0]
+        return bool(np.all(np.abs(phi - old) <= 4e-16 * np.abs(old)))
 
     def cost(self, r: np.ndarray) -> float:
         """``V = 0.5 / N * sum r^2`` (inf if any residual is not finite)."""
@@ -127,7 +142,7 @@ class PredictionErrorProblem:
     def predict(self, phi: np.ndarray) -> np.ndarray:
         """Predicted temperatures of all experiments (stacked) at a full vector ``phi``."""
         self._ensure_squarings(phi)
-        return np.asarray(self._predict(phi, self.v)).ravel()
+        return self._predict(phi)[0].ravel().copy()
 
     def split(self, stacked: np.ndarray) -> list[np.ndarray]:
         """Split a stacked per-sample array into one array per experiment."""
@@ -150,14 +165,16 @@ class PredictionErrorProblem:
         self.squarings = need + margin
         t0 = time.perf_counter()
         key = (self.structure, self.dt_s, self.squarings, self.lengths, self.initial_state)
-        self._predict = prediction_function(*key)
-        self._predict_jac = prediction_jacobian_function(*key)
+        predict, predict_jac = prediction_function(*key), prediction_jacobian_function(*key)
         self.build_s += time.perf_counter() - t0
+        self._predict = BufferedCall(predict, self.v)
+        self._predict_jac = BufferedCall(predict_jac, self.v)
+        self._cache = None
         return True
 
     def _column_scale(self) -> np.ndarray:
-        _, jac = self._predict_jac(self.phi_base, self.v)
-        norms = np.linalg.norm(np.asarray(jac)[:, self.free], axis=0) / np.sqrt(self.n_samples)
+        self._evaluate_jacobian(self.phi_base)
+        norms = np.linalg.norm(self._cache[2], axis=0) / np.sqrt(self.n_samples)
         if not np.all(np.isfinite(norms)):
             raise IdentificationError(
                 "the model cannot be simulated at the start values (non-finite sensitivities); "
