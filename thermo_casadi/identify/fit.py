@@ -149,7 +149,10 @@ def fit(
     start_info = {**start_info, "values": dict(zip(names, phi0.tolist(), strict=True))}
     start_s = time.perf_counter() - t_start
 
-    problem = PredictionErrorProblem(structure, experiments, opt.initial_state, phi0, free, opt.bounds)
+    problem = PredictionErrorProblem(
+        structure, experiments, opt.initial_state, phi0, free, default_bounds(structure, opt.bounds)
+    )
+    start_info["cost"] = problem.cost(problem.residual(problem.z_start))
     z0 = problem.z_start
     if opt.solver == "ipopt":
         z, report = solve_ipopt(problem, z0, opt.max_iterations, opt.ipopt_tol)
@@ -205,6 +208,11 @@ def fit(
 
     corr = correlation(cov)
     warnings = identifiability_warnings(problem.free_names, corr, report)
+    if metrics["v"] > start_info["cost"] * (1 + 1e-9):
+        warnings.insert(
+            0, f"the fit ended worse than it started (V {metrics['v']:.4g} > {start_info['cost']:.4g})"
+        )
+        report = replace(report, converged=False)
     return IdentificationResult(
         name=name,
         model=model,
@@ -267,6 +275,20 @@ def identifiability_warnings(names: Sequence[str], corr: np.ndarray, report) -> 
                     f"{names[i]} and {names[j]} are correlated by {corr[i, j]:+.6f}: the data hardly tell "
                     f"them apart (fix one, or use a richer input)"
                 )
+    return out
+
+
+def default_bounds(
+    structure: Structure, bounds: Mapping[str, tuple[float, float]]
+) -> dict[str, tuple[float, float]]:
+    """The user's bounds, plus ``a_i >= 0`` for every denominator coefficient not bounded by the user.
+
+    All ``a_i > 0`` is necessary for a stable linear part (Hurwitz); a thermal
+    system is stable, and keeping the solver out of unstable models keeps the
+    simulated output finite.
+    """
+    out = {k: (0.0, math.inf) for k in structure.a_names}
+    out.update(bounds)
     return out
 
 

@@ -61,7 +61,13 @@ def ipopt_solver(key: tuple, free_idx: tuple[int, ...], n_phi: int, options: tup
     lam_f = ca.MX.sym("lam_f")
     lam_g = ca.MX.sym("lam_g", 0)
     hess = ca.Function("gauss_newton", [z, p, lam_f, lam_g], [ca.triu(lam_f * ca.mtimes(J.T, J) / N)])
-    opts = {"hess_lag": hess, "print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes"}
+    opts = {
+        "hess_lag": hess,
+        "print_time": False,
+        "show_eval_warnings": False,  # IPOPT backs off from trial points that blow up; that is expected
+        "ipopt.print_level": 0,
+        "ipopt.sb": "yes",
+    }
     opts.update(dict(options))
     return ca.nlpsol("pem_ipopt", "ipopt", {"x": z, "p": p, "f": f}, opts)
 

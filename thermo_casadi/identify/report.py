@@ -45,11 +45,11 @@ def comparison_table(results: Sequence[IdentificationResult], selected: str | No
     for r in results:
         row = ["*" if r.name == selected else "", r.name, r.structure.label()]
         row += [_num(r.params[k]) if k in r.params else "" for k in names]
-        row.append(f"{r.ise:.2f}")
+        row.append(_ise(r.ise))
         if has_val:
-            row.append(f"{r.validation_ise:.2f}" if r.validation else "")
+            row.append(_ise(r.validation_ise) if r.validation else "")
         row += [
-            f"{r.metrics['fit_percent']:.2f}",
+            f"{r.metrics['fit_percent']:.2f}" if abs(r.metrics["fit_percent"]) < 1e4 else "-",
             f"{r.metrics['aic']:.0f}",
             str(r.solver.iterations),
             f"{r.wall_s:.2f}",
@@ -65,6 +65,10 @@ def comparison_table(results: Sequence[IdentificationResult], selected: str | No
     ]
     lines.insert(1, "  ".join("-" * w for w in widths))
     return "\n".join(lines)
+
+
+def _ise(x: float) -> str:
+    return f"{x:.2f}" if abs(x) < 1e7 else f"{x:.2e}"
 
 
 def _num(x: float) -> str:
