@@ -87,9 +87,15 @@ def main() -> None:
     auto_s, auto = best_of(lambda: fit(structure, d, FitOptions()), args.repeat)
 
     x0 = np.array([start[k] for k in names])
+    calls = [0]
+
+    def counted(phi: np.ndarray, v: np.ndarray, y: np.ndarray) -> np.ndarray:
+        calls[0] += 1  # scipy's nfev leaves out the finite-difference evaluations
+        return numpy_residual(phi, v, y)
+
     base_s, base = best_of(
         lambda: least_squares(
-            numpy_residual, x0, jac="2-point", method="lm", x_scale="jac",
+            counted, x0, jac="2-point", method="lm", x_scale="jac",
             xtol=1e-10, ftol=1e-12, gtol=1e-12, args=(d.voltage_v, d.temperature_c),
         ),
         max(1, args.repeat - 1),
@@ -111,7 +117,7 @@ def main() -> None:
         f"{ours.solver.build_s:.4f} s; {ours.solver.iterations} iterations, {ours.solver.evaluations} "
         f"residual evaluations)"
     )
-    print(f"  scipy least_squares, FD Jacobian, numpy: {base_s:7.3f} s  ({base.nfev} residual evaluations)")
+    print(f"  scipy least_squares, FD Jacobian, numpy: {base_s:7.3f} s  ({calls[0] // max(1, args.repeat - 1)} residual evaluations)")
     print(f"  ratio baseline / ours: {base_s / ours_s:.1f}x")
     print(
         f"  same optimum: max relative parameter difference {rel:.1e}; V ours {ours.metrics['v']:.9e}, "
