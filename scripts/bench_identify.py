@@ -117,7 +117,8 @@ def main() -> None:
         f"{ours.solver.build_s:.4f} s; {ours.solver.iterations} iterations, {ours.solver.evaluations} "
         f"residual evaluations)"
     )
-    print(f"  scipy least_squares, FD Jacobian, numpy: {base_s:7.3f} s  ({calls[0] // max(1, args.repeat - 1)} residual evaluations)")
+    per_run = calls[0] // max(1, args.repeat - 1)
+    print(f"  scipy least_squares, FD Jacobian, numpy: {base_s:7.3f} s  ({per_run} residual evaluations)")
     print(f"  ratio baseline / ours: {base_s / ours_s:.1f}x")
     print(
         f"  same optimum: max relative parameter difference {rel:.1e}; V ours {ours.metrics['v']:.9e}, "
