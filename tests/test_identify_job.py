@@ -140,3 +140,22 @@ def test_synthetic_closed_loop_data_is_quantised_and_follows_the_set_point():
     settled = abs(d.temperature_c - sp)[-20:]  # the rough PI gets there by the end of a hold
     assert settled.max() < 3.0
     assert closed_loop_dataset(cfg).temperature_c.tolist() == d.temperature_c.tolist()  # seeded
+
+
+def test_shipped_table1_job_ranks_the_five_structures_as_the_paper_does(repo, tmp_path):
+    from dataclasses import replace
+
+    job = replace(load_job(repo / "configs" / "identify" / "paper_table1.yaml"), plots=False)
+    res = run_job(job, tmp_path)
+    ise = {r.name: r.validation_ise for r in res.results}
+    assert all(r.solver.converged for r in res.results), [r.solver for r in res.results]
+    # no zero (1) and voltage input (2) far worse; v^2 with a zero (3) good; p1 (4) helps; p2 (5) adds little
+    assert ise["m2"] > ise["m1"] > 10 * ise["m3"]
+    assert ise["m3"] > 10 * ise["m4"]
+    assert abs(ise["m5"] - ise["m4"]) < 0.05 * ise["m4"]
+    assert res.selected == "m4"
+    truth = job.models[3].structure
+    assert truth.param_names == ("a1", "a2", "b1", "b2", "p1")
+    m4 = res.results[3]
+    for k, v in {"a1": 2.657, "a2": 0.281, "b1": 9.781, "b2": 2.236, "p1": 0.0129}.items():
+        assert abs(m4.params[k] - v) < 4 * m4.std[k], k

@@ -302,8 +302,6 @@ def _check_names(structure: Structure, opt: FitOptions) -> None:
                     f"{what}.{key}: not a parameter of ({structure.label()}); its parameters are "
                     f"{', '.join(allowed)}"
                 )
-    if "ambient_c" in opt.fixed and opt.ambient_c is None:
-        pass  # fixing ambient_c through `fixed` is the same as giving it a number
     if opt.start and not all(k in opt.start for k in structure.param_names):
         missing = [k for k in structure.param_names if k not in opt.start]
         raise IdentificationError(

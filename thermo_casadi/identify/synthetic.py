@@ -19,7 +19,6 @@ Everything is seeded, so a job can regenerate the same record.
 
 from __future__ import annotations
 
-import math
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
@@ -169,9 +168,3 @@ def closed_loop_dataset(
         columns={"setpoint_c": sp, "dac_code": dac, "adc_code": adc},
         meta=meta,
     )
-
-
-def round_trip_tolerance(settings: ClosedLoopSettings) -> float:
-    """Temperature resolution of the simulated ADC (C per code)."""
-    lo, hi = settings.adc_range_c
-    return (hi - lo) / (2**settings.adc_bits - 1) if math.isfinite(hi - lo) else math.nan
