@@ -119,6 +119,9 @@ def _run(args: argparse.Namespace) -> int:
         f"{sum(len(d) for d in job.estimation)} estimation samples, solver {job.options.solver}"
     )
     print(result.table)
+    for r in result.results:
+        for w in r.warnings:
+            print(f"warning: {r.name}: {w}")
     rule = job.selection
     print(
         f"selected: {result.selected} (rule '{rule.rule}'"
