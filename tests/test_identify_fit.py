@@ -179,3 +179,15 @@ def test_second_fit_of_the_same_structure_builds_nothing():
     fit(truth.structure, data)
     again = fit(truth.structure, simulated_dataset(truth, n=1234, seed=52))
     assert again.solver.build_s < 1e-3  # the cached functions are looked up, not built
+
+
+def test_validation_with_estimated_initial_state_fits_only_the_start_of_the_held_out_record():
+    truth = model4()
+    est = simulated_dataset(truth, n=2000, seed=71, noise_c=0.05)
+    x_val = truth.steady_state(2.0) * 1.4  # held-out record starts while cooling
+    val = simulated_dataset(truth, n=1500, seed=72, noise_c=0.05, x0=x_val)
+    result = fit(truth.structure, est, FitOptions(initial_state="estimate"), validation=[val])
+    v = result.validation[0]
+    assert v["rmse_c"] == pytest.approx(0.05, rel=0.1)  # the noise floor: the start was found
+    steady = fit(truth.structure, est, FitOptions(initial_state="steady"), validation=[val])
+    assert steady.validation[0]["rmse_c"] > 2 * v["rmse_c"]  # assuming rest would be wrong here
