@@ -155,7 +155,7 @@ def fit(
     start_info["cost"] = problem.cost(problem.residual(problem.z_start))
     z0 = problem.z_start
     if opt.solver == "ipopt":
-        z, report = solve_ipopt(problem, z0, opt.max_iterations, opt.ipopt_tol)
+        z, report = solve_ipopt(problem, z0, opt.max_iterations, opt.ipopt_tol, opt.verbose)
     else:
         lm_opt = LMOptions(
             max_iterations=opt.max_iterations,

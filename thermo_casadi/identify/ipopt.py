@@ -77,11 +77,14 @@ def solve_ipopt(
     z0: np.ndarray,
     max_iterations: int = 200,
     tol: float = 1e-10,
+    verbose: bool = False,
 ) -> tuple[np.ndarray, SolverReport]:
     """Minimise the problem's ``V`` with IPOPT from ``z0``.
 
     If the solution needs more ZOH squarings than the solver was built with,
     the problem is rebuilt and IPOPT restarted from there (at most twice).
+    The report's log holds IPOPT's per-iteration objective, barrier
+    parameter, step and dual infeasibility; ``verbose`` prints IPOPT's own log.
 
     Returns
     -------
@@ -92,6 +95,9 @@ def solve_ipopt(
     build = 0.0
     free_idx = tuple(int(i) for i in np.flatnonzero(problem.free))
     options = (("ipopt.max_iter", int(max_iterations)), ("ipopt.tol", float(tol)))
+    if verbose:
+        options += (("ipopt.print_level", 5),)
+    log: list[dict] = []
     z = np.asarray(z0, dtype=float)
     iterations, evaluations, status = 0, 0, "not_run"
     for _ in range(3):
@@ -108,6 +114,18 @@ def solve_ipopt(
         iterations += int(stats.get("iter_count", 0))
         evaluations += int(stats.get("n_call_nlp_f", 0))
         status = str(stats.get("return_status", "unknown"))
+        hist = stats.get("iterations", {})
+        for k, obj in enumerate(hist.get("obj", [])):
+            log.append(
+                {
+                    "iteration": len(log),
+                    "cost": float(obj),
+                    "mu": float(hist["mu"][k]),
+                    "step": float(hist["d_norm"][k]),
+                    "gradient": float(hist["inf_du"][k]),
+                    "accepted": True,
+                }
+            )
         before = problem.squarings
         problem.residual(z)  # rebuilds the functions if the solution needs more squarings
         if problem.squarings == before:
@@ -122,4 +140,5 @@ def solve_ipopt(
         evaluations=evaluations,
         wall_s=wall,
         build_s=build,
+        log=tuple(log),
     )

@@ -258,6 +258,8 @@ def run_job(job: Job, out_dir: str | Path | None = None, verbose: bool = False) 
     results = []
     for spec in job.models:
         opt = job.options.replace(fixed=spec.fixed, bounds=spec.bounds, start=spec.start, verbose=verbose)
+        if verbose:
+            print(f"{spec.name}: {spec.structure.label()} ({opt.solver})")
         results.append(fit(spec.structure, job.estimation, opt, validation=job.validation, name=spec.name))
     selected = select_model(results, job.selection)
     data_written = [str(write_dataset(d, out / "data" / fname)) for fname, d in job.generated]

@@ -135,7 +135,7 @@ class IdentificationResult:
             "fit_percent": m["fit_percent"],
             "rmse_c": m["rmse_c"],
             "aic": m["aic"],
-            "solver": self.solver.as_dict(),
+            "solver": self.solver.as_dict(with_log=True),
             "wall_s": self.wall_s,
             "ambient_c": self.model.ambient_c,
             "dt_s": self.model.dt_s,
