@@ -102,3 +102,9 @@ def test_unknown_parameter_names_in_options_are_refused():
         fit(M4, _good(), FitOptions(fixed={"p3": 0.0}))
     with pytest.raises(IdentificationError, match=r"initial_state = 'stedy'"):
         FitOptions(initial_state="stedy")
+
+
+def test_start_values_that_cannot_be_simulated_are_refused():
+    start = {"a1": 1e15, "a2": 0.28, "b1": 9.8, "b2": 2.2, "p1": 0.01}
+    with pytest.raises(IdentificationError, match="start values cannot be simulated"):
+        fit(M4, _good(), FitOptions(start=start))

@@ -27,6 +27,9 @@ from .functions import BufferedCall, phi_names, prediction_function, prediction_
 #: Extra squarings over what the start needs: room for the norm of the
 #: augmented matrix to grow 2^margin times before a rebuild.
 SQUARINGS_MARGIN = 1
+#: Beyond this many squarings (an augmented-matrix norm above ~5e11 at this
+#: sample time) a trial point is treated as unusable instead of rebuilt for.
+MAX_SQUARINGS = 40
 
 
 class PredictionErrorProblem:
@@ -77,7 +80,12 @@ class PredictionErrorProblem:
         self.rebuilds = 0
         self.squarings = -1
         self._cache: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
-        self._ensure_squarings(self.phi_base, margin=SQUARINGS_MARGIN)
+        if not self._ensure_squarings(self.phi_base, margin=SQUARINGS_MARGIN):
+            theta0 = self.phi_base[: structure.n_params].tolist()
+            raise IdentificationError(
+                f"the start values cannot be simulated (non-finite or absurdly large parameters: "
+                f"{dict(zip(structure.param_names, theta0, strict=True))})"
+            )
         self.scale = self._column_scale()
         self.lower, self.upper = self._scaled_bounds(bounds or {})
 
@@ -160,6 +168,8 @@ class PredictionErrorProblem:
         need = squarings_for(norm)
         if need <= self.squarings:
             return True
+        if need > MAX_SQUARINGS:
+            return False
         if self.squarings >= 0:
             self.rebuilds += 1
         self.squarings = need + margin
