@@ -1,5 +1,5 @@
 # Reproduce Table 1 of "Modeling and control of thermal microsystems":
-# fit the paper's five structures to closed-loop data made as the paper made
+# fit the paper's five structures (and its third-order check) to closed-loop data made as the paper made
 # its own (paper model 4 as the plant under a roughly tuned PI on the voltage,
 # 12-bit DAC, 16-bit ADC, 0.05 C sensor noise), and choose the simplest model
 # within 5 % of the best validation ISE -- the paper's reasoning for model 4.
@@ -18,6 +18,8 @@ structures:
   - {name: m3, n: 2, m: 1, input: v2, zero: true}
   - {name: m4, n: 2, m: 2, input: v2, zero: true}
   - {name: m5, n: 2, m: 3, input: v2, zero: true}
+  # the paper: "We identified the third order dynamic model also. Its performance is almost the same."
+  - {name: n3, n: 3, m: 2, input: v2, zero: true}
 solver: lm
 initial_state: steady
 ambient_c: estimate

@@ -132,18 +132,19 @@ def plot_residual_tests(result: IdentificationResult, path: str | Path) -> Path:
 
 def plot_comparison(results: Sequence[IdentificationResult], selected: str | None, path: str | Path) -> Path:
     """ISE of every model (log scale), estimation and validation side by side."""
-    fig, (ax,) = new_figure(1, 1, width=8.0, height=4.5)
+    fig, (ax,) = new_figure(1, 1, width=max(8.0, 1.5 * len(results)), height=4.8)
     x = np.arange(len(results))
     est = [r.ise for r in results]
     ax.bar(x - 0.2, est, width=0.4, label="estimation ISE", color="tab:blue")
     if any(r.validation for r in results):
         val = [r.validation_ise or math.nan for r in results]
         ax.bar(x + 0.2, val, width=0.4, label="validation ISE", color="tab:orange")
-    ax.set_xticks(
-        x,
-        [f"{r.name}{' *' if r.name == selected else ''}\n{r.structure.label()}" for r in results],
-        fontsize=7,
-    )
+    labels = []
+    for r in results:
+        parts = r.structure.label().split(", ")
+        mark = " *" if r.name == selected else ""
+        labels.append(f"{r.name}{mark}\n{', '.join(parts[:2])}\n{', '.join(parts[2:])}")
+    ax.set_xticks(x, labels, fontsize=8)
     ax.set_yscale("log")
     ax.set_ylabel("ISE (C$^2$ s), log scale")
     ax.set_title("model comparison (* = selected)")
