@@ -191,3 +191,13 @@ def test_validation_with_estimated_initial_state_fits_only_the_start_of_the_held
     assert v["rmse_c"] == pytest.approx(0.05, rel=0.1)  # the noise floor: the start was found
     steady = fit(truth.structure, est, FitOptions(initial_state="steady"), validation=[val])
     assert steady.validation[0]["rmse_c"] > 2 * v["rmse_c"]  # assuming rest would be wrong here
+
+
+def test_a_record_that_starts_at_ambient_with_the_heater_on_warns_under_steady():
+    truth = model4()
+    data = simulated_dataset(truth, n=2000, seed=81, noise_c=0.05, x0="zero")  # v_0 != 0 but at rest
+    steady = fit(truth.structure, data, FitOptions(initial_state="steady"))
+    assert any("initial state 'steady' does not fit" in w for w in steady.warnings), steady.warnings
+    zero = fit(truth.structure, data, FitOptions(initial_state="zero"))
+    assert not zero.warnings
+    assert _max_rel_error(zero, truth) < 0.01

@@ -208,6 +208,7 @@ def fit(
 
     corr = correlation(cov)
     warnings = identifiability_warnings(problem.free_names, corr, report)
+    warnings += initial_state_warnings(traces + val_traces, opt.initial_state, metrics["rmse_c"])
     if metrics["v"] > start_info["cost"] * (1 + 1e-9):
         warnings.insert(
             0, f"the fit ended worse than it started (V {metrics['v']:.4g} > {start_info['cost']:.4g})"
@@ -275,6 +276,26 @@ def identifiability_warnings(names: Sequence[str], corr: np.ndarray, report) -> 
                     f"{names[i]} and {names[j]} are correlated by {corr[i, j]:+.6f}: the data hardly tell "
                     f"them apart (fix one, or use a richer input)"
                 )
+    return out
+
+
+def initial_state_warnings(traces: Sequence[Trace], initial_state: str, rmse_c: float) -> list[str]:
+    """Warn when the first samples do not fit the assumed initial state.
+
+    A record that starts at ambient with the heater already on at ``t_0`` is
+    *not* in the steady state of its first voltage; ``steady`` then makes the
+    first seconds wrong and inflates the ISE of every model alike.
+    """
+    out = []
+    for tr in traces:
+        k = min(len(tr.residual_c), 5)
+        first = float(np.max(np.abs(tr.residual_c[:k])))
+        if first > max(1.0, 5.0 * rmse_c):
+            out.append(
+                f"{tr.role} {tr.name}: the first samples miss by {first:.2f} C (RMSE {rmse_c:.3f} C): "
+                f"the initial state '{initial_state}' does not fit this record; use 'zero' if it starts "
+                f"at ambient with the heater off before t_0, else 'estimate'"
+            )
     return out
 
 
