@@ -197,7 +197,7 @@ def test_a_record_that_starts_at_ambient_with_the_heater_on_warns_under_steady()
     truth = model4()
     data = simulated_dataset(truth, n=2000, seed=81, noise_c=0.05, x0="zero")  # v_0 != 0 but at rest
     steady = fit(truth.structure, data, FitOptions(initial_state="steady"))
-    assert any("initial state 'steady' does not fit" in w for w in steady.warnings), steady.warnings
+    assert any("initial state 'steady' may not fit" in w for w in steady.warnings), steady.warnings
     zero = fit(truth.structure, data, FitOptions(initial_state="zero"))
     assert not zero.warnings
     assert _max_rel_error(zero, truth) < 0.01

@@ -280,7 +280,7 @@ def identifiability_warnings(names: Sequence[str], corr: np.ndarray, report) -> 
 
 
 def initial_state_warnings(traces: Sequence[Trace], initial_state: str, rmse_c: float) -> list[str]:
-    """Warn when the first samples do not fit the assumed initial state.
+    """Warn when the first sample does not fit the assumed initial state.
 
     A record that starts at ambient with the heater already on at ``t_0`` is
     *not* in the steady state of its first voltage; ``steady`` then makes the
@@ -288,13 +288,13 @@ def initial_state_warnings(traces: Sequence[Trace], initial_state: str, rmse_c: 
     """
     out = []
     for tr in traces:
-        k = min(len(tr.residual_c), 5)
-        first = float(np.max(np.abs(tr.residual_c[:k])))
-        if first > max(1.0, 5.0 * rmse_c):
+        # y_0 = C x_0 + ambient depends on the initial state alone, not on any input
+        first = abs(float(tr.residual_c[0]))
+        if first > max(2.0, 10.0 * rmse_c):
             out.append(
-                f"{tr.role} {tr.name}: the first samples miss by {first:.2f} C (RMSE {rmse_c:.3f} C): "
-                f"the initial state '{initial_state}' does not fit this record; use 'zero' if it starts "
-                f"at ambient with the heater off before t_0, else 'estimate'"
+                f"{tr.role} {tr.name}: the first sample misses by {first:.2f} C (RMSE {rmse_c:.3f} C): "
+                f"the initial state '{initial_state}' may not fit this record ('zero' if it starts at "
+                f"ambient with the heater off before t_0, else 'estimate'), or the baseline is off"
             )
     return out
 
