@@ -129,6 +129,20 @@ def main() -> None:
         f"same optimum to {rel_auto:.1e})"
     )
 
+    t0 = time.perf_counter()
+    jit_first = fit(structure, d, FitOptions(start=start, jit=True))
+    jit_first_s = time.perf_counter() - t0
+    jit_s, jit = best_of(lambda: fit(structure, d, FitOptions(start=start, jit=True)), args.repeat)
+    if jit.solver.jit:
+        rel_jit = np.max(np.abs(np.array([jit.estimated[k] for k in names]) / ours_phi - 1.0))
+        print(
+            f"  optional jit (C via the shell compiler): first fit {jit_first_s:.3f} s (compile "
+            f"{jit_first.solver.build_s:.3f} s), again {jit_s:.3f} s, ratio {base_s / jit_s:.1f}x, "
+            f"same optimum to {rel_jit:.1e}"
+        )
+    else:
+        print(f"  optional jit: unavailable here ({'; '.join(jit.warnings)})")
+
     print("\nscaling with record length (ours, LM, automatic start; 'first' builds, 'again' re-uses):")
     print(f"  {'N':>7}  {'first s':>8}  {'build s':>8}  {'again s':>8}  {'us/sample':>9}  {'iterations':>10}")
     for n in args.sizes:

@@ -201,3 +201,27 @@ def test_a_record_that_starts_at_ambient_with_the_heater_on_warns_under_steady()
     zero = fit(truth.structure, data, FitOptions(initial_state="zero"))
     assert not zero.warnings
     assert _max_rel_error(zero, truth) < 0.01
+
+
+def test_jit_compiled_fit_equals_the_uncompiled_one_and_falls_back_without_a_compiler(monkeypatch):
+    from thermo_casadi.identify import functions
+
+    truth = model4()
+    data = simulated_dataset(truth, n=1000, seed=91, noise_c=0.05)
+    plain = fit(truth.structure, data)
+    compiled = fit(truth.structure, data, FitOptions(jit=True))
+    assert compiled.solver.jit and not plain.solver.jit
+    for name in plain.estimated:
+        assert compiled.estimated[name] == pytest.approx(plain.estimated[name], rel=1e-9)
+    # a broken compiler: the fit still runs, uncompiled, and says so
+    functions.jitted_block.cache_clear()
+    functions.jit_simulation_function.cache_clear()
+    functions.prediction_function.cache_clear()
+    functions.prediction_jacobian_function.cache_clear()
+    broken = {"compiler": "/nonexistent/cc", "verbose": False}
+    monkeypatch.setitem(functions.JIT_OPTIONS, "jit_options", broken)
+    other = simulated_dataset(truth, n=1001, seed=92, noise_c=0.05)
+    fallback = fit(truth.structure, other, FitOptions(jit=True))
+    assert not fallback.solver.jit
+    assert any("jit requested but unavailable" in w for w in fallback.warnings)
+    functions.jitted_block.cache_clear()

@@ -39,6 +39,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--initial-state", choices=INITIAL_STATES, help="zero, steady (default) or estimate")
     p.add_argument("--ambient", metavar="C|estimate", help="fixed baseline in C, or 'estimate' (default)")
     p.add_argument("--out", type=Path, help="output folder (default: out/identify/<job name>)")
+    p.add_argument("--jit", action="store_true", help="compile the simulation to C (pays only for many fits)")
     p.add_argument("--verbose", action="store_true", help="print each solver's iteration log")
     p.set_defaults(func=_run)
 
@@ -106,6 +107,8 @@ def _run(args: argparse.Namespace) -> int:
     changes = {}
     if args.solver:
         changes["solver"] = args.solver
+    if args.jit:
+        changes["jit"] = True
     if args.initial_state:
         changes["initial_state"] = args.initial_state
     if args.ambient is not None:

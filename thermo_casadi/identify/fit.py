@@ -53,6 +53,11 @@ class FitOptions:
         Levenberg-Marquardt / Gauss-Newton stopping tolerances (see :mod:`~thermo_casadi.identify.lm`).
     ipopt_tol
         IPOPT's ``tol``.
+    jit
+        Compile the simulation to C (CasADi ``shell`` compiler): each
+        evaluation ~2x faster, ~1.5 s of compilation per structure and
+        process; worth it only for many fits of one structure. Falls back
+        (with a warning) when no C compiler works.
     verbose
         Print the iteration log.
     """
@@ -68,6 +73,7 @@ class FitOptions:
     xtol: float = 1e-10
     ftol: float = 1e-12
     ipopt_tol: float = 1e-10
+    jit: bool = False
     verbose: bool = False
 
     def __post_init__(self) -> None:
@@ -150,7 +156,7 @@ def fit(
     start_s = time.perf_counter() - t_start
 
     problem = PredictionErrorProblem(
-        structure, experiments, opt.initial_state, phi0, free, default_bounds(structure, opt.bounds)
+        structure, experiments, opt.initial_state, phi0, free, default_bounds(structure, opt.bounds), opt.jit
     )
     start_info["cost"] = problem.cost(problem.residual(problem.z_start))
     z0 = problem.z_start
@@ -172,6 +178,7 @@ def fit(
         build_s=report.build_s + problem.build_s,
         squarings=problem.squarings,
         rebuilds=problem.rebuilds,
+        jit=problem.jit,
     )
 
     r, Jz = problem.residual_jacobian(z)
@@ -209,6 +216,8 @@ def fit(
     corr = correlation(cov)
     warnings = identifiability_warnings(problem.free_names, corr, report)
     warnings += initial_state_warnings(traces + val_traces, opt.initial_state, metrics["rmse_c"])
+    if problem.jit_error:
+        warnings.append(f"jit requested but unavailable, ran uncompiled: {problem.jit_error}")
     if metrics["v"] > start_info["cost"] * (1 + 1e-9):
         warnings.insert(
             0, f"the fit ended worse than it started (V {metrics['v']:.4g} > {start_info['cost']:.4g})"

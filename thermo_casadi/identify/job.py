@@ -12,7 +12,8 @@ A job file (paths relative to it)::
     solver: lm                          # lm | gn | ipopt
     initial_state: steady               # zero | steady | estimate
     ambient_c: estimate                 # or a number (C)
-    solver_options: {max_iterations: 200, gtol: 1.0e-12, xtol: 1.0e-10, ftol: 1.0e-12, ipopt_tol: 1.0e-10}
+    solver_options: {max_iterations: 200, gtol: 1.0e-12, xtol: 1.0e-10, ftol: 1.0e-12, ipopt_tol: 1.0e-10,
+                     jit: false}
     selection: {rule: simplest, within_percent: 5, metric: auto}
     plots: true
 
@@ -54,7 +55,7 @@ JOB_KEYS = (
 )
 DATASET_KEYS = ("estimation", "validation")
 MODEL_SPEC_KEYS = ("name", *STRUCTURE_KEYS, "fixed", "bounds", "start")
-SOLVER_OPTION_KEYS = ("max_iterations", "gtol", "xtol", "ftol", "ipopt_tol")
+SOLVER_OPTION_KEYS = ("max_iterations", "gtol", "xtol", "ftol", "ipopt_tol", "jit")
 SELECTION_KEYS = ("rule", "within_percent", "metric")
 SELECTION_RULES = ("lowest", "simplest")
 SELECTION_METRICS = ("auto", "validation", "estimation")
@@ -214,6 +215,7 @@ def job_options(reader: ConfigReader) -> FitOptions:
         xtol=so.number("xtol", 1e-10, minimum=0.0),
         ftol=so.number("ftol", 1e-12, minimum=0.0),
         ipopt_tol=so.number("ipopt_tol", 1e-10, minimum=0.0, exclusive_minimum=True),
+        jit=so.boolean("jit", False),
     )
 
 

@@ -84,6 +84,8 @@ class SolverReport:
         ZOH squarings of the functions at the end of the fit.
     rebuilds
         How often the functions were rebuilt with more squarings during the fit.
+    jit
+        Whether the simulation ran compiled (C) code.
     log
         One entry per iteration: ``{iteration, cost, mu, step, gradient, accepted}``.
     """
@@ -97,6 +99,7 @@ class SolverReport:
     build_s: float = 0.0
     squarings: int = 0
     rebuilds: int = 0
+    jit: bool = False
     log: tuple[dict, ...] = field(default=(), repr=False)
 
     def as_dict(self, with_log: bool = False) -> dict:
@@ -111,6 +114,7 @@ class SolverReport:
             "build_s": self.build_s,
             "squarings": self.squarings,
             "rebuilds": self.rebuilds,
+            "jit": self.jit,
         }
         if with_log:
             out["log"] = list(self.log)

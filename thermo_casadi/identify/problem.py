@@ -30,6 +30,8 @@ SQUARINGS_MARGIN = 1
 #: Beyond this many squarings (an augmented-matrix norm above ~5e11 at this
 #: sample time) a trial point is treated as unusable instead of rebuilt for.
 MAX_SQUARINGS = 40
+#: Problem shapes whose compiled functions have been evaluated once (their derivatives exist).
+_JIT_WARM: set[tuple] = set()
 
 
 class PredictionErrorProblem:
@@ -49,6 +51,9 @@ class PredictionErrorProblem:
         Boolean mask over ``phi``: which entries are estimated.
     bounds
         ``name -> (lower, upper)`` for free entries (``-inf``/``inf`` allowed).
+    jit
+        Compile the simulation block to C (falls back to the uncompiled
+        functions, recording why in :attr:`jit_error`, if that fails).
     """
 
     def __init__(
@@ -59,6 +64,7 @@ class PredictionErrorProblem:
         phi_start: np.ndarray,
         free: np.ndarray,
         bounds: Mapping[str, tuple[float, float]] | None = None,
+        jit: bool = False,
     ) -> None:
         self.structure = structure
         self.experiments = tuple(experiments)
@@ -77,6 +83,8 @@ class PredictionErrorProblem:
         if not self.free_names:
             raise IdentificationError("every parameter is fixed: nothing to estimate")
         self.build_s = 0.0
+        self.jit = bool(jit)
+        self.jit_error: str | None = None
         self.rebuilds = 0
         self.squarings = -1
         self._cache: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
@@ -175,7 +183,18 @@ class PredictionErrorProblem:
         self.squarings = need + margin
         t0 = time.perf_counter()
         key = (self.structure, self.dt_s, self.squarings, self.lengths, self.initial_state)
-        predict, predict_jac = prediction_function(*key), prediction_jacobian_function(*key)
+        if self.jit:
+            try:
+                predict = prediction_function(*key, True)
+                predict_jac = prediction_jacobian_function(*key, True)
+                if key not in _JIT_WARM:  # the first evaluation compiles the derivative blocks
+                    BufferedCall(predict_jac, self.v)(phi)
+                    _JIT_WARM.add(key)
+            except RuntimeError as exc:  # no or broken C compiler: carry on uncompiled
+                self.jit = False
+                self.jit_error = str(exc).strip().splitlines()[-1][:300] if str(exc).strip() else repr(exc)
+        if not self.jit:
+            predict, predict_jac = prediction_function(*key), prediction_jacobian_function(*key)
         self.build_s += time.perf_counter() - t0
         self._predict = BufferedCall(predict, self.v)
         self._predict_jac = BufferedCall(predict_jac, self.v)
