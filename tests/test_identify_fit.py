@@ -179,6 +179,9 @@ def test_second_fit_of_the_same_structure_builds_nothing():
     fit(truth.structure, data)
     again = fit(truth.structure, simulated_dataset(truth, n=1234, seed=52))
     assert again.solver.build_s < 1e-3  # the cached functions are looked up, not built
+    fit(truth.structure, data, FitOptions(solver="ipopt"))
+    again = fit(truth.structure, simulated_dataset(truth, n=1234, seed=53), FitOptions(solver="ipopt"))
+    assert again.solver.build_s < 1e-3  # the nlpsol instance too
 
 
 def test_validation_with_estimated_initial_state_fits_only_the_start_of_the_held_out_record():
