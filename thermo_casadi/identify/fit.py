@@ -216,6 +216,16 @@ def fit(
     corr = correlation(cov)
     warnings = identifiability_warnings(problem.free_names, corr, report)
     warnings += initial_state_warnings(traces + val_traces, opt.initial_state, metrics["rmse_c"])
+    grown = [
+        k
+        for k, v0, v in zip(structure.param_names, phi0, phi, strict=False)
+        if abs(v) > 1e4 * max(abs(v0), 1e-3)
+    ]
+    if grown:
+        warnings.append(
+            f"{', '.join(grown)} grew more than 10^4-fold from the start: this structure seems to have no "
+            f"finite optimum on these data (e.g. a pole running off to infinity); bound them or drop it"
+        )
     if problem.jit_error:
         warnings.append(f"jit requested but unavailable, ran uncompiled: {problem.jit_error}")
     if metrics["v"] > start_info["cost"] * (1 + 1e-9):
