@@ -14,10 +14,19 @@ from collections.abc import Sequence
 
 from .. import __version__
 from ..errors import SafetyTrip, ThermoCasadiError
-from . import identify_cmd, model_cmd
+from . import board_cmd, codegen_cmd, compare_cmd, experiment_cmd, identify_cmd, model_cmd, run_cmd, tune_cmd
 
 #: Modules that contribute sub-commands, in the order ``--help`` lists them.
-COMMAND_MODULES = [model_cmd, identify_cmd]
+COMMAND_MODULES = [
+    model_cmd,
+    board_cmd,
+    experiment_cmd,
+    identify_cmd,
+    tune_cmd,
+    codegen_cmd,
+    run_cmd,
+    compare_cmd,
+]
 
 
 def build_parser() -> argparse.ArgumentParser:
