@@ -159,3 +159,45 @@ def test_shipped_table1_job_ranks_the_five_structures_as_the_paper_does(repo, tm
     m4 = res.results[3]
     for k, v in {"a1": 2.657, "a2": 0.281, "b1": 9.781, "b2": 2.236, "p1": 0.0129}.items():
         assert abs(m4.params[k] - v) < 4 * m4.std[k], k
+
+
+def test_thermal_network_plant_job_ranks_like_the_paper_and_selects_model_4(repo, tmp_path):
+    from dataclasses import replace
+
+    job = replace(load_job(repo / "configs" / "identify" / "chip_network_table1.yaml"), plots=False)
+    assert job.estimation[0].meta["plant"]["kind"] == "thermal_network"  # made on the simulated board
+    res = run_job(job, tmp_path)
+    ise = {r.name: r.ise for r in res.results}
+    val = {r.name: r.validation_ise for r in res.results}
+    assert min(ise["m1"], ise["m2"]) > 10 * ise["m3"]  # no zero / voltage input: far worse
+    assert ise["m3"] > 2 * ise["m4"] and val["m3"] > val["m4"]  # p1 helps
+    assert ise["m5"] < ise["m4"] < 1.5 * ise["m5"]  # p2 adds a little on the estimation data
+    assert res.selected == "m4"
+    assert (tmp_path / "data" / "pi_identification.csv").exists()
+
+
+def test_experiment_dataset_entries_are_validated(tmp_path):
+    path = tmp_path / "job.yaml"
+    path.write_text(
+        yaml.safe_dump(
+            {
+                "datasets": {"estimation": [{"experiment": {"config": "nothere.yaml"}}]},
+                "structures": [{"n": 2}],
+            }
+        ),
+        encoding="utf-8",
+    )
+    with pytest.raises(ConfigError, match=r"estimation\[0\]\.experiment\.config = 'nothere.yaml'"):
+        load_job(path)
+    path.write_text(
+        yaml.safe_dump({"datasets": {"estimation": [{"experimnt": {}}]}, "structures": [{"n": 2}]}),
+        encoding="utf-8",
+    )
+    with pytest.raises(ConfigError, match="did you mean 'experiment'"):
+        load_job(path)
+
+
+def test_synthetic_table1_job_loads_without_the_board(repo):
+    job = load_job(repo / "configs" / "identify" / "paper_table1_synthetic.yaml")
+    assert [len(d) for d in job.estimation + job.validation] == [5455, 5455]
+    assert job.estimation[0].meta["source"].endswith("closed_loop_dataset")

@@ -1,17 +1,14 @@
 # Table 1 again, on the board's thermal_network plant: a two-node physical model of the
 # chip (P = v^2 / R(T) with a platinum film, fan cooling) whose linearisation is paper
 # model 4 -- a plant that is NOT in the model set, like the paper's chip.
-# Make the data first with the simulated board (the board branch's experiment command):
-#   thermo-casadi experiment configs/experiments/pi_identification.yaml \
-#       --plant configs/plants/chip_network.yaml --out out/experiments/chip_pi
-#   thermo-casadi experiment configs/experiments/prbs_model4.yaml \
-#       --plant configs/plants/chip_network.yaml --out out/experiments/chip_prbs
-# then
 #   thermo-casadi identify configs/identify/chip_network_table1.yaml --out out/chip_network_table1
+# Each record is the `thermo-casadi experiment` command run in-process on the simulated board.
 name: chip_network_table1
 datasets:
-  estimation: [../../out/experiments/chip_pi/pi_identification.csv]   # PI + PRBS dither, 120 s
-  validation: [../../out/experiments/chip_prbs/prbs_1v5_3v.csv]       # open-loop PRBS, 90 s
+  estimation:   # PI on v^2 with set-point steps 55 -> 95 -> 72 -> 55 -> 85 -> 60 C and a PRBS dither, 120 s
+    - experiment: {config: ../experiments/pi_identification.yaml, plant: ../plants/chip_network.yaml}
+  validation:   # open-loop PRBS between 1.5 and 3.0 V, 90 s
+    - experiment: {config: ../experiments/prbs_model4.yaml, plant: ../plants/chip_network.yaml, seed: 1}
 structures:
   - {name: m1, n: 2, m: 1, input: v2, zero: false}
   - {name: m2, n: 2, m: 1, input: v, zero: true}

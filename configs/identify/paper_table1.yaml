@@ -1,17 +1,19 @@
-# Reproduce Table 1 of "Modeling and control of thermal microsystems":
-# fit the paper's five structures (and its third-order check) to closed-loop data made as the paper made
-# its own (paper model 4 as the plant under a roughly tuned PI on the voltage,
-# 12-bit DAC, 16-bit ADC, 0.05 C sensor noise), and choose the simplest model
-# within 5 % of the best validation ISE -- the paper's reasoning for model 4.
+# Reproduce Table 1 of "Modeling and control of thermal microsystems": data made as the
+# paper made its own -- the (simulated) board with paper model 4 as the plant, the chip
+# under a roughly tuned PI following set-point steps -- then fit the paper's five
+# structures (and its third-order check) and choose the simplest model within 5 % of the
+# best validation ISE, the paper's reasoning for model 4.
 #   thermo-casadi identify configs/identify/paper_table1.yaml --out out/paper_table1
+# Each record is the `thermo-casadi experiment` command run in-process on the simulated
+# board; the CSVs are written to <out>/data/.
 name: paper_table1
 datasets:
-  # generated from a seed (thermo_casadi.identify.synthetic); the CSVs are
-  # written to <out>/data/ so they can be inspected or re-used
   estimation:
-    - synthetic: {seed: 1, duration_s: 300, noise_std_c: 0.05, write: estimation.csv}
+    - experiment: {config: experiments/table1_estimation.yaml, plant: ../plants/paper_model4.yaml,
+                   noise_std_c: 0.05, seed: 1, write: estimation.csv}
   validation:
-    - synthetic: {seed: 2, duration_s: 300, noise_std_c: 0.05, write: validation.csv}
+    - experiment: {config: experiments/table1_validation.yaml, plant: ../plants/paper_model4.yaml,
+                   noise_std_c: 0.05, seed: 2, write: validation.csv}
 structures:
   - {name: m1, n: 2, m: 1, input: v2, zero: false}
   - {name: m2, n: 2, m: 1, input: v, zero: true}
@@ -21,7 +23,9 @@ structures:
   # the paper: "We identified the third order dynamic model also. Its performance is almost the same."
   - {name: n3, n: 3, m: 2, input: v2, zero: true}
 solver: lm
-initial_state: steady
+# the board applies v_0 at t_0 to a chip at ambient: the records start at rest, not in
+# the steady state of v_0
+initial_state: zero
 ambient_c: estimate
 solver_options: {max_iterations: 300}
 selection: {rule: simplest, within_percent: 5, metric: auto}

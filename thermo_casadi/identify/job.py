@@ -4,7 +4,7 @@ A job file (paths relative to it)::
 
     name: paper_table1
     datasets:
-      estimation: [data/a.csv]          # or {synthetic: {seed: 1, duration_s: 300}}
+      estimation: [data/a.csv]          # or {experiment: {config: ..., plant: ...}} / {synthetic: {...}}
       validation: [data/b.csv]          # optional
     structures:
       - {name: m4, n: 2, m: 2, input: v2, zero: true}
@@ -60,6 +60,8 @@ SELECTION_KEYS = ("rule", "within_percent", "metric")
 SELECTION_RULES = ("lowest", "simplest")
 SELECTION_METRICS = ("auto", "validation", "estimation")
 SYNTHETIC_KEYS = ("plant", "write", *(f.name for f in fields(ClosedLoopSettings) if f.repr))
+EXPERIMENT_KEYS = ("config", "plant", "noise_std_c", "seed", "write")
+DATASET_SOURCES = ("experiment", "synthetic")
 
 
 @dataclass(frozen=True)
@@ -295,8 +297,12 @@ def _datasets(reader: ConfigReader, key: str, generated: list) -> tuple[Dataset,
                 raise ConfigError(f"{reader.where(where)} = {item!r}: {exc}") from None
         elif isinstance(item, dict):
             sub = ConfigReader(item, reader.source, f"{reader.prefix}.{where}")
-            sub.check_keys(("synthetic",), required=("synthetic",))
-            d, fname = _synthetic(sub.section("synthetic"), f"{key}_{i + 1}.csv")
+            sub.check_keys(DATASET_SOURCES)
+            if len(item) != 1:
+                raise reader.error(where, item, f"one of {{{'|'.join(DATASET_SOURCES)}: {{...}}}}")
+            kind = next(iter(item))
+            make = _synthetic if kind == "synthetic" else _experiment
+            d, fname = make(sub.section(kind), f"{key}_{i + 1}.csv")
             out.append(d)
             generated.append((fname, d))
         else:
@@ -327,6 +333,27 @@ def _synthetic(reader: ConfigReader, default_name: str) -> tuple[Dataset, str]:
     d = closed_loop_dataset(settings, plant)
     name = reader.string("write", default_name)
     return Dataset(d.t_s, d.voltage_v, d.temperature_c, d.columns, {**d.meta, "name": name}), name
+
+
+def _experiment(reader: ConfigReader, default_name: str) -> tuple[Dataset, str]:
+    """Run an experiment file on the simulated board (see :mod:`.board_data`)."""
+    from .board_data import experiment_dataset  # the board stack is only needed for such entries
+
+    reader.check_keys(EXPERIMENT_KEYS, required=("config",))
+    config = reader.path("config")
+    if not config.exists():
+        raise reader.error("config", reader.raw("config"), f"an existing experiment file ({config})")
+    plant = reader.path("plant") if reader.has("plant") else None
+    if plant is not None and not plant.exists():
+        raise reader.error("plant", reader.raw("plant"), f"an existing plant file ({plant})")
+    d = experiment_dataset(
+        config,
+        plant,
+        noise_std_c=reader.number("noise_std_c", minimum=0.0) if reader.has("noise_std_c") else None,
+        seed=reader.integer("seed", minimum=0) if reader.has("seed") else None,
+        name=reader.string("write") if reader.has("write") else None,  # default: the experiment's name
+    )
+    return d, str(d.meta.get("name", default_name))
 
 
 def _models(reader: ConfigReader) -> tuple[ModelSpec, ...]:
