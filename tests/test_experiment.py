@@ -71,7 +71,7 @@ def test_pi_experiment_tracks_set_points_and_records_them(tmp_path: Path) -> Non
     for t_end, target in ((15, 55), (28, 95), (40, 60)):
         assert t[round(t_end / 0.055) - 2] == pytest.approx(target, abs=1.0)
     v, fan = ds.voltage_v, ds.column("fan")
-    assert np.all(v <= 3.5) and np.all(v >= 0)
+    assert np.all(v <= 4.0) and np.all(v >= 0)  # chip_network's supply limit
     k = round(28 / 0.055)
     assert fan[k + 2] == 1 and fan[k - 1] == 0 and fan[round(10 / 0.055)] == 0  # on while cooling to 60 C
     assert fan[-1] == 0  # off again once within 1 C of the set point

@@ -88,15 +88,14 @@ def test_a_trip_is_reported_with_the_heater_off(tmp_path: Path) -> None:
 
 
 def test_pause_freezes_the_hold_and_save_load_round_trip(live: LiveRun, tmp_path: Path) -> None:
-    live.edit_steps([(60.0, 5.0), (70.0, 5.0)], start=0)
+    live.edit_steps([(60.0, 30.0), (70.0, 0.0)], start=0)
     path = live.save_program(tmp_path / "sched.yaml")
     live.load_program(path)
-    assert [(s.temperature_c, s.hold_s) for s in live.steps()] == [(60.0, 5.0), (70.0, 5.0)]
+    assert [(s.temperature_c, s.hold_s) for s in live.steps()] == [(60.0, 30.0), (70.0, 0.0)]
     live.start()
-    wait_for(lambda: live.status()["hold_remaining_s"] is not None)
-    live.pause()
-    t0 = latest(live)["t_s"]
-    wait_for(lambda: latest(live)["t_s"] > t0 + 20)
-    assert live.current_step() == 0 and live.status()["frozen"]  # 20 s later, still the 5 s hold
+    live.pause()  # at once: the lock-step board runs 30 s of hold in a fraction of a second
+    wait_for(lambda: latest(live).get("t_s", 0) > 60)
+    assert live.current_step() == 0 and live.status()["frozen"]  # 60 s later, still the 30 s hold
+    assert abs(latest(live)["temperature_c"] - 60) < 0.5  # holding the set point meanwhile
     live.resume()
     wait_for(lambda: live.current_step() == 1)

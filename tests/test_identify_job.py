@@ -171,7 +171,9 @@ def test_thermal_network_plant_job_ranks_like_the_paper_and_selects_model_4(repo
     val = {r.name: r.validation_ise for r in res.results}
     assert min(ise["m1"], ise["m2"]) > 10 * ise["m3"]  # no zero / voltage input: far worse
     assert ise["m3"] > 2 * ise["m4"] and val["m3"] > val["m4"]  # p1 helps
-    assert ise["m5"] < ise["m4"] < 1.5 * ise["m5"]  # p2 adds a little on the estimation data
+    # p2 helps on the estimation data (this plant's gain falls with R(T), which p2 bends towards) ...
+    assert ise["m5"] < ise["m4"] < 2 * ise["m5"]
+    assert val["m5"] > val["m4"]  # ... but not on the validation data: the paper's reason for model 4
     assert res.selected == "m4"
     assert (tmp_path / "data" / "pi_identification.csv").exists()
 

@@ -177,6 +177,9 @@ def sim_config_from_reader(reader: ConfigReader, name: str = "plant") -> SimConf
         raise reader.error(
             "v_max_v", v_max, f"<= the DAC full scale sensor.dac_full_scale_v = {sensor.dac_full_scale_v}"
         )
+    # the host's calibration knows the supply it drives: the plant's limit, unless set explicitly
+    if not (reader.has("sensor") and reader.section("sensor").has("v_max_v")):
+        sensor = sensor.replace(v_max_v=v_max)
     return SimConfig(
         kind=kind,
         model=model,

@@ -18,6 +18,7 @@ from . import (
     board_cmd,
     codegen_cmd,
     compare_cmd,
+    demo_cmd,
     experiment_cmd,
     gui_cmd,
     identify_cmd,
@@ -37,6 +38,7 @@ COMMAND_MODULES = [
     run_cmd,
     compare_cmd,
     gui_cmd,
+    demo_cmd,
 ]
 
 

@@ -1,0 +1,58 @@
+"""The one-command demo: end to end (shortened), and its built-in configs equal the shipped ones."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+import yaml
+
+from thermo_casadi import demo
+from thermo_casadi.cli import main
+from thermo_casadi.pcr.program import load_program, program_from_dict
+
+
+def test_builtin_program_and_experiment_equal_the_shipped_configs(repo: Path) -> None:
+    shipped = load_program(repo / "configs" / "pcr" / "paper_fig10.yaml")
+    assert program_from_dict(demo.FIG10_PROGRAM).flatten() == shipped.flatten()
+    exp = yaml.safe_load((repo / "configs" / "experiments" / "pi_identification.yaml").read_text())
+    assert exp == demo.IDENTIFICATION_EXPERIMENT
+
+
+def test_demo_end_to_end_learns_the_plant_and_meets_the_targets(tmp_path: Path) -> None:
+    result = demo.run_demo(tmp_path, experiment_s=60, pcr_cycles=2, compare=False, say=lambda s: None)
+    s = result.summary
+    # identified from its own experiment, close to the (hidden) truth
+    truth, ident = s["truth"], s["identified"]
+    assert ident["selected"] == "v2_m2"
+    for name, value in truth["params"].items():
+        assert ident["params"][name] == pytest.approx(value, rel=0.05), name
+    # tuned near the paper's gains, and the compiled controller ran both programs
+    assert s["gains"]["kc"] == pytest.approx(0.2107, rel=0.05) and s["gains"]["ti_s"] == pytest.approx(
+        0.2242, rel=0.05
+    )
+    for run in s["runs"].values():
+        m = run["metrics"]
+        assert run["status"] == "completed"
+        assert m["mean_heating_c_per_s"] >= 30 and m["mean_cooling_c_per_s"] <= -20
+        assert m["worst_overshoot_c"] <= 0.8 and m["worst_error_after_s_c"] <= 0.1
+    for path in (
+        "01_experiment/estimation.csv",
+        "02_identify/result.json",
+        "03_tune/gains.json",
+        "04_codegen/default/codegen.json",
+        "05_runs/fig10/report.png",
+        "summary.json",
+        "summary.txt",
+    ):
+        assert (tmp_path / path).exists(), path
+    assert json.loads((tmp_path / "summary.json").read_text())["runs"]["fig10"]["status"] == "completed"
+    assert "identified:" in result.text and "truth:" in result.text
+
+
+def test_demo_command_help_and_bad_plant(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    bad = tmp_path / "plant.yaml"
+    bad.write_text("kind: hammerstien\n")
+    assert main(["demo", "--plant", str(bad), "--out", str(tmp_path / "o")]) == 2
+    assert "kind = 'hammerstien'" in capsys.readouterr().err
