@@ -374,10 +374,10 @@ def format_summary(summary: dict[str, Any]) -> str:
     for key, run in summary["runs"].items():
         m = run["metrics"]
         lines.append(f"{key:9s}: {run['status']}, {_rates(m)}")
+        chip, block = run["run_time_s"], run["block_cycler_estimate_s"]
         lines.append(
-            f"{'':9s}  run time {run['run_time_s']:.0f} s on the chip vs ~{run['block_cycler_estimate_s']:.0f}"
-            f" s on a {COMMERCIAL_RATE_C_PER_S:g} C/s block cycler "
-            f"({run['block_cycler_estimate_s'] / max(run['run_time_s'], 1e-9):.1f}x)"
+            f"{'':9s}  run time {chip:.0f} s on the chip vs ~{block:.0f} s on a "
+            f"{COMMERCIAL_RATE_C_PER_S:g} C/s block cycler ({block / max(chip, 1e-9):.1f}x)"
         )
     if summary["compare_fig10"]:
         lines.append("Fig. 10 set points, controller by controller:")
