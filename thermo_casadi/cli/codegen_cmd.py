@@ -3,16 +3,14 @@
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 from typing import Any
 
-from ..config import ConfigReader, check_number
+from ..config import ConfigReader
 from ..control.codegen import build_and_load
+from ..control.gainsfile import read_gains_json
 from ..control.law import ANTI_WINDUPS, KINDS, PARAMETER_MODES, ControllerOptions, Gains, build_controller
-from ..control.pi import DISCRETISATIONS
-from ..errors import ConfigError
-from ..model import HammersteinModel, default_model, load_model, model_from_reader
+from ..model import default_model, load_model
 
 CODEGEN_KEYS = (
     "gains",
@@ -73,33 +71,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def _read_gains(path: Path) -> tuple[dict[str, Any], HammersteinModel | None]:
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise ConfigError(f"{path}: file not found (write it with thermo-casadi tune)") from None
-    except (OSError, ValueError) as exc:
-        raise ConfigError(f"{path}: not a readable gains.json ({exc})") from None
-    if not isinstance(data, dict):
-        raise ConfigError(f"{path}: expected a JSON object with kc and ti_s")
-    for key in ("kc", "ti_s"):
-        check_number(data.get(key), f"{path}: {key}", minimum=0, exclusive_minimum=True)
-    disc = data.get("discretisation", "before")
-    if disc not in DISCRETISATIONS:
-        raise ConfigError(f"{path}: discretisation = {disc!r}: expected one of {', '.join(DISCRETISATIONS)}")
-    model = None
-    if isinstance(data.get("model"), dict):
-        entry = {k: v for k, v in data["model"].items() if k != "path"}
-        model = model_from_reader(ConfigReader(entry, source=path, prefix="model"))
-    return data, model
-
-
 def run(args: argparse.Namespace) -> int:
     """Generate, compile, load and self-check; write the files and ``codegen.json``."""
     reader = ConfigReader.from_file(args.config) if args.config else ConfigReader({}, source=None)
     reader.check_keys(CODEGEN_KEYS)
     gains_path = args.gains or reader.path("gains", None)
-    gains_data, gains_model = _read_gains(gains_path) if gains_path else (PAPER_GAINS, None)
+    gains_data, gains_model = read_gains_json(gains_path) if gains_path else (PAPER_GAINS, None)
     model_path = args.model or reader.path("model", None)
     model = load_model(model_path) if model_path else (gains_model or default_model())
     if "dt_s" in gains_data and abs(float(gains_data["dt_s"]) - model.dt_s) > 1e-12:

@@ -23,6 +23,7 @@ from typing import Any
 
 from ..config import ConfigReader
 from ..control.codegen import build_and_load, load_controller
+from ..control.gainsfile import read_gains_json
 from ..control.law import Controller, ControllerOptions, Gains, build_controller
 from ..control.presets import CONTROLLER_NAMES, build_named
 from ..control.tuning import TuneOptions, tune_itse
@@ -121,18 +122,7 @@ def prepare_controller(
 
 def read_gains(path: Path) -> tuple[Gains, HammersteinModel | None]:
     """``(gains, model or None)`` from a ``gains.json`` written by ``thermo-casadi tune``."""
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise ConfigError(f"{path}: gains file not found (write it with thermo-casadi tune)") from None
-    except (OSError, ValueError) as exc:
-        raise ConfigError(f"{path}: not a readable gains.json ({exc})") from None
-    if not isinstance(data, dict) or "kc" not in data or "ti_s" not in data:
-        raise ConfigError(f"{path}: expected a JSON object with kc and ti_s")
-    model = None
-    if isinstance(data.get("model"), dict):
-        entry = {k: v for k, v in data["model"].items() if k != "path"}
-        model = model_from_reader(ConfigReader(entry, source=path, prefix="model"))
+    data, model = read_gains_json(path)
     return Gains(float(data["kc"]), float(data["ti_s"])), model
 
 
