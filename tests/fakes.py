@@ -82,9 +82,6 @@ class ModelBoard:
         self.samples += 1
         return FakeReading(temp, self.voltage, flags)
 
-    def set_voltage(self, voltage_v: float) -> None:
-        self.voltage = voltage_v
-
     def heater_off(self) -> None:
         self.heater_off_calls += 1
         self.voltage = 0.0

@@ -37,7 +37,7 @@ from .runtime.safety import SafetyLimits
 #: 0.5 s default watchdog, which runs on the wall clock; runs re-arm it.
 LOCKSTEP_WATCHDOG_S = 5.0
 #: Temperature assumed for the heater's resistance where a reading is missing.
-cal_default_c = 25.0
+DEFAULT_TEMPERATURE_C = 25.0
 
 
 class Session:
@@ -209,7 +209,7 @@ class Session:
     def _heater_resistance(self, temperature_c: np.ndarray) -> np.ndarray:
         """The Pt film is the heater too: its resistance at each temperature (calibration's CVD)."""
         cal = self.board.calibration
-        t = np.nan_to_num(np.asarray(temperature_c, dtype=float), nan=cal_default_c)
+        t = np.nan_to_num(np.asarray(temperature_c, dtype=float), nan=DEFAULT_TEMPERATURE_C)
         return cal.r0_ohm * (1 + cal.a_per_c * t + cal.b_per_c2 * t * t)
 
     def _keep_loop(self, loop: ControlLoop) -> None:
