@@ -1,0 +1,72 @@
+"""``thermo-casadi limits``: the minimum-time limit of temperature transitions."""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+from ..optimal.limits import PCR_TRANSITIONS, LimitOptions, transition_limit
+from ..optimal.report import limits_table, plot_limits
+from ..serialize import write_json
+from .model_cmd import resolve_model
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add the ``limits`` command."""
+    p = sub.add_parser(
+        "limits",
+        help="minimum-time transitions of a model under the heater limits (JSON + PNG)",
+        description="Minimum time from the steady state at --from to entering and staying within "
+        "+-band of --to, and to reaching its steady state exactly; on the sample grid (LP "
+        "bisection) and continuous in time (free final time, IPOPT). --pcr does the six PCR "
+        "transitions 55->95, 95->55, 55->72, 72->95, 95->72, 72->55.",
+    )
+    p.add_argument("file", nargs="?", type=Path, help="model YAML (default: paper model 4)")
+    p.add_argument("--from", dest="from_c", type=float, default=55.0, help="start temperature in C (55)")
+    p.add_argument("--to", dest="to_c", type=float, default=95.0, help="target temperature in C (95)")
+    p.add_argument("--pcr", action="store_true", help="all six PCR transitions instead of --from/--to")
+    p.add_argument("--vmax", type=float, default=3.5, help="heater limit in V (3.5)")
+    p.add_argument("--slew", type=float, default=None, metavar="V_PER_S", help="heater slew limit in V/s")
+    p.add_argument("--band", type=float, default=0.5, help="band to enter and stay in, +-C (0.5)")
+    p.add_argument("--dt", type=float, default=None, help="sample time in s (default: the model's)")
+    p.add_argument("--tail", type=float, default=16.0, help="how long to stay in the band, s (16)")
+    p.add_argument("--max-time", type=float, default=30.0, help="longest transition searched, s (30)")
+    p.add_argument("--no-continuous", action="store_true", help="skip the free-final-time (IPOPT) problems")
+    p.add_argument("--out", type=Path, default=Path("out/limits"), help="output folder (out/limits)")
+    p.set_defaults(func=_run)
+
+
+def _run(args: argparse.Namespace) -> int:
+    model = resolve_model(args.file)
+    options = LimitOptions(
+        v_max=args.vmax,
+        band_c=args.band,
+        dt_s=model.dt_s if args.dt is None else args.dt,
+        tail_s=args.tail,
+        slew_v_per_s=args.slew,
+        max_s=args.max_time,
+        continuous=not args.no_continuous,
+    )
+    pairs = PCR_TRANSITIONS if args.pcr else ((args.from_c, args.to_c),)
+    t0 = time.perf_counter()
+    limits = [transition_limit(model, a, b, options) for a, b in pairs]
+    wall = time.perf_counter() - t0
+    out: Path = args.out
+    result = {
+        "model": {"name": model.name, "source": model.source, "file": args.file},
+        "options": options,
+        "wall_s": wall,
+        "transitions": [lim.summary() for lim in limits],
+    }
+    write_json(out / "limits.json", result)
+    slew = "" if args.slew is None else f", slew {args.slew:g} V/s"
+    plot_limits(
+        limits,
+        out / "limits.png",
+        f"Minimum-time transitions: {model.name}, 0 <= v <= {args.vmax:g} V{slew}, "
+        f"dt {options.dt_s:g} s, +-{args.band:g} C for {args.tail:g} s",
+    )
+    print(limits_table(limits))
+    print(f"wrote {out / 'limits.json'} and {out / 'limits.png'} ({wall:.1f} s)")
+    return 0
