@@ -1,0 +1,141 @@
+"""Closed-loop evaluation of a controller on a model-backed plant against the time-optimal limit.
+
+:class:`ModelPlantBoard` is a lock-step board on a Hammerstein model with
+Gaussian measurement noise (the shape the loop expects of a board), keeping
+the noise-free temperature so metrics can be computed on what the chip
+really did as well as on what was measured. :func:`limit_ratios` puts a
+run's metrics next to :func:`~thermo_casadi.optimal.limits.minimum_times`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ..model import HammersteinModel
+from ..optimal.limits import minimum_times
+from ..pcr.metrics import transition_metrics
+
+
+@dataclass
+class PlantReading:
+    """What the board returns per sample."""
+
+    temperature_c: float
+    flags: Any = None
+    adc_code: int | None = None
+    dac_code: int | None = None
+
+
+@dataclass
+class ModelPlantBoard:
+    """Lock-step board on a model: ``exchange(v)`` holds ``v`` for one sample, then reads.
+
+    Parameters
+    ----------
+    plant
+        The plant's model (may differ from the controller's).
+    v_max
+        The power stage's limit; commands are clipped to ``[0, v_max]``.
+    noise_c
+        Standard deviation of the measurement noise, C.
+    seed
+        Seed of the noise generator (runs are reproducible).
+    start_c
+        Initial temperature (a steady state); default: the plant's ambient.
+    """
+
+    plant: HammersteinModel
+    v_max: float = 3.5
+    noise_c: float = 0.0
+    seed: int = 0
+    start_c: float | None = None
+    true_temperature_c: list[float] = field(default_factory=list)
+    applied_v: list[float] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        self.Ad, self.Bd = self.plant.discretise()
+        self.Bd = self.Bd.ravel()
+        self.C = np.asarray(self.plant.state_space()[2]).ravel()
+        self.rng = np.random.default_rng(self.seed)
+        self.x = np.zeros(self.plant.structure.n)
+        if self.start_c is not None:
+            A, B, _ = self.plant.state_space()
+            q0 = (self.start_c - self.plant.ambient_c) / self.plant.dc_gain()
+            self.x = np.linalg.solve(-A, B.ravel() * q0)
+
+    def exchange(self, voltage_v: float) -> PlantReading:
+        """Apply ``voltage_v`` over one sample and read the temperature at its end."""
+        v = min(max(float(voltage_v), 0.0), self.v_max)
+        self.applied_v.append(v)
+        self.x = self.Ad @ self.x + self.Bd * float(self.plant.q_of_v(v))
+        true = float(self.C @ self.x) + self.plant.ambient_c
+        self.true_temperature_c.append(true)
+        return PlantReading(true + float(self.rng.normal(0.0, self.noise_c)) if self.noise_c else true)
+
+    def set_voltage(self, voltage_v: float) -> None:
+        """Nothing to do in lock-step: the next exchange applies it."""
+
+    def heater_off(self) -> None:
+        """The next sample starts with the heater off."""
+
+    def set_fan(self, on: bool) -> None:
+        """The model has no fan input."""
+
+
+def limit_ratios(
+    log: dict[str, np.ndarray],
+    model: HammersteinModel,
+    v_max: float,
+    band_c: float,
+    *,
+    true_temperature_c: np.ndarray | None = None,
+    hold_factor: float = 1.25,
+    skip_first: bool = True,
+) -> list[dict[str, Any]]:
+    """Per transition: settling time within ``+-band_c`` vs the minimum time, overshoot and hold error.
+
+    ``hold_error_c`` is the largest error from ``hold_factor`` x the minimum
+    time after the step to the end of the segment (on the measured
+    temperature, and on ``true_temperature_c`` when given).
+    """
+    t = np.asarray(log["t_s"], dtype=float)
+    target = np.asarray(log["target_c"], dtype=float)
+    measured = np.asarray(log["temperature_c"], dtype=float)
+    starts = np.concatenate([[0], np.flatnonzero(np.abs(np.diff(target)) > 1e-9) + 1])
+    ends = np.append(starts[1:], t.size)
+    pairs = [(float(target[a - 1]), float(target[a])) for a in starts if a > 0]
+    limits = minimum_times(model, pairs, v_max=v_max, band_c=band_c, dt_s=model.dt_s)
+    rows = []
+    for a, b in zip(starts, ends, strict=True):
+        if a == 0 and skip_first:
+            continue
+        t0c, t1c = float(target[a - 1]), float(target[a])
+        t_min = limits[(t0c, t1c)]
+        seg_t = t[a:b]
+        m = transition_metrics(seg_t, measured[a:b], t0c, t1c, band=band_c)
+        late = seg_t >= seg_t[0] + hold_factor * t_min - 1e-9
+        row = {
+            "from_c": t0c,
+            "to_c": t1c,
+            "min_time_s": t_min,
+            "settle_s": m["settle_s"],
+            "ratio": None if m["settle_s"] is None else m["settle_s"] / t_min,
+            "overshoot_c": m["overshoot_c"],
+            "hold_error_c": float(np.max(np.abs(measured[a:b][late] - t1c))),
+        }
+        if true_temperature_c is not None:
+            true = np.asarray(true_temperature_c, dtype=float)[a:b]
+            mt = transition_metrics(seg_t, true, t0c, t1c, band=band_c)
+            row.update(
+                {
+                    "settle_true_s": mt["settle_s"],
+                    "ratio_true": None if mt["settle_s"] is None else mt["settle_s"] / t_min,
+                    "overshoot_true_c": mt["overshoot_c"],
+                    "hold_error_true_c": float(np.max(np.abs(true[late] - t1c))),
+                }
+            )
+        rows.append(row)
+    return rows
