@@ -1,11 +1,13 @@
 """Model predictive control of a Hammerstein thermal model (QP in q, offset-free, with preview)."""
 
 from .controller import MpcController, Preview, sequencer_preview, solve_time_stats
+from .run import run_mpc_program
 from .estimator import DisturbanceKalmanFilter, kalman_gain
 from .qp import MpcQp
-from .settings import QP_SOLVERS, MpcSettings
+from .settings import CODEGEN_SOLVERS, QP_SOLVERS, MpcSettings
 
 __all__ = [
+    "CODEGEN_SOLVERS",
     "QP_SOLVERS",
     "DisturbanceKalmanFilter",
     "MpcController",
@@ -13,6 +15,7 @@ __all__ = [
     "MpcSettings",
     "Preview",
     "kalman_gain",
+    "run_mpc_program",
     "sequencer_preview",
     "solve_time_stats",
 ]

@@ -48,11 +48,27 @@ def build(c_file: str | Path, compiler: str | None = None) -> Path:
     if cc is None:
         raise CodegenError("no C compiler (gcc or cc) on PATH: install one or run the MPC with codegen off")
     lib = c_file.with_suffix(".so")
-    cmd = [cc, "-O2", "-fPIC", "-shared", str(c_file), "-o", str(lib), "-lm"]
+    cmd = [cc, "-O2", "-fPIC", "-shared", str(c_file), "-o", str(lib), *solver_flags(c_file), "-lm"]
     proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
     if proc.returncode != 0:
         raise CodegenError(f"compiling {c_file} failed ({' '.join(cmd)}):\n{proc.stderr[-2000:]}")
     return lib
+
+
+def solver_flags(c_file: Path) -> list[str]:
+    """Compiler flags for solvers the generated code links against.
+
+    ``qrqp`` is generated inline (no flags). ``daqp`` code includes
+    ``<daqp/api.h>`` and calls the DAQP library; the CasADi wheel ships both
+    (``casadi/include/daqp``, ``casadi/libdaqp.so``), so we compile against them.
+    """
+    root = Path(ca.__file__).resolve().parent
+    text = c_file.read_text(encoding="utf-8", errors="replace")
+    if "#include <daqp/" not in text:
+        return []
+    if not (root / "include" / "daqp").is_dir() or not list(root.glob("libdaqp*")):
+        raise CodegenError(f"generated code needs DAQP, but {root} has no include/daqp or libdaqp")
+    return [f"-I{root / 'include'}", f"-L{root}", "-ldaqp", f"-Wl,-rpath,{root}"]
 
 
 class CompiledFunction:

@@ -111,6 +111,8 @@ class MpcController:
         self.failures = 0
         self.max_slack_c = 0.0
         self.last_prediction: np.ndarray | None = None
+        # the first call loads the solver plugin (~0.2 s): do it now, not in the loop
+        self.qp.solve(np.zeros(self.qp.layout.size), self._z, self._lam_x, self._lam_a)
 
     # -- preview -------------------------------------------------------------------
     def set_preview(self, preview: Preview | None) -> None:

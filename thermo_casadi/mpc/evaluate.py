@@ -94,12 +94,28 @@ def limit_ratios(
     true_temperature_c: np.ndarray | None = None,
     hold_factor: float = 1.25,
     skip_first: bool = True,
+    final_s: float = 2.0,
 ) -> list[dict[str, Any]]:
     """Per transition: settling time within ``+-band_c`` vs the minimum time, overshoot and hold error.
 
-    ``hold_error_c`` is the largest error from ``hold_factor`` x the minimum
-    time after the step to the end of the segment (on the measured
-    temperature, and on ``true_temperature_c`` when given).
+    Parameters
+    ----------
+    log
+        Run log columns (``t_s``, ``target_c``, ``temperature_c``).
+    model
+        The model whose physical limit the run is compared with (the plant's).
+    v_max, band_c
+        Heater limit and band of the limit and of the settling time.
+    true_temperature_c
+        Noise-free plant temperature per logged sample (simulation only).
+    hold_factor
+        ``hold_error_c`` is the largest error from ``hold_factor`` x the
+        minimum time after the step to the end of the segment.
+    skip_first
+        Leave out the first segment (from the starting temperature).
+    final_s
+        ``final_error_c``: mean error over the last ``final_s`` of the segment
+        (a steady offset shows here).
     """
     t = np.asarray(log["t_s"], dtype=float)
     target = np.asarray(log["target_c"], dtype=float)
@@ -117,6 +133,7 @@ def limit_ratios(
         seg_t = t[a:b]
         m = transition_metrics(seg_t, measured[a:b], t0c, t1c, band=band_c)
         late = seg_t >= seg_t[0] + hold_factor * t_min - 1e-9
+        final = seg_t >= seg_t[-1] - final_s + 1e-9
         row = {
             "from_c": t0c,
             "to_c": t1c,
@@ -125,6 +142,7 @@ def limit_ratios(
             "ratio": None if m["settle_s"] is None else m["settle_s"] / t_min,
             "overshoot_c": m["overshoot_c"],
             "hold_error_c": float(np.max(np.abs(measured[a:b][late] - t1c))),
+            "final_error_c": float(np.mean(measured[a:b][final] - t1c)),
         }
         if true_temperature_c is not None:
             true = np.asarray(true_temperature_c, dtype=float)[a:b]
@@ -135,6 +153,7 @@ def limit_ratios(
                     "ratio_true": None if mt["settle_s"] is None else mt["settle_s"] / t_min,
                     "overshoot_true_c": mt["overshoot_c"],
                     "hold_error_true_c": float(np.max(np.abs(true[late] - t1c))),
+                    "final_error_true_c": float(np.mean(true[final] - t1c)),
                 }
             )
         rows.append(row)

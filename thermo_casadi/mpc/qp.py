@@ -41,8 +41,8 @@ from .settings import MpcSettings
 #: A bound this large is no bound (kept finite so every solver and the C code treat it alike).
 FREE = 1e6
 #: Exact (L1) and quadratic penalty of the band slack, per C.
-SLACK_L1 = 1e5
-SLACK_L2 = 1e3
+SLACK_L1 = 1e3
+SLACK_L2 = 10.0
 
 
 def lyapunov_tail(Ad: np.ndarray, C: np.ndarray) -> np.ndarray:

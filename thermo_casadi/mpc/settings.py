@@ -9,6 +9,8 @@ from ..errors import ConfigError
 
 #: CasADi conic plugins the controller accepts (all ship with the PyPI wheel 3.8).
 QP_SOLVERS: tuple[str, ...] = ("daqp", "qrqp", "osqp", "highs", "proxqp")
+#: Plugins whose solver the generated C can contain (qrqp inline; daqp via the wheel's libdaqp).
+CODEGEN_SOLVERS: tuple[str, ...] = ("daqp", "qrqp")
 
 
 @dataclass(frozen=True)
@@ -47,19 +49,19 @@ class MpcSettings:
     solver
         CasADi conic plugin: one of :data:`QP_SOLVERS`.
     codegen
-        Generate C for the whole MPC step (``qrqp`` only), compile it and call
-        it through ctypes; falls back to CasADi, announced, if no compiler.
+        Generate C for the whole MPC step (``daqp`` or ``qrqp``), compile it
+        and call it through ctypes; falls back to CasADi, announced, if no compiler.
     """
 
     v_max: float = 3.5
     horizon: int = 50
     weight_move: float = 1e-3
     weight_tail_input: float = 1e-2
-    hold_tol_c: float = 0.03
+    hold_tol_c: float = 0.01
     overshoot_tol_c: float = 0.05
     noise_c: float = 0.02
     disturbance: str = "gain"
-    disturbance_rate: float = 0.05
+    disturbance_rate: float = 0.01
     state_noise_c: float = 0.0005
     solver: str = "daqp"
     codegen: bool = False
@@ -81,7 +83,8 @@ class MpcSettings:
             raise ConfigError(f"mpc.disturbance = {self.disturbance!r}: expected gain or input")
         if self.solver not in QP_SOLVERS:
             raise ConfigError(f"mpc.solver = {self.solver!r}: expected one of {', '.join(QP_SOLVERS)}")
-        if self.codegen and self.solver != "qrqp":
+        if self.codegen and self.solver not in CODEGEN_SOLVERS:
             raise ConfigError(
-                f"mpc.codegen = true with solver {self.solver!r}: C generation is supported for qrqp only"
+                f"mpc.codegen = true with solver {self.solver!r}: C generation is supported for "
+                f"{', '.join(CODEGEN_SOLVERS)}"
             )
