@@ -14,12 +14,10 @@ from collections.abc import Sequence
 
 from .. import __version__
 from ..errors import SafetyTrip, ThermoCasadiError
-from . import compare_cmd, model_cmd
-from . import limits_cmd
+from . import compare_cmd, limits_cmd, model_cmd
 
 #: Modules that contribute sub-commands, in the order ``--help`` lists them.
-COMMAND_MODULES = [model_cmd, compare_cmd]
-COMMAND_MODULES.append(limits_cmd)
+COMMAND_MODULES = [model_cmd, compare_cmd, limits_cmd]
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -11,6 +11,7 @@ outputs out of preallocated ``ctypes`` arrays.
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import shutil
 import subprocess
@@ -129,15 +130,21 @@ class CompiledFunction:
             self._res[i] = ctypes.cast(buf, ctypes.POINTER(ctypes.c_double))
         self._iw = (CASADI_INT * sz_iw)()
         self._w = (ctypes.c_double * sz_w)()
-        self._in_views = [np.frombuffer(b, dtype=np.float64, count=n) for b, n in zip(self._ins, self._in_sizes, strict=True)]
-        self._out_views = [np.frombuffer(b, dtype=np.float64, count=n) for b, n in zip(self._outs, self._out_sizes, strict=True)]
+        self._in_views = [
+            np.frombuffer(b, dtype=np.float64, count=n)
+            for b, n in zip(self._ins, self._in_sizes, strict=True)
+        ]
+        self._out_views = [
+            np.frombuffer(b, dtype=np.float64, count=n)
+            for b, n in zip(self._outs, self._out_sizes, strict=True)
+        ]
         self._incref()
         self._mem = self._checkout()
         if self._mem < 0:
             raise CodegenError(f"{f}_checkout failed ({self._mem})")
         self._open = True
 
-    def _symbol(self, name: str, restype, argtypes):  # noqa: ANN001 -- ctypes types
+    def _symbol(self, name: str, restype: object, argtypes: list) -> object:
         try:
             fn = getattr(self.lib, name)
         except AttributeError as exc:
@@ -147,7 +154,14 @@ class CompiledFunction:
         return fn
 
     def __call__(self, *inputs: np.ndarray) -> list[np.ndarray]:
-        """Evaluate; returns copies of the outputs."""
+        """Evaluate; returns copies of the outputs (raises on a non-zero status)."""
+        outputs, status = self.call(*inputs)
+        if status != 0:
+            raise CodegenError(f"{self.name} returned status {status} (the solver failed)")
+        return outputs
+
+    def call(self, *inputs: np.ndarray) -> tuple[list[np.ndarray], int]:
+        """Evaluate; returns copies of the outputs and the function's status (0: success)."""
         if not self._open:
             raise CodegenError(f"{self.path} is closed")
         for view, value, n in zip(self._in_views, inputs, self._in_sizes, strict=True):
@@ -155,10 +169,8 @@ class CompiledFunction:
             if value.size != n:
                 raise ValueError(f"inconsistent input: expected {n} values, received {value.size}")
             view[:] = value
-        status = self._eval(self._arg, self._res, self._iw, self._w, self._mem)
-        if status != 0:
-            raise CodegenError(f"{self.name} returned status {status}")
-        return [v.copy() for v in self._out_views]
+        status = int(self._eval(self._arg, self._res, self._iw, self._w, self._mem))
+        return [v.copy() for v in self._out_views], status
 
     def close(self) -> None:
         """Release the memory slot and the reference count."""
@@ -168,10 +180,8 @@ class CompiledFunction:
             self._open = False
 
     def __del__(self) -> None:  # pragma: no cover - best effort at interpreter exit
-        try:
+        with contextlib.suppress(Exception):
             self.close()
-        except Exception:
-            pass
 
 
 def compile_function(function: ca.Function, out_dir: str | Path) -> CompiledFunction:

@@ -20,6 +20,7 @@ sample being controlled). For a PCR program use
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -40,8 +41,31 @@ Preview = Callable[[int], Sequence[float]]
 
 
 def sequencer_preview(sequencer: Any, dt_s: float) -> Preview:
-    """A preview callable for a :class:`~thermo_casadi.pcr.sequencer.ProgramSequencer`."""
-    return lambda n: sequencer.preview(n, dt_s)
+    """A preview callable for a :class:`~thermo_casadi.pcr.sequencer.ProgramSequencer`.
+
+    ``ProgramSequencer.preview`` counts the running hold's remaining samples
+    with ``round``; the step really ends at the first sample with
+    ``t - hold_start >= hold_s``, i.e. after ``ceil(remaining / dt)`` samples
+    (they differ when ``hold_s`` is not a multiple of ``dt``: 6 s at 55 ms).
+    One sample matters to a controller that starts the transition exactly
+    then, so the first segment is corrected here from ``hold_remaining_s()``.
+    """
+
+    def preview(n: int) -> list[float]:
+        out = [float(x) for x in sequencer.preview(n, dt_s)]
+        remaining = sequencer.hold_remaining_s()
+        if not out or remaining is None:
+            return out
+        head = 1
+        while head < len(out) and out[head] == out[0]:
+            head += 1
+        if head >= len(out):
+            return out
+        count = max(1, math.ceil(remaining / dt_s - 1e-9))
+        fixed = [out[0]] * count + out[head:]
+        return (fixed + [fixed[-1]] * n)[:n]
+
+    return preview
 
 
 def solve_time_stats(times_s: Sequence[float]) -> dict[str, float | int | None]:
@@ -177,8 +201,8 @@ class MpcController:
         x0 = np.concatenate([self._z[1:-1], self._z[-2:-1], [0.0]])
         t0 = time.perf_counter()
         if self._compiled is not None:
-            z, lam_x, lam_a = self._compiled(params, x0, self._lam_x, self._lam_a)
-            ok = bool(np.all(np.isfinite(z)))
+            (z, lam_x, lam_a), status = self._compiled.call(params, x0, self._lam_x, self._lam_a)
+            ok = status == 0 and bool(np.all(np.isfinite(z)))
         else:
             z, lam_x, lam_a, ok = self.qp.solve(params, x0, self._lam_x, self._lam_a)
         self.solve_times.append(time.perf_counter() - t0)

@@ -106,7 +106,7 @@ class DisturbanceKalmanFilter:
         self.z = np.zeros(n + 1)
         self.reset(model.ambient_c)
 
-    def _A(self, q: float) -> np.ndarray:
+    def _transition(self, q: float) -> np.ndarray:
         A = np.zeros((self.n + 1, self.n + 1))
         A[: self.n, : self.n] = self.Ad
         A[: self.n, self.n] = self.Bd * (q if self.kind == "gain" else 1.0)
@@ -142,11 +142,11 @@ class DisturbanceKalmanFilter:
 
     def predict(self, q_applied: float) -> None:
         """Time update with the ``q`` the heater holds over the coming sample."""
-        A = self._A(q_applied)
+        A = self._transition(q_applied)
         self.z = A @ self.z + np.concatenate([self.Bd * q_applied, [0.0]])
         self.P = A @ self.P @ A.T + self.Q
         self._predicted = True
 
     def stationary_gain(self, q: float) -> np.ndarray:
         """The stationary Kalman gain at a constant heater ``q`` (for reports)."""
-        return kalman_gain(self._A(q), self.C, self.Q, self.R)[0]
+        return kalman_gain(self._transition(q), self.C, self.Q, self.R)[0]

@@ -15,7 +15,8 @@ weights ``w_j`` and the heater applied last ``q_{-1}``::
 ``x_ss`` is the steady state of ``r_N`` and ``P`` the cost-to-go of the best
 unconstrained tail (control Riccati equation for ``sum (C e)^2 + rho_t e_q^2``),
 so a short horizon still accounts for the slow mode's creep without having
-to settle it inside the horizon. Constraints: ``0 <= q_j <= q_hi`` (``q(v_max)``, scaled by an estimated gain error), ``s >= 0`` and the soft
+to settle it inside the horizon. Constraints: ``0 <= q_j <= q_hi``
+(``q(v_max)``, scaled by an estimated gain error), ``s >= 0`` and the soft
 output band ``lo_j - s <= y_j <= hi_j + s`` (the controller sets the band:
 stay on the current hold until the program moves on, do not overshoot the
 target). ``mu1`` is an exact penalty: the band holds whenever it can.
@@ -54,7 +55,9 @@ def lyapunov_tail(Ad: np.ndarray, C: np.ndarray) -> np.ndarray:
     return 0.5 * (P + P.T)
 
 
-def lqr_tail(Ad: np.ndarray, Bd: np.ndarray, C: np.ndarray, rho: float, iterations: int = 100000) -> np.ndarray:
+def lqr_tail(
+    Ad: np.ndarray, Bd: np.ndarray, C: np.ndarray, rho: float, iterations: int = 100000
+) -> np.ndarray:
     """Stabilising solution of the control Riccati equation for ``sum (C e)^2 + rho e_q^2``.
 
     The cost-to-go of the best *unconstrained* tail from ``x_N`` to the steady
@@ -168,7 +171,11 @@ class MpcQp:
         y_free = ca.mtimes(ca.DM(F[1:]), x) + ca.DM(G[1:].sum(axis=1)) * d + model.ambient_c
         WG = ca.repmat(w, 1, N) * G1
         wN = w[N - 1]
-        H_q = 2.0 * ca.mtimes(G1.T, WG) + ca.DM(2.0 * rho * D.T @ D) + 2.0 * wN * ca.DM(Gamma.T @ P_tail @ Gamma)
+        H_q = (
+            2.0 * ca.mtimes(G1.T, WG)
+            + ca.DM(2.0 * rho * D.T @ D)
+            + 2.0 * wN * ca.DM(Gamma.T @ P_tail @ Gamma)
+        )
         x_ss = ca.DM(x_per_q) * (r[N - 1] - model.ambient_c) / self.gain
         s_term = ca.mtimes(ca.DM(Phi), x) + ca.DM(Gamma.sum(axis=1)) * d - x_ss
         e1 = np.zeros(N)

@@ -67,7 +67,15 @@ class MpcSettings:
     codegen: bool = False
 
     def __post_init__(self) -> None:
-        for key in ("v_max", "weight_tail_input", "hold_tol_c", "overshoot_tol_c", "noise_c", "disturbance_rate", "state_noise_c"):
+        for key in (
+            "v_max",
+            "weight_tail_input",
+            "hold_tol_c",
+            "overshoot_tol_c",
+            "noise_c",
+            "disturbance_rate",
+            "state_noise_c",
+        ):
             value = getattr(self, key)
             if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
                 raise ConfigError(f"mpc.{key} = {value!r}: expected a finite number")
@@ -77,7 +85,11 @@ class MpcSettings:
             isinstance(self.weight_move, int | float) and self.weight_move >= 0
         ):
             raise ConfigError(f"mpc.weight_move = {self.weight_move!r}: expected a number >= 0")
-        if isinstance(self.horizon, bool) or not isinstance(self.horizon, int) or not 2 <= self.horizon <= 400:
+        if (
+            isinstance(self.horizon, bool)
+            or not isinstance(self.horizon, int)
+            or not 2 <= self.horizon <= 400
+        ):
             raise ConfigError(f"mpc.horizon = {self.horizon!r}: expected an integer from 2 to 400 samples")
         if self.disturbance not in ("gain", "input"):
             raise ConfigError(f"mpc.disturbance = {self.disturbance!r}: expected gain or input")

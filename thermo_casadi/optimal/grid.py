@@ -89,7 +89,7 @@ def prediction_matrices(
 
 
 def _lp(c: np.ndarray, A: np.ndarray, lba: np.ndarray, uba: np.ndarray, lbx, ubx) -> np.ndarray | None:
-    """Solve ``min c'x`` s.t. ``lba <= A x <= uba``, ``lbx <= x <= ubx`` with HiGHS; ``None`` if infeasible."""
+    """``min c'x`` s.t. ``lba <= A x <= uba``, ``lbx <= x <= ubx`` with HiGHS; ``None`` if infeasible."""
     nx = c.size
     solver = ca.conic(
         "lp",
@@ -103,14 +103,14 @@ def _lp(c: np.ndarray, A: np.ndarray, lba: np.ndarray, uba: np.ndarray, lbx, ubx
     return np.array(sol["x"]).ravel()
 
 
-def _bisect(feasible: Callable[[int], np.ndarray | None], n_max: int, what: str) -> tuple[int, np.ndarray, int]:
+def _bisect(
+    feasible: Callable[[int], np.ndarray | None], n_max: int, what: str
+) -> tuple[int, np.ndarray, int]:
     """Smallest ``N`` in ``0 .. n_max`` with a feasible solution (feasibility is monotone in ``N``)."""
     solves = 1
     best = feasible(n_max)
     if best is None:
-        raise ThermoCasadiError(
-            f"{what}: not reachable within {n_max} samples; raise --max-time or --vmax"
-        )
+        raise ThermoCasadiError(f"{what}: not reachable within {n_max} samples; raise --max-time or --vmax")
     lo, hi = -1, n_max  # lo infeasible (or below 0), hi feasible
     sol0 = feasible(0)
     solves += 1
@@ -266,7 +266,10 @@ class GridProblem:
             ubg.append([self.slew * self.dt_s])
         nlp = {"x": ca.vertcat(v, s), "f": s, "g": ca.vertcat(*g)}
         solver = ca.nlpsol(
-            "slew", "ipopt", nlp, {"print_time": False, "ipopt": {"print_level": 0, "sb": "yes", "tol": 1e-10}}
+            "slew",
+            "ipopt",
+            nlp,
+            {"print_time": False, "ipopt": {"print_level": 0, "sb": "yes", "tol": 1e-10}},
         )
         x0 = np.concatenate([np.full(H, self._v_steady(t0_c)), [10.0]])
         sol = solver(

@@ -72,9 +72,7 @@ class LimitOptions:
                 raise ConfigError(f"{key} = {value!r}: expected a finite number")
             if value <= 0:
                 raise ConfigError(f"{key} = {value!r}: expected a number > 0")
-        if self.slew_v_per_s is not None and not (
-            math.isfinite(self.slew_v_per_s) and self.slew_v_per_s > 0
-        ):
+        if self.slew_v_per_s is not None and not (math.isfinite(self.slew_v_per_s) and self.slew_v_per_s > 0):
             raise ConfigError(f"slew_v_per_s = {self.slew_v_per_s!r}: expected a number > 0 (V/s) or none")
 
 
@@ -176,10 +174,18 @@ def transition_limit(
     if opt.continuous:
         m = problem.model
         c_band = solve_continuous(
-            m, from_c, to_c, opt.v_max, band, band_c=opt.band_c, tail_s=opt.tail_s,
+            m,
+            from_c,
+            to_c,
+            opt.v_max,
+            band,
+            band_c=opt.band_c,
+            tail_s=opt.tail_s,
             slew_v_per_s=opt.slew_v_per_s,
-        )  # fmt: skip
-        c_exact = solve_continuous(m, from_c, to_c, opt.v_max, exact, band_c=None, slew_v_per_s=opt.slew_v_per_s)
+        )
+        c_exact = solve_continuous(
+            m, from_c, to_c, opt.v_max, exact, band_c=None, slew_v_per_s=opt.slew_v_per_s
+        )
     return TransitionLimit(float(from_c), float(to_c), opt, band, exact, c_band, c_exact)
 
 
