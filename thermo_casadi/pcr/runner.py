@@ -55,7 +55,8 @@ class RunSettings:
     safety
         Host interlock thresholds.
     heater_resistance_ohm
-        For the energy metric (``None`` if unknown).
+        For the energy metric: ohms, or a function of the temperature array
+        (the Pt film heats and senses); ``None`` if unknown.
     """
 
     dt_s: float = 0.055
@@ -64,7 +65,7 @@ class RunSettings:
     fan_policy: FanPolicy = "always_on"
     final_hold_s: float | None = 10.0
     safety: SafetyLimits = field(default_factory=SafetyLimits)
-    heater_resistance_ohm: float | None = None
+    heater_resistance_ohm: float | Callable[[Any], Any] | None = None
 
 
 @dataclass(frozen=True)
@@ -129,9 +130,8 @@ def run_program(
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     events = EventLog(out / "events.jsonl")
-    seq = sequencer or ProgramSequencer(
-        program, final_hold_s=settings.final_hold_s, on_event=lambda kind, t, **f: events.log(kind, t, **f)
-    )
+    seq = sequencer or ProgramSequencer(program, final_hold_s=settings.final_hold_s)
+    seq.attach_events(lambda kind, t, **f: events.log(kind, t, **f))
     started = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
     write_yaml(
         out / "run.yaml",

@@ -41,6 +41,8 @@ class ProgramSequencer:
     on_event
         Called as ``on_event(kind, t_s, **fields)`` for ``step``, ``hold_start``,
         ``pause``, ``resume`` and ``done``.
+    auto_resume
+        Leave pause steps at once (when nobody is there to resume them).
     """
 
     def __init__(
@@ -50,6 +52,7 @@ class ProgramSequencer:
         hold_band_c: float | None = None,
         final_hold_s: float | None = None,
         on_event: EventSink | None = None,
+        auto_resume: bool = False,
     ) -> None:
         if isinstance(steps, Program):
             band = steps.hold_band_c if hold_band_c is None else hold_band_c
@@ -63,6 +66,7 @@ class ProgramSequencer:
         self.final_hold_s = final_hold_s
         self._steps: list[FlatStep] = flat
         self._on_event = on_event or (lambda *a, **k: None)
+        self.auto_resume = auto_resume
         self._lock = threading.Lock()
         self._index = 0
         self._entered = False  # step started (set point initialised)
@@ -72,6 +76,7 @@ class ProgramSequencer:
         self._last_t = 0.0
         self._resume = threading.Event()
         self._jump: int | None = None
+        self._frozen = False
         self.finished = False
 
     # -- control from other threads -------------------------------------------
@@ -86,9 +91,23 @@ class ProgramSequencer:
         """Index of the running step."""
         return self._index
 
+    def attach_events(self, sink: EventSink) -> None:
+        """Send events to ``sink`` from now on (the runner's event log)."""
+        self._on_event = sink
+
     def resume(self) -> None:
-        """Leave a pause (thread-safe)."""
+        """Leave a pause step, or end a :meth:`freeze` (thread-safe)."""
+        self._frozen = False
         self._resume.set()
+
+    def freeze(self) -> None:
+        """Pause the schedule where it is: hold the set point and stop the hold timer."""
+        self._frozen = True
+
+    @property
+    def frozen(self) -> bool:
+        """Whether :meth:`freeze` is in force."""
+        return self._frozen
 
     def jump_to(self, index: int) -> None:
         """Go to step ``index`` at the next sample (thread-safe)."""
@@ -98,10 +117,16 @@ class ProgramSequencer:
             self._jump = index
 
     def set_steps(self, future: Sequence[FlatStep]) -> None:
-        """Replace every step after the running one (thread-safe)."""
+        """Replace every step after the running one (thread-safe).
+
+        A running "hold until stopped" step with new steps after it becomes
+        an ordinary zero-length hold: the schedule goes on to them.
+        """
         with self._lock:
             head = self._steps[: self._index + 1]
             tail = [replace(s, index=len(head) + i) for i, s in enumerate(future)]
+            if tail and head and head[-1].final_hold:
+                head[-1] = replace(head[-1], final_hold=False)
             self._steps = head + tail
 
     def hold_remaining_s(self) -> float | None:
@@ -157,6 +182,11 @@ class ProgramSequencer:
                 self._index, self._jump, self._entered = self._jump, None, False
             dt = t_s - self._last_t if self._entered else 0.0
             self._last_t = t_s
+            if self._frozen and self._entered and self._index < len(self._steps):
+                if self._hold_start is not None:
+                    self._hold_start += dt  # the hold timer stands still
+                step = self._steps[self._index]
+                return self._command(step)
             while True:
                 if self._index >= len(self._steps):
                     if not self.finished:
@@ -172,14 +202,17 @@ class ProgramSequencer:
                     continue
                 break
             self._advance_setpoint(step, dt)
-            return SetpointCommand(
-                setpoint_c=float(self._setpoint),
-                target_c=step.temperature_c,
-                stage=step.stage_index,
-                cycle=step.cycle,
-                step=step.index,
-                step_name=step.name,
-            )
+            return self._command(step)
+
+    def _command(self, step: FlatStep) -> SetpointCommand:
+        return SetpointCommand(
+            setpoint_c=float(self._setpoint),
+            target_c=step.temperature_c,
+            stage=step.stage_index,
+            cycle=step.cycle,
+            step=step.index,
+            step_name=step.name,
+        )
 
     def _enter(self, step: FlatStep, t_s: float, temperature_c: float) -> None:
         self._entered = True
@@ -207,7 +240,8 @@ class ProgramSequencer:
     def _step_done(self, step: FlatStep, t_s: float, temperature_c: float) -> bool:
         if step.pause is not None:
             after = step.pause.resume_after_s
-            if self._resume.is_set() or (after is not None and t_s - self._step_start >= after):
+            timed_out = after is not None and t_s - self._step_start >= after
+            if self._resume.is_set() or timed_out or self.auto_resume:
                 self._on_event("resume", t_s, step=step.index)
                 return True
             return False

@@ -3,14 +3,21 @@
 One sample ``k`` (due at ``t0 + k dt`` on the loop's clock, so timing never
 drifts):
 
-1. exchange with the board: set the DAC to the voltage computed at sample
-   ``k - 1`` and read the ADC (one round trip);
+1. one "set DAC then read ADC" exchange with the board: it applies the
+   voltage computed at sample ``k - 1`` and returns the temperature ``y_k``
+   measured as that voltage starts to act (one round trip per sample, so the
+   controller's output reaches the heater one sample after its measurement:
+   the ``default`` controller compensates that delay);
 2. the host interlocks check the reading (:mod:`.safety`);
 3. the schedule gives the set point for this sample (PCR sequencer, GUI);
-4. the controller computes the voltage for the coming sample;
-5. in real time that voltage is sent at once (``set_voltage``), so the DAC
-   does not wait a whole sample; in lock-step the next exchange applies it;
-6. one row is logged (``t_s`` is the nominal sample time ``k dt``).
+4. the controller computes the voltage for the next exchange;
+5. one row is logged: ``t_s = k dt``, the temperature, the voltage the board
+   applies from ``t_k`` (``voltage_v``, quantised, as a dataset wants it) and
+   the new command (``command_v``).
+
+In lock-step the simulated board advances one sample per exchange and the
+loop runs as fast as the board answers; in real time it waits for each
+deadline on the monotonic clock.
 
 Whatever ends the loop — the schedule finishing, a stop request, a safety
 trip, a lost board, Ctrl-C or a bug — the heater is switched off, the fan on
@@ -43,6 +50,7 @@ LOG_COLUMNS = (
     "target_c",
     "temperature_c",
     "voltage_v",
+    "command_v",
     "q",
     "integral",
     "saturated",
@@ -63,10 +71,6 @@ class BoardLike(Protocol):
 
     def exchange(self, voltage_v: float) -> Any:
         """Set the heater voltage and read one sample (attributes ``temperature_c`` etc.)."""
-        ...
-
-    def set_voltage(self, voltage_v: float) -> Any:
-        """Set the heater voltage without waiting for a sample."""
         ...
 
     def heater_off(self) -> None:
@@ -220,12 +224,18 @@ class ControlLoop:
         self.fan_policy = fan_policy
         self._retries = retries or (lambda: 0)
         self.stop_event = threading.Event()
+        #: Set from another thread (the GUI's fan switch) to force the fan on or off.
+        self.fan_override: bool | None = None
+        #: Live figures for a status line (read from other threads; updated every sample).
+        self.live: dict[str, float] = {"samples": 0, "overruns": 0, "late_ms": 0.0, "worst_late_ms": 0.0}
 
     def request_stop(self) -> None:
         """Ask the loop to stop at the next sample (thread-safe)."""
         self.stop_event.set()
 
     def _fan_for(self, command: SetpointCommand, temperature_c: float) -> bool:
+        if self.fan_override is not None:
+            return self.fan_override
         if self.fan_policy == "always_on":
             return True
         if self.fan_policy == "off":
@@ -251,6 +261,7 @@ class ControlLoop:
         k = 0
         v = 0.0
         fan: bool | None = None
+        setpoint = math.inf  # until the schedule has spoken, assume the chip wants heat
         wall0 = time.perf_counter()
         t_s = 0.0
         try:
@@ -275,7 +286,7 @@ class ControlLoop:
                     reading = self.board.exchange(v)
                 work0 = time.perf_counter()
                 temperature = float(reading.temperature_c)
-                self.safety.check(temperature, v, getattr(reading, "flags", reading))
+                self.safety.check(temperature, v, getattr(reading, "flags", reading), setpoint)
                 if self.stop_event.is_set():
                     status = "stopped"
                     events.log("stop", t_s, by="request")
@@ -283,13 +294,12 @@ class ControlLoop:
                 command = schedule.update(t_s, temperature)
                 if command is None:
                     break
+                setpoint = command.setpoint_c
                 if not started:
                     self.controller.reset(temperature, command.setpoint_c)
                     started = True
                 out = self.controller.step(command.setpoint_c, temperature)
                 v = float(out.voltage_v)
-                if self.realtime:
-                    self.board.set_voltage(v)
                 want_fan = self._fan_for(command, temperature)
                 if want_fan != fan:
                     self.board.set_fan(want_fan)
@@ -300,7 +310,8 @@ class ControlLoop:
                         command.setpoint_c,
                         command.target_c,
                         temperature,
-                        v,
+                        float(getattr(reading, "voltage_v", math.nan)),  # applied from t_k on
+                        v,  # the command, applied from the next exchange on
                         out.q,
                         out.integral,
                         out.saturated,
@@ -311,11 +322,17 @@ class ControlLoop:
                         command.cycle,
                         command.step,
                         command.step_name,
-                        int(getattr(reading, "flag_bits", 0) or 0),
+                        int(getattr(reading, "status", 0) or 0),
                         late * 1e3,
                     )
                 )
                 overhead.append(time.perf_counter() - work0)
+                self.live = {
+                    "samples": k + 1,
+                    "overruns": overruns,
+                    "late_ms": late * 1e3,
+                    "worst_late_ms": max(self.live["worst_late_ms"], late * 1e3),
+                }
                 if on_sample is not None:
                     on_sample(Sample(k, t_s, command, temperature, out, fan, reading))
                 k += 1
