@@ -98,15 +98,19 @@ def test_feasible_preview_reference_is_followed_exactly() -> None:
     k = {"i": 0}
     ctrl = MpcController(MODEL, preview=lambda m: list(padded[k["i"] : k["i"] + m]))
     board = ModelPlantBoard(MODEL, start_c=float(ref[0]))
-    ctrl.reset(float(ref[0]), float(ref[0]))
-    y = float(ref[0])
-    errors = []
-    for i in range(n - 1):
+    # as the loop does it: the first exchange applies 0 V, each later one the last command
+    y = board.exchange(0.0).temperature_c
+    ctrl.reset(y, float(ref[0]))
+    v, errors = 0.0, []
+    for i in range(n):
         k["i"] = i
-        out = ctrl.step(float(padded[i]), y)
-        y = board.exchange(out.voltage_v).temperature_c
-        errors.append(y - ref[i + 1])
-    assert np.max(np.abs(errors)) < 0.01
+        if i > 0:
+            y = board.exchange(v).temperature_c
+        errors.append(y - ref[i])
+        v = ctrl.step(float(padded[i]), y).voltage_v
+    # the 0 V of the first sample is a disturbance; once it is corrected the tracking is exact
+    assert np.max(np.abs(errors[:5])) > 0.5
+    assert np.max(np.abs(errors[40:])) < 0.01
 
 
 @pytest.mark.parametrize("factor", [1.2, 0.85])
@@ -164,14 +168,14 @@ def test_a_different_plant_model_leaves_no_offset(tmp_path: Path) -> None:
 def test_input_limits_are_never_violated(tmp_path: Path) -> None:
     # noisy measurements: the MPC saturates at every step, in both directions
     _, _, board, log, _ = run(tmp_path, MODEL, noise=0.05)
-    v = log["voltage_v"]
+    v = log["command_v"]
     assert np.all(v >= 0.0) and np.all(v <= 3.5)
     assert np.any(v == 3.5) and np.any(v == 0.0)
     qs = log["q"]
     assert np.all(qs >= 0.0) and np.all(qs <= q_max(MODEL, 3.5) + 1e-9)
-    # the commanded voltage is what the board applied (no clipping needed by the board)
+    # each command is what the board applied from the next exchange on (no clipping needed)
     applied = np.asarray(board.applied_v[1 : log["t_s"].size])
-    assert np.allclose(applied, v[:-1])
+    assert np.array_equal(applied, v[:-1])
 
 
 def test_solve_time_statistics_are_in_the_run_result(tmp_path: Path) -> None:

@@ -3,7 +3,7 @@
 from .controller import MpcController, Preview, sequencer_preview, solve_time_stats
 from .estimator import DisturbanceKalmanFilter, kalman_gain
 from .qp import MpcQp
-from .run import run_mpc_program
+from .run import record_solve_stats, run_mpc_program, run_mpc_session
 from .settings import CODEGEN_SOLVERS, QP_SOLVERS, MpcSettings
 
 __all__ = [
@@ -15,7 +15,9 @@ __all__ = [
     "MpcSettings",
     "Preview",
     "kalman_gain",
+    "record_solve_stats",
     "run_mpc_program",
+    "run_mpc_session",
     "sequencer_preview",
     "solve_time_stats",
 ]

@@ -5,10 +5,12 @@ Each sample (the :class:`~thermo_casadi.runtime.loop.ControllerLike` protocol):
 1. the Kalman filter takes the measured temperature (state + input disturbance);
 2. the reference for the next ``N`` samples comes from the preview (the PCR
    program's coming targets), or is the constant set point without one;
-3. the controller sets the soft output bands: stay within ``hold_tol_c`` of
+3. the state is carried one sample ahead with the command already in flight
+   (the loop applies a command one exchange after the measurement);
+4. the controller sets the soft output bands: stay within ``hold_tol_c`` of
    the current target until the previewed change, and do not pass a new
    target by more than ``overshoot_tol_c``;
-4. the QP gives ``q_0 .. q_{N-1}``; ``q_0`` is applied as ``v = sqrt(u(q_0))``
+5. the QP gives ``q_0 .. q_{N-1}``; ``q_0`` is applied as ``v = sqrt(u(q_0))``
    (the polynomial inverse), and the filter is told the ``q`` it will see.
 
 **Preview.** Pass ``preview=`` to the constructor or call
@@ -131,6 +133,8 @@ class MpcController:
         self._lam_x = np.zeros(N + 1)
         self._lam_a = np.zeros(2 * N)
         self.q_prev = 0.0
+        self.q_pending = 0.0
+        self._r1: float | None = None
         self.solve_times: list[float] = []
         self.failures = 0
         self.max_slack_c = 0.0
@@ -144,11 +148,14 @@ class MpcController:
         self._preview = preview
 
     def _references(self, setpoint_c: float) -> tuple[float, np.ndarray]:
+        """``(target now, targets of samples k+2 .. k+N+1)``; also sets ``_r1`` (sample k+1)."""
         N = self.settings.horizon
+        self._r1 = None
         if self._preview is not None:
-            ahead = [float(x) for x in self._preview(N + 1)]
-            if len(ahead) == N + 1 and abs(ahead[0] - setpoint_c) <= 1e-9:
-                return ahead[0], np.asarray(ahead[1:])
+            ahead = [float(x) for x in self._preview(N + 2)]
+            if len(ahead) == N + 2 and abs(ahead[0] - setpoint_c) <= 1e-9:
+                self._r1 = ahead[1]
+                return ahead[0], np.asarray(ahead[2:])
             # a ramping set point or a stale preview: trust the set point
         return float(setpoint_c), np.full(N, float(setpoint_c))
 
@@ -179,24 +186,39 @@ class MpcController:
 
     # -- the controller protocol ----------------------------------------------------
     def reset(self, temperature_c: float, setpoint_c: float) -> None:
-        """Bumpless start: the filter assumes the chip is at rest at ``temperature_c``."""
+        """Bumpless start: the filter assumes the chip is at rest at ``temperature_c``.
+
+        The loop's first exchange applies 0 V, so the heater command in flight is 0.
+        """
         self.filter.reset(temperature_c)
-        self.q_prev = max(0.0, (temperature_c - self.model.ambient_c) / self.model.dc_gain())
-        self._z[:] = self.q_prev
+        self.q_pending = 0.0
+        self.q_prev = 0.0
+        self._z[:] = max(0.0, (temperature_c - self.model.ambient_c) / self.model.dc_gain())
         self._z[-1] = 0.0
         self._lam_x[:] = 0.0
         self._lam_a[:] = 0.0
 
     def step(self, setpoint_c: float, temperature_c: float) -> ControlOutput:
-        """Heater voltage for the coming sample."""
-        x, delta = self.filter.update(float(temperature_c))
+        """Heater voltage for the next exchange.
+
+        Timing (see :mod:`thermo_casadi.runtime.loop`): ``temperature_c`` is
+        ``y_k``, measured as the previous command starts to act over
+        ``[t_k, t_k+1]``; the command computed now acts over ``[t_k+1, t_k+2]``.
+        So the filter's estimate is carried one sample ahead with the command
+        in flight, and the QP plans from ``x_k+1`` against the targets of
+        samples ``k+2 ..``.
+        """
+        x_k, delta = self.filter.update(float(temperature_c))
+        gain = self.settings.disturbance == "gain"
         # the QP plans in the q the plant feels: q_eff = (1 + theta) q, or q + d
-        scale, d = (1.0 + delta, 0.0) if self.settings.disturbance == "gain" else (1.0, delta)
-        r0, r = self._references(setpoint_c)
-        y_now = float(self.filter.C @ self.filter.z) + self.model.ambient_c
-        lo, hi = self._bands(r0, r, y_now)
+        scale, d = (1.0 + delta, 0.0) if gain else (1.0, delta)
+        x = self.filter.Ad @ x_k + self.filter.Bd * (scale * self.q_pending + d)
+        r_now, r = self._references(setpoint_c)
+        y_next = float(self.filter.C[: self.filter.n] @ x) + self.model.ambient_c
+        r0 = r_now if self._r1 is None else self._r1
+        lo, hi = self._bands(r0, r, y_next)
         w = np.ones(r.size)
-        params = self.qp.layout.pack(x, d, scale * self.q_prev, scale * self.qp.q_max, r, w, lo, hi)
+        params = self.qp.layout.pack(x, d, scale * self.q_pending, scale * self.qp.q_max, r, w, lo, hi)
         # warm start: last plan shifted by one sample
         x0 = np.concatenate([self._z[1:-1], self._z[-2:-1], [0.0]])
         t0 = time.perf_counter()
@@ -207,7 +229,7 @@ class MpcController:
             z, lam_x, lam_a, ok = self.qp.solve(params, x0, self._lam_x, self._lam_a)
         self.solve_times.append(time.perf_counter() - t0)
         if not ok or not np.all(np.isfinite(z)):
-            # keep the heater where the last plan had it; the filter still sees what is applied
+            # follow the last plan; the filter still sees what is applied
             self.failures += 1
             z = np.concatenate([self._z[1:], [0.0]])
             lam_x, lam_a = np.zeros_like(self._lam_x), np.zeros_like(self._lam_a)
@@ -215,13 +237,13 @@ class MpcController:
         self.max_slack_c = max(self.max_slack_c, float(z[-1]))
         q = min(max(float(z[0]) / scale, 0.0), self.qp.q_max)
         v = v_of_q(self.model, q, self.settings.v_max)
-        q_applied = float(self.model.q_of_v(v))
-        self.filter.predict(q_applied)
-        self.q_prev = q_applied
+        q_new = float(self.model.q_of_v(v))
+        self.filter.predict(self.q_pending)  # the command in flight acts over [k, k+1]
+        self.q_prev, self.q_pending = self.q_pending, q_new
         self.last_prediction = self.qp.predict(x, d, z[:-1])
         tol = 1e-6 * max(1.0, self.qp.q_max)
         saturated = 1 if q >= self.qp.q_max - tol else (-1 if q <= tol else 0)
-        return ControlOutput(voltage_v=v, q=q_applied, integral=delta, saturated=saturated)
+        return ControlOutput(voltage_v=v, q=q_new, integral=delta, saturated=saturated)
 
     # -- statistics ---------------------------------------------------------------------
     def solve_stats(self) -> dict[str, Any]:

@@ -24,6 +24,7 @@ class PlantReading:
     """What the board returns per sample."""
 
     temperature_c: float
+    voltage_v: float = 0.0
     flags: Any = None
     adc_code: int | None = None
     dac_code: int | None = None
@@ -31,7 +32,11 @@ class PlantReading:
 
 @dataclass
 class ModelPlantBoard:
-    """Lock-step board on a model: ``exchange(v)`` holds ``v`` for one sample, then reads.
+    """Lock-step board on a model, with the timing of :mod:`thermo_casadi.board.simulated`.
+
+    ``exchange(v)`` reads the temperature ``y_k`` and then holds ``v`` over
+    the coming sample (set DAC, read ADC, the plant moves on). No DAC/ADC
+    quantisation or line: this isolates the controller.
 
     Parameters
     ----------
@@ -67,13 +72,14 @@ class ModelPlantBoard:
             self.x = np.linalg.solve(-A, B.ravel() * q0)
 
     def exchange(self, voltage_v: float) -> PlantReading:
-        """Apply ``voltage_v`` over one sample and read the temperature at its end."""
+        """Read the temperature now, then hold ``voltage_v`` over the coming sample."""
         v = min(max(float(voltage_v), 0.0), self.v_max)
-        self.applied_v.append(v)
-        self.x = self.Ad @ self.x + self.Bd * float(self.plant.q_of_v(v))
         true = float(self.C @ self.x) + self.plant.ambient_c
         self.true_temperature_c.append(true)
-        return PlantReading(true + float(self.rng.normal(0.0, self.noise_c)) if self.noise_c else true)
+        self.applied_v.append(v)
+        self.x = self.Ad @ self.x + self.Bd * float(self.plant.q_of_v(v))
+        noise = float(self.rng.normal(0.0, self.noise_c)) if self.noise_c else 0.0
+        return PlantReading(true + noise, v)
 
     def set_voltage(self, voltage_v: float) -> None:
         """Nothing to do in lock-step: the next exchange applies it."""

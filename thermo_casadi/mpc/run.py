@@ -11,15 +11,14 @@ and adds ``metrics["controller"]``: the MPC's solve-time statistics
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 
 from ..pcr.program import Program
-from ..pcr.runner import RunResult, RunSettings, run_program, write_run_outputs
+from ..pcr.runner import RunResult, RunSettings, run_program
 from ..pcr.sequencer import ProgramSequencer
 from ..runtime.loop import BoardLike
-from ..serialize import to_plain, write_json
+from ..serialize import write_json
 from .controller import MpcController, sequencer_preview
 
 
@@ -55,21 +54,35 @@ def run_mpc_program(
         With ``metrics["controller"]`` holding the solve-time statistics.
     """
     settings = settings or RunSettings()
-    buffered: list[dict[str, Any]] = []
-
-    def on_event(kind: str, t_s: float, **fields: Any) -> None:
-        buffered.append({"t_s": round(float(t_s), 6), "event": kind, **to_plain(fields)})
-
-    seq = ProgramSequencer(program, final_hold_s=settings.final_hold_s, on_event=on_event)
+    seq = ProgramSequencer(program, final_hold_s=settings.final_hold_s)
     controller.set_preview(sequencer_preview(seq, settings.dt_s))
     meta = {"controller": controller.describe(), **dict(metadata or {})}
     result = run_program(program, board, controller, out_dir, settings, metadata=meta, sequencer=seq)
-    out = Path(out_dir)
-    events_path = out / "events.jsonl"
-    events = [json.loads(line) for line in events_path.read_text(encoding="utf-8").splitlines() if line]
-    events = sorted(events + buffered, key=lambda e: e["t_s"])  # stable: loop events first at equal times
-    events_path.write_text("".join(json.dumps(e) + "\n" for e in events), encoding="utf-8")
-    metrics = write_run_outputs(out, program.name, result.loop, settings, events)
-    metrics["controller"] = controller.solve_stats()
-    write_json(out / "metrics.json", metrics)
+    return record_solve_stats(result, controller)
+
+
+def record_solve_stats(result: RunResult, controller: MpcController) -> RunResult:
+    """Add the controller's solve-time statistics to ``metrics.json`` and the result."""
+    metrics = {**result.metrics, "controller": controller.solve_stats()}
+    write_json(Path(result.out_dir) / "metrics.json", metrics)
     return RunResult(result.out_dir, result.loop, metrics)
+
+
+def run_mpc_session(
+    session: Any,
+    program: Program,
+    controller: MpcController,
+    out_dir: str | Path,
+    **options: Any,
+) -> RunResult:
+    """Run ``program`` on a :class:`~thermo_casadi.session.Session`'s board (real or simulated) with the MPC.
+
+    ``options`` go to ``Session.run`` (``final_hold_s``, ``fan_policy``, ``safety`` ...).
+    """
+    from ..runtime.prepare import PreparedController
+
+    seq = ProgramSequencer(program, final_hold_s=options.get("final_hold_s", 10.0))
+    controller.set_preview(sequencer_preview(seq, session.dt_s))
+    prepared = PreparedController(controller, controller.describe())  # type: ignore[arg-type]
+    result = session.run(program, prepared, out_dir=out_dir, sequencer=seq, **options)
+    return record_solve_stats(result, controller)
