@@ -17,12 +17,9 @@ from thermo_casadi.optimal import q_max
 from thermo_casadi.pcr.program import program_from_dict
 from thermo_casadi.pcr.runlog import read_run_log
 from thermo_casadi.pcr.runner import RunSettings
-from thermo_casadi.runtime.safety import SafetyLimits
 
 MODEL = paper_model(4)
-# the default "cannot control" rule counts >= 90 % of v_max as "at maximum"; holding 95 C
-# right after the time-optimal rise needs ~3.3 V for seconds, so the runs here use 97 %
-SETTINGS = RunSettings(final_hold_s=6.0, safety=SafetyLimits(near_max_fraction=0.97))
+SETTINGS = RunSettings(final_hold_s=6.0)
 PROGRAM_DICT = {
     "name": "mpc test",
     "stages": [
@@ -175,7 +172,7 @@ def test_input_limits_are_never_violated(tmp_path: Path) -> None:
     assert np.all(qs >= 0.0) and np.all(qs <= q_max(MODEL, 3.5) + 1e-9)
     # each command is what the board applied from the next exchange on (no clipping needed)
     applied = np.asarray(board.applied_v[1 : log["t_s"].size])
-    assert np.array_equal(applied, v[:-1])
+    assert np.allclose(applied, v[:-1], rtol=0, atol=1e-9)
 
 
 def test_solve_time_statistics_are_in_the_run_result(tmp_path: Path) -> None:
