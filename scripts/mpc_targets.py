@@ -88,12 +88,16 @@ def fmt(x: float | None, digits: int = 2) -> str:
 
 
 def table(results: list[dict]) -> str:
-    head = "| controller | plant | transition | t_min (s) | settle / t_min | overshoot (C) | hold error (C) | final error (C) |"
+    head = (
+        "| controller | plant | transition | t_min (s) | settle / t_min | overshoot (C) "
+        "| hold error (C) | final error (C) |"
+    )
     lines = [head, "|---|---|---|---|---|---|---|---|"]
     for r in results:
         for t in r["transitions"]:
             lines.append(
-                f"| {r['controller']} | {r['plant']} | {t['from_c']:g}->{t['to_c']:g} | {t['min_time_s']:.3f} | "
+                f"| {r['controller']} | {r['plant']} | {t['from_c']:g}->{t['to_c']:g} "
+                f"| {t['min_time_s']:.3f} | "
                 f"{fmt(t['ratio'])} | {fmt(t['overshoot_c'])} | {fmt(t['hold_error_c'])} | "
                 f"{fmt(t['final_error_c'], 3)} |"
             )
@@ -151,7 +155,8 @@ def main() -> None:
             st = r["solve_time"]
             print(
                 f"MPC on {r['plant']}: QP solve median {st['median_ms']:.3f} ms, p99 {st['p99_ms']:.3f} ms, "
-                f"max {st['max_ms']:.3f} ms ({st['backend']}, {st['count']} solves, {st['failures']} failures)"
+                f"max {st['max_ms']:.3f} ms ({st['backend']}, {st['count']} solves, "
+                f"{st['failures']} failures)"
             )
     write_json(args.out / "targets.json", [{k: v for k, v in r.items() if k != "log"} for r in results])
     (args.out / "targets.md").write_text(md + "\n", encoding="utf-8")
