@@ -221,6 +221,12 @@ def test_generated_c_equals_the_casadi_function(tmp_path: Path, solver: str) -> 
     assert ctrl.backend == f"casadi:{solver}"
 
 
+def test_model_at_another_sample_time_is_refused(tmp_path: Path) -> None:
+    ctrl = MpcController(MODEL.replace(dt_s=0.1))
+    with pytest.raises(ConfigError, match=r"dt_s = 0\.1"):
+        run_mpc_program(PROGRAM, ModelPlantBoard(MODEL), ctrl, tmp_path, SETTINGS)
+
+
 def test_bad_settings_are_clear_errors() -> None:
     with pytest.raises(ConfigError, match=r"mpc\.solver = 'gurobi'"):
         MpcSettings(solver="gurobi")

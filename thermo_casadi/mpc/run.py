@@ -14,6 +14,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+from ..errors import ConfigError
 from ..pcr.program import Program
 from ..pcr.runner import RunResult, RunSettings, run_program
 from ..pcr.sequencer import ProgramSequencer
@@ -54,11 +55,21 @@ def run_mpc_program(
         With ``metrics["controller"]`` holding the solve-time statistics.
     """
     settings = settings or RunSettings()
+    _check_dt(controller, settings.dt_s)
     seq = ProgramSequencer(program, final_hold_s=settings.final_hold_s)
     controller.set_preview(sequencer_preview(seq, settings.dt_s))
     meta = {"controller": controller.describe(), **dict(metadata or {})}
     result = run_program(program, board, controller, out_dir, settings, metadata=meta, sequencer=seq)
     return record_solve_stats(result, controller)
+
+
+def _check_dt(controller: MpcController, dt_s: float) -> None:
+    """The MPC's model must be discretised at the loop's sample time."""
+    if abs(controller.model.dt_s - dt_s) > 1e-12:
+        raise ConfigError(
+            f"MPC model {controller.model.name!r} has dt_s = {controller.model.dt_s}, but the loop runs at "
+            f"{dt_s} s: build the controller with model.replace(dt_s={dt_s})"
+        )
 
 
 def record_solve_stats(result: RunResult, controller: MpcController) -> RunResult:
@@ -81,6 +92,7 @@ def run_mpc_session(
     """
     from ..runtime.prepare import PreparedController
 
+    _check_dt(controller, session.dt_s)
     seq = ProgramSequencer(program, final_hold_s=options.get("final_hold_s", 10.0))
     controller.set_preview(sequencer_preview(seq, session.dt_s))
     prepared = PreparedController(controller, controller.describe())  # type: ignore[arg-type]
