@@ -22,6 +22,7 @@ from . import (
     experiment_cmd,
     gui_cmd,
     identify_cmd,
+    limits_cmd,
     model_cmd,
     run_cmd,
     tune_cmd,
@@ -39,6 +40,7 @@ COMMAND_MODULES = [
     compare_cmd,
     gui_cmd,
     demo_cmd,
+    limits_cmd,
 ]
 
 
