@@ -134,3 +134,14 @@ def test_steps_added_after_a_final_hold_are_run() -> None:
     assert seq.steps[0].final_hold
     seq.set_steps(program({"temperature_c": 70, "hold_s": 1}).flatten())
     assert seq.update(1.0, 60.0).target_c == 70  # the endless hold gave way to the new step
+
+
+def test_preview_counts_a_hold_that_is_not_a_multiple_of_dt_as_the_sequencer_runs_it() -> None:
+    dt = 0.055
+    seq = ProgramSequencer(program({"temperature_c": 60, "hold_s": 6.0}, {"temperature_c": 70, "hold_s": 1}))
+    seq.update(0.0, 60.0)  # the hold starts at t = 0
+    preview = seq.preview(120, dt)
+    steps = []
+    for k in range(120):
+        steps.append(seq.update(k * dt, 60.0).target_c)
+    assert preview.index(70.0) == steps.index(70.0) == 110  # ceil(6 / 0.055)

@@ -22,7 +22,6 @@ sample being controlled). For a PCR program use
 
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -43,29 +42,10 @@ Preview = Callable[[int], Sequence[float]]
 
 
 def sequencer_preview(sequencer: Any, dt_s: float) -> Preview:
-    """A preview callable for a :class:`~thermo_casadi.pcr.sequencer.ProgramSequencer`.
-
-    ``ProgramSequencer.preview`` counts the running hold's remaining samples
-    with ``round``; the step really ends at the first sample with
-    ``t - hold_start >= hold_s``, i.e. after ``ceil(remaining / dt)`` samples
-    (they differ when ``hold_s`` is not a multiple of ``dt``: 6 s at 55 ms).
-    One sample matters to a controller that starts the transition exactly
-    then, so the first segment is corrected here from ``hold_remaining_s()``.
-    """
+    """A preview callable for a :class:`~thermo_casadi.pcr.sequencer.ProgramSequencer`."""
 
     def preview(n: int) -> list[float]:
-        out = [float(x) for x in sequencer.preview(n, dt_s)]
-        remaining = sequencer.hold_remaining_s()
-        if not out or remaining is None:
-            return out
-        head = 1
-        while head < len(out) and out[head] == out[0]:
-            head += 1
-        if head >= len(out):
-            return out
-        count = max(1, math.ceil(remaining / dt_s - 1e-9))
-        fixed = [out[0]] * count + out[head:]
-        return (fixed + [fixed[-1]] * n)[:n]
+        return [float(x) for x in sequencer.preview(n, dt_s)]
 
     return preview
 

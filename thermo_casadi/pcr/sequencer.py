@@ -156,7 +156,9 @@ class ProgramSequencer:
             if started and not math.isinf(remaining):
                 remaining = max(0.0, remaining - (self._last_t - self._hold_start))
             while len(out) < n_samples:
-                count = n_samples - len(out) if math.isinf(remaining) else max(1, round(remaining / dt_s))
+                # a hold of h seconds ends at the first sample with t - start >= h: ceil(h / dt) samples
+                whole = n_samples - len(out)
+                count = whole if math.isinf(remaining) else max(1, math.ceil(remaining / dt_s - 1e-9))
                 out.extend([step.temperature_c] * min(count, n_samples - len(out)))
                 i += 1
                 if i >= len(self._steps):
