@@ -139,3 +139,20 @@ def test_run_command_end_to_end(tmp_path: Path, repo: Path, capsys: pytest.Captu
     run = metrics["run"]
     assert run["worst_overshoot_c"] <= 0.8 and run["worst_error_after_s_c"] <= 0.1
     assert (out / "codegen" / "codegen.json").exists() and (out / "run.yaml").exists()
+
+
+def test_run_reports_achieved_over_minimum_time_and_the_mpc_law(tmp_path: Path, repo: Path) -> None:
+    program = repo / "configs" / "pcr" / "paper_fig10.yaml"
+    assert main(["run", str(program), "--law", "mpc", "--out", str(tmp_path / "mpc")]) == 0
+    metrics = json.loads((tmp_path / "mpc" / "metrics.json").read_text())
+    by_pair = {(t["from_c"], t["to_c"]): t for t in metrics["transitions"] if not t["warmup"]}
+    # the physical limit of model 4 at 3.5 V for entering +-0.5 C and staying (optimal.limits)
+    assert by_pair[(55.0, 95.0)]["min_time_s"] == pytest.approx(0.99, abs=0.06)
+    assert by_pair[(95.0, 55.0)]["min_time_s"] == pytest.approx(2.035, abs=0.06)
+    for t in by_pair.values():
+        assert t["time_ratio"] == pytest.approx(t["settle_s"] / t["min_time_s"])
+    run = metrics["run"]
+    assert run["worst_time_ratio"] <= 1.25  # the MPC within 1.25x of the limit on every transition
+    assert run["worst_overshoot_c"] <= 0.3
+    stats = metrics["controller"]
+    assert stats["count"] == run["samples"] and stats["failures"] == 0 and stats["p99_ms"] < 10

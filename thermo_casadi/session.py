@@ -144,6 +144,7 @@ class Session:
         safety: SafetyLimits | None = None,
         on_sample: Callable[[Sample], None] | None = None,
         sequencer: ProgramSequencer | None = None,
+        report_limits: bool = True,
     ) -> RunResult:
         """Run ``program`` and write the run folder ``out_dir``.
 
@@ -170,12 +171,24 @@ class Session:
             Called after every sample (progress, GUI).
         sequencer
             A prepared sequencer to edit live (GUI).
+        report_limits
+            Compare each transition's settling time with the minimum time the
+            controller's model allows (``min_time_s``, ``time_ratio`` in metrics.json).
         """
         out = Path(out_dir)
         prepared = (
             controller
             if isinstance(controller, PreparedController)
             else self.prepare(controller, law=law, model=model, workdir=out / "codegen")
+        )
+        ctl = prepared.loop_controller
+        if hasattr(ctl, "set_preview"):  # a predictive controller sees the program ahead
+            from .mpc.controller import sequencer_preview
+
+            sequencer = sequencer or ProgramSequencer(program, final_hold_s=final_hold_s)
+            ctl.set_preview(sequencer_preview(sequencer, self.dt_s))
+        controller_model = getattr(ctl, "model", None) or getattr(
+            getattr(ctl, "controller", None), "model", None
         )
         settings = RunSettings(
             dt_s=self.dt_s,
@@ -185,11 +198,12 @@ class Session:
             final_hold_s=final_hold_s,
             safety=safety or SafetyLimits(),
             heater_resistance_ohm=self._heater_resistance,
+            limits_model=controller_model if report_limits else None,
         )
         if not self.realtime:
             self.board.configure_watchdog(LOCKSTEP_WATCHDOG_S)
         self.board.heartbeat()  # clear a watchdog flag from the time spent preparing
-        return run_program(
+        result = run_program(
             program,
             self.board,
             prepared.loop_controller,
@@ -205,6 +219,11 @@ class Session:
             retries=lambda: self.board.stats.retries,
             loop_hook=self._keep_loop,
         )
+        if hasattr(ctl, "solve_stats"):
+            from .mpc.run import record_solve_stats
+
+            result = record_solve_stats(result, ctl)  # type: ignore[arg-type]
+        return result
 
     def _heater_resistance(self, temperature_c: np.ndarray) -> np.ndarray:
         """The Pt film is the heater too: its resistance at each temperature (calibration's CVD)."""

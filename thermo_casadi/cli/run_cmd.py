@@ -8,13 +8,13 @@ import sys
 import threading
 from pathlib import Path
 
-from ..control.presets import CONTROLLER_NAMES
 from ..model import load_model
 from ..pcr.program import load_program
 from ..pcr.progress import ProgressLine
 from ..pcr.runner import RunResult
 from ..pcr.sequencer import ProgramSequencer
 from ..runtime.loop import FAN_POLICIES
+from ..runtime.prepare import LAWS
 from ..session import Session
 from .board_cmd import add_device_options
 
@@ -40,9 +40,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--law",
-        choices=CONTROLLER_NAMES,
+        choices=LAWS,
         default="default",
-        help="controller when built here: default (ours), paper, paper_no_antiwindup, linear_pi",
+        help="controller when built here: default (ours), paper, paper_no_antiwindup, linear_pi, mpc",
     )
     p.add_argument(
         "--model", type=Path, help="model YAML for the controller (default: gains.json's, else model 4)"
@@ -122,6 +122,17 @@ def _report(result: RunResult) -> int:
         f"{fmt(m['worst_overshoot_c'], '{:.2f}')} C, worst error 3 s after a step "
         f"{fmt(m['worst_error_after_s_c'], '{:.3f}')} C"
     )
+    if m.get("worst_time_ratio") is not None:
+        print(
+            f"settling within +-{m['band_c']:g} C vs the minimum time the model allows: "
+            f"mean {m['mean_time_ratio']:.2f}x, worst {m['worst_time_ratio']:.2f}x"
+        )
+    stats = result.metrics.get("controller")
+    if stats:
+        print(
+            f"MPC solve time ({stats['backend']}): median {stats['median_ms']:.2f} ms, "
+            f"p99 {stats['p99_ms']:.2f} ms, max {stats['max_ms']:.2f} ms, failures {stats['failures']}"
+        )
     if result.loop.trip_reason:
         print(
             f"SAFETY TRIP: {result.loop.trip_reason}: {result.loop.trip_detail} (heater off)", file=sys.stderr

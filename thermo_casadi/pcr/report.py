@@ -73,6 +73,11 @@ def plot_run(
         ):
             if run.get(key) is not None:
                 parts.append(f"{fmt.format(run[key])} {unit}")
+        if run.get("worst_time_ratio") is not None:
+            parts.append(
+                f"settling / minimum time {run['mean_time_ratio']:.2f} mean, "
+                f"{run['worst_time_ratio']:.2f} worst"
+            )
         if parts:
             title = f"{title}\n" + ",  ".join(parts)
     fig.suptitle(title)

@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from .. import __version__
+from ..model import HammersteinModel
 from ..runtime.clock import Clock, MonotonicClock, SimulatedClock
 from ..runtime.logger import CsvLog, EventLog
 from ..runtime.loop import (
@@ -57,6 +58,10 @@ class RunSettings:
     heater_resistance_ohm
         For the energy metric: ohms, or a function of the temperature array
         (the Pt film heats and senses); ``None`` if unknown.
+    limits_model
+        If given, every transition's settling time is compared with the
+        minimum time this model allows with ``0 <= v <= v_max``
+        (:func:`~thermo_casadi.optimal.limits.minimum_times`, same band).
     """
 
     dt_s: float = 0.055
@@ -66,6 +71,7 @@ class RunSettings:
     final_hold_s: float | None = 10.0
     safety: SafetyLimits = field(default_factory=SafetyLimits)
     heater_resistance_ohm: float | Callable[[Any], Any] | None = None
+    limits_model: HammersteinModel | None = None
 
 
 @dataclass(frozen=True)
@@ -189,6 +195,8 @@ def write_run_outputs(
             "wall_s": result.timing.get("wall_s"),
         },
     )
+    if settings.limits_model is not None:
+        add_limit_ratios(metrics, settings.limits_model, settings.v_max, settings.dt_s)
     metrics["status"] = result.status
     metrics["trip"] = (
         {"reason": result.trip_reason, "detail": result.trip_detail} if result.trip_reason else None
@@ -199,3 +207,31 @@ def write_run_outputs(
         suffix = "" if result.ok else f"  [{result.status}: {result.trip_reason or ''}]"
         plot_run(log, out / "report.png", f"{title}{suffix}", metrics)
     return metrics
+
+
+def add_limit_ratios(metrics: dict[str, Any], model: HammersteinModel, v_max: float, dt_s: float) -> None:
+    """Per transition: ``min_time_s`` (the physical limit on ``model``) and ``time_ratio`` = settle / min.
+
+    The warm-up and transitions smaller than the band get ``None``; the run
+    gets ``worst_time_ratio`` and ``mean_time_ratio`` over the program's
+    transitions (the warm-up left out).
+    """
+    from ..optimal.limits import minimum_times
+
+    band = metrics["run"]["band_c"]
+    pairs = {
+        (t["from_c"], t["to_c"])
+        for t in metrics["transitions"]
+        if not t["warmup"] and abs(t["to_c"] - t["from_c"]) > band
+    }
+    limits = minimum_times(model.replace(dt_s=dt_s), sorted(pairs), v_max=v_max, band_c=band, dt_s=dt_s)
+    ratios = []
+    for t in metrics["transitions"]:
+        t_min = limits.get((t["from_c"], t["to_c"]))
+        t["min_time_s"] = t_min
+        t["time_ratio"] = t["settle_s"] / t_min if t_min and t["settle_s"] is not None else None
+        if t["time_ratio"] is not None and not t["warmup"]:
+            ratios.append(t["time_ratio"])
+    metrics["run"]["worst_time_ratio"] = max(ratios) if ratios else None
+    metrics["run"]["mean_time_ratio"] = sum(ratios) / len(ratios) if ratios else None
+    metrics["run"]["limits_model"] = model.name

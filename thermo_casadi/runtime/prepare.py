@@ -31,6 +31,9 @@ from ..errors import CodegenError, ConfigError
 from ..model import HammersteinModel, default_model, model_from_reader
 from .controllers import LoopController
 
+#: Every ``--law``: the PI presets, and the model predictive controller.
+LAWS: tuple[str, ...] = (*CONTROLLER_NAMES, "mpc")
+
 
 @dataclass(frozen=True)
 class PreparedController:
@@ -103,11 +106,13 @@ def prepare_controller(
     ConfigError
         Unknown preset, unreadable gains file or codegen folder.
     """
-    if law not in CONTROLLER_NAMES:
-        raise ConfigError(f"controller = {law!r}: expected one of {', '.join(CONTROLLER_NAMES)}")
+    if law not in LAWS:
+        raise ConfigError(f"controller = {law!r}: expected one of {', '.join(LAWS)}")
     workdir = Path(workdir)
     if spec is not None and Path(spec).is_dir():
         return _from_codegen_dir(Path(spec))
+    if law == "mpc":
+        return _mpc(spec, workdir, model, v_max)
     if spec is not None:
         gains, gains_model = read_gains(Path(spec))
         model = model or gains_model or default_model()
@@ -118,6 +123,28 @@ def prepare_controller(
         source = {"gains_file": None, "tuned": "ITSE, tau 0.2 s, horizon 1.25 s, integral before output"}
     controller = build_named(law, model, gains, v_max)
     return compile_prepared(controller, workdir, law, source)
+
+
+def _mpc(
+    spec: str | Path | None, workdir: Path, model: HammersteinModel | None, v_max: float
+) -> PreparedController:
+    """The model predictive controller on ``model`` (or the one in ``gains.json``), QP compiled to C."""
+    from ..mpc.controller import MpcController
+    from ..mpc.settings import MpcSettings
+
+    if model is None and spec is not None:
+        _, model = read_gains(Path(spec))
+    model = model or default_model()
+    with warnings.catch_warnings():
+        warnings.simplefilter("always")
+        mpc = MpcController(
+            model,
+            MpcSettings(v_max=v_max),
+            codegen_dir=workdir / "mpc",
+            on_notice=lambda msg: warnings.warn(msg, RuntimeWarning, stacklevel=2),
+        )
+    description = {"name": "mpc", "kind": "mpc", **mpc.describe()}
+    return PreparedController(mpc, description)  # type: ignore[arg-type]
 
 
 def read_gains(path: Path) -> tuple[Gains, HammersteinModel | None]:
