@@ -1,12 +1,12 @@
-"""Run a PCR program with the MPC: wire the sequencer's preview in, record solve-time statistics.
+"""Run a PCR program with the MPC on any board: wire the sequencer's preview in, record solve times.
 
-:func:`~thermo_casadi.pcr.runner.run_program` builds its own sequencer
-unless given one, and a given one does not log to the run's event file. So
-this helper makes the sequencer, gives the controller its preview, buffers
-the sequencer's events, and afterwards merges them into ``events.jsonl``,
-recomputes ``metrics.json`` / ``report.png`` (so ``hold_starts`` are there)
-and adds ``metrics["controller"]``: the MPC's solve-time statistics
-(median / p99 / max in ms), backend, failures and band slack.
+:func:`run_mpc_program` makes the sequencer, gives the controller its
+preview and adds ``metrics["controller"]`` (the MPC's solve-time statistics:
+median / p99 / max in ms, backend, failures, band slack) after
+:func:`~thermo_casadi.pcr.runner.run_program`. On a
+:class:`~thermo_casadi.session.Session`, ``Session.run`` does the same for
+any controller with a preview (``--law mpc``); :func:`run_mpc_session` is
+kept as a shortcut.
 """
 
 from __future__ import annotations
@@ -86,15 +86,13 @@ def run_mpc_session(
     out_dir: str | Path,
     **options: Any,
 ) -> RunResult:
-    """Run ``program`` on a :class:`~thermo_casadi.session.Session`'s board (real or simulated) with the MPC.
+    """Run ``program`` on a :class:`~thermo_casadi.session.Session`'s board with the MPC.
 
-    ``options`` go to ``Session.run`` (``final_hold_s``, ``fan_policy``, ``safety`` ...).
+    ``options`` go to ``Session.run`` (``final_hold_s``, ``fan_policy``, ``safety`` ...), which
+    wires the preview and records the solve-time statistics.
     """
     from ..runtime.prepare import PreparedController
 
     _check_dt(controller, session.dt_s)
-    seq = ProgramSequencer(program, final_hold_s=options.get("final_hold_s", 10.0))
-    controller.set_preview(sequencer_preview(seq, session.dt_s))
     prepared = PreparedController(controller, controller.describe())  # type: ignore[arg-type]
-    result = session.run(program, prepared, out_dir=out_dir, sequencer=seq, **options)
-    return record_solve_stats(result, controller)
+    return session.run(program, prepared, out_dir=out_dir, **options)
