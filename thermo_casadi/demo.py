@@ -36,7 +36,7 @@ from .model import HammersteinModel, Structure, save_model
 from .pcr.program import Program, program_from_dict
 from .pcr.report import plot_comparison
 from .pcr.runlog import read_run_log
-from .runtime.prepare import PreparedController, compile_prepared
+from .runtime.prepare import PreparedController, compile_prepared, prepare_controller
 from .serialize import write_json
 from .session import Session
 
@@ -113,7 +113,7 @@ DEMO_STRUCTURES = (
 )
 COMMERCIAL_RATE_C_PER_S = 3.0
 #: Controllers run on Fig. 10's set points for the comparison (Figs. 10-12 as one figure).
-COMPARED = ("default", "paper", "paper_no_antiwindup", "linear_pi")
+COMPARED = ("default", "paper", "paper_no_antiwindup", "linear_pi", "mpc")
 
 
 @dataclass(frozen=True)
@@ -228,6 +228,11 @@ def run_demo(
         v_max = session.v_max
     prepared: dict[str, PreparedController] = {}
     for law in COMPARED if compare else ("default",):
+        if law == "mpc":  # its own QP on the identified model; no PI gains
+            prepared[law] = prepare_controller(
+                None, out / "04_codegen" / law, law="mpc", model=model, v_max=v_max
+            )
+            continue
         ctl = build_named(law, model, gains, v_max)
         prepared[law] = compile_prepared(
             ctl, out / "04_codegen" / law, law, {"gains_file": "03_tune/gains.json"}
@@ -260,7 +265,7 @@ def run_demo(
     t0 = time.perf_counter()
     compared: dict[str, Any] = {}
     if compare:
-        say("[6/6] Fig. 10 with the paper's PI, without anti-windup, and the linear PI")
+        say("[6/6] Fig. 10 with the paper's PI, without anti-windup, the linear PI and the MPC")
         logs = [("default (ours)", read_run_log(out / "05_runs" / "fig10" / "log.csv"))]
         compared["default"] = runs["fig10"]["metrics"]
         for law in COMPARED[1:]:
@@ -273,7 +278,7 @@ def run_demo(
         plot_comparison(
             logs,
             out / "06_compare" / "compare.png",
-            "Fig. 10 set points: our default controller vs the paper's Figs. 10-12",
+            "Fig. 10 set points: our default controller vs the paper's Figs. 10-12, and the MPC",
         )
     stage("compare", t0)
 
@@ -317,7 +322,8 @@ def _rates(run: dict[str, Any]) -> str:
     return (
         f"heating {f('mean_heating_c_per_s', '{:+.1f}')} C/s, cooling {f('mean_cooling_c_per_s', '{:+.1f}')}"
         f" C/s, overshoot {f('worst_overshoot_c', '{:.2f}')} C, error 3 s after a step "
-        f"{f('worst_error_after_s_c', '{:.3f}')} C"
+        f"{f('worst_error_after_s_c', '{:.3f}')} C, settling / minimum time "
+        f"{f('mean_time_ratio', '{:.2f}')} mean, {f('worst_time_ratio', '{:.2f}')} worst"
     )
 
 
@@ -330,7 +336,7 @@ def _run_summary(program: Program, result: Any) -> dict[str, Any]:
         "run_time_s": run["total_time_s"],
         "block_cycler_estimate_s": block,
         "metrics": {
-            k: run[k]
+            k: run.get(k)
             for k in (
                 "mean_heating_c_per_s",
                 "mean_cooling_c_per_s",
@@ -339,6 +345,8 @@ def _run_summary(program: Program, result: Any) -> dict[str, Any]:
                 "worst_error_after_s_c",
                 "total_time_s",
                 "energy_j",
+                "mean_time_ratio",
+                "worst_time_ratio",
             )
         },
     }
