@@ -7,10 +7,10 @@ import math
 import numpy as np
 import pytest
 
-from thermo_casadi.control.lm import levenberg_marquardt
 from thermo_casadi.control.margins import loop_margins
 from thermo_casadi.control.tuning import TuneOptions, desired_response, itse, sweep, tune_itse
 from thermo_casadi.errors import ConfigError
+from thermo_casadi.lm import levenberg_marquardt
 from thermo_casadi.model import default_model, paper_model
 
 PAPER_KC, PAPER_TI = 0.2107, 0.2242  # paper section 4.4: model 4, tau 0.2 s, dt 0.055 s
@@ -98,9 +98,9 @@ def test_lm_solves_a_known_least_squares_problem() -> None:
         J = np.array([[-20 * x[0], 10.0], [-1.0, 0.0]])
         return r, J
 
-    out = levenberg_marquardt(fun, np.array([-1.2, 1.0]))
-    assert out.converged
-    np.testing.assert_allclose(out.x, [1.0, 1.0], atol=1e-8)
+    x, report = levenberg_marquardt(lambda x: fun(x)[0], fun, np.array([-1.2, 1.0]))
+    assert report.converged
+    np.testing.assert_allclose(x, [1.0, 1.0], atol=1e-8)
 
 
 def _closed_loop_spectral_radius(model, kc: float, ti: float, gain: float, dt: float) -> float:

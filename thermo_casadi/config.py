@@ -224,7 +224,29 @@ def check_number(
     maximum: float | None = None,
     exclusive_minimum: bool = False,
 ) -> float:
-    """Validate a finite number with optional bounds; ``where`` names it in errors."""
+    """Validate a finite number with optional bounds.
+
+    Parameters
+    ----------
+    value
+        The value read from a file or the command line.
+    where
+        Its location for messages (``file: key``).
+    minimum, maximum
+        Optional bounds (inclusive unless ``exclusive_minimum``).
+    exclusive_minimum
+        Require ``value > minimum`` instead of ``>=``.
+
+    Returns
+    -------
+    float
+        The value as a float.
+
+    Raises
+    ------
+    ConfigError
+        Naming ``where``, the value and what is expected.
+    """
     expected = "a finite number"
     if minimum is not None:
         expected += f" {'>' if exclusive_minimum else '>='} {minimum:g}"

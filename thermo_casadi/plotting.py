@@ -16,7 +16,22 @@ from matplotlib.figure import Figure
 def new_figure(
     rows: int = 1, cols: int = 1, *, width: float = 9.0, height: float = 6.0, sharex: bool = True
 ) -> tuple[Figure, list]:
-    """A figure with a grid of axes (flattened list), ready for :func:`save_figure`."""
+    """A figure with a grid of axes, ready for :func:`save_figure`.
+
+    Parameters
+    ----------
+    rows, cols
+        Grid of axes.
+    width, height
+        Size in inches.
+    sharex
+        Share the x axis between the axes.
+
+    Returns
+    -------
+    tuple
+        ``(figure, axes)`` with the axes as a flat list.
+    """
     fig = Figure(figsize=(width, height), layout="constrained")
     FigureCanvasAgg(fig)
     axes = fig.subplots(rows, cols, sharex=sharex, squeeze=False).ravel().tolist()

@@ -222,7 +222,22 @@ class StepMetrics:
 
 
 def step_metrics(result: ClosedLoopResult, k_start: int, k_end: int, band_c: float = 0.5) -> StepMetrics:
-    """Metrics of the step that starts at sample ``k_start`` (window up to ``k_end``)."""
+    """Metrics of the step that starts at sample ``k_start``.
+
+    Parameters
+    ----------
+    result
+        A closed-loop simulation.
+    k_start, k_end
+        Sample window of the step (the set point changes at ``k_start``).
+    band_c
+        Settling band in C.
+
+    Returns
+    -------
+    StepMetrics
+        Overshoot, 10-90 % rise time, settling time and IAE.
+    """
     t = result.t_s[k_start:k_end] - result.t_s[k_start]
     y = result.temperature_c[k_start:k_end]
     r1 = result.setpoint_c[k_start]

@@ -452,7 +452,24 @@ class FunctionController:
 def check_against_function(
     compiled: CompiledController | FunctionController, controller: Controller, n: int = 1000, seed: int = 0
 ) -> float:
-    """Largest ``|C - casadi|`` over ``n`` random samples (outputs and state), for ``codegen.json``."""
+    """Largest ``|C - casadi|`` over random samples, for ``codegen.json``.
+
+    Parameters
+    ----------
+    compiled
+        The loaded library (or the fallback).
+    controller
+        The controller it was generated from.
+    n
+        Number of random (set point, measurement, state) samples.
+    seed
+        Random seed.
+
+    Returns
+    -------
+    float
+        The largest absolute difference over outputs, state and diagnostics.
+    """
     rng = np.random.default_rng(seed)
     r = rng.uniform(controller.model.ambient_c, 110.0, n)
     y = rng.uniform(controller.model.ambient_c - 5.0, 115.0, n)

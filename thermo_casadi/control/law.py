@@ -512,7 +512,23 @@ def build_controller(
 def linearizing_pi(
     model: HammersteinModel, gains: Gains | Mapping[str, float], v_max: float, **options: Any
 ) -> Controller:
-    """The paper's linearizing PI (Fig. 9a); keyword options as :class:`ControllerOptions`."""
+    """The paper's linearizing PI (Fig. 9a).
+
+    Parameters
+    ----------
+    model
+        Model whose polynomial is inverted.
+    gains
+        ITSE gains (``Gains`` or ``{"kc", "ti_s"}``).
+    v_max
+        Heater limit in V.
+    **options
+        Further :class:`ControllerOptions` fields (``anti_windup``, ``discretisation`` ...).
+
+    Returns
+    -------
+    Controller
+    """
     return build_controller(model, gains, v_max, ControllerOptions(kind="linearizing", **options))
 
 
@@ -523,7 +539,25 @@ def linear_pi_on_v(
     operating_point_c: float = 55.0,
     **options: Any,
 ) -> Controller:
-    """Baseline of Fig. 12: a PI on ``v`` tuned at one operating point (default 55 C)."""
+    """Baseline of Fig. 12: a PI on ``v`` tuned at one operating point.
+
+    Parameters
+    ----------
+    model
+        Model whose local gain converts the gains.
+    gains
+        ITSE gains in the q domain.
+    v_max
+        Heater limit in V.
+    operating_point_c
+        Temperature the gains are converted at (default 55 C).
+    **options
+        Further :class:`ControllerOptions` fields.
+
+    Returns
+    -------
+    Controller
+    """
     return build_controller(
         model,
         gains,
@@ -539,7 +573,25 @@ def model_following_pi(
     reference_tau_s: float = 0.1,
     **options: Any,
 ) -> Controller:
-    """Our default: reference filter + model-inverse feedforward + linearizing PI on the model error."""
+    """Our default: reference filter + model-inverse feedforward + linearizing PI on the model error.
+
+    Parameters
+    ----------
+    model
+        The model copied inside the law.
+    gains
+        ITSE gains of the feedback PI.
+    v_max
+        Heater limit in V.
+    reference_tau_s
+        Time constant of the critically damped reference, in s.
+    **options
+        Further :class:`ControllerOptions` fields (``delay_samples`` ...).
+
+    Returns
+    -------
+    Controller
+    """
     return build_controller(
         model,
         gains,

@@ -48,7 +48,26 @@ def loop_frequency_response(
     discretisation: Discretisation,
     w: np.ndarray,
 ) -> np.ndarray:
-    """``L(exp(j w dt))`` on the frequencies ``w`` (rad/s)."""
+    """``L(exp(j w dt))`` of the sampled PI loop on the frequencies ``w``.
+
+    Parameters
+    ----------
+    model
+        Model whose linear part is the plant.
+    kc, ti_s
+        PI gains.
+    dt_s
+        Sample time in s.
+    discretisation
+        ``"before"`` or ``"after"`` (see :mod:`.pi`).
+    w
+        Frequencies in rad/s.
+
+    Returns
+    -------
+    numpy.ndarray
+        Complex loop gain at each frequency.
+    """
     Ad, Bd = model.discretise(dt_s)
     n = Ad.shape[0]
     c = np.zeros(n)
@@ -62,7 +81,23 @@ def loop_frequency_response(
 def loop_margins(
     model: HammersteinModel, kc: float, ti_s: float, dt_s: float, discretisation: Discretisation = "before"
 ) -> LoopMargins:
-    """Gain/phase margin and sensitivity peak of the PI on ``model``'s linear part."""
+    """Gain/phase margin and sensitivity peak of the PI on ``model``'s linear part.
+
+    Parameters
+    ----------
+    model
+        The plant's model.
+    kc, ti_s
+        PI gains.
+    dt_s
+        Sample time in s.
+    discretisation
+        ``"before"`` or ``"after"``.
+
+    Returns
+    -------
+    LoopMargins
+    """
     w = np.logspace(-3, math.log10(math.pi / dt_s), 4000)
     L = loop_frequency_response(model, kc, ti_s, dt_s, discretisation, w)
     ms = float(np.max(np.abs(1 / (1 + L))))

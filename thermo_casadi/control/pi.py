@@ -60,6 +60,20 @@ def pi_transfer_coefficients(kc: float, ti: float, dt_s: float, discretisation: 
 
     ``before``: ``C(z) = kc + kc dt / ti * z / (z - 1)``;
     ``after``: ``C(z) = kc + kc dt / ti / (z - 1)``.
+
+    Parameters
+    ----------
+    kc, ti
+        PI gains.
+    dt_s
+        Sample time in s.
+    discretisation
+        ``"before"`` or ``"after"``.
+
+    Returns
+    -------
+    tuple
+        ``(num, den)`` coefficient lists.
     """
     ki_dt = kc / ti * dt_s
     if check_discretisation(discretisation) == "before":

@@ -100,7 +100,24 @@ def plot_horizon(
     path: str | Path,
     chosen_s: float | None = None,
 ) -> Path:
-    """How the ITSE optimum moves with the horizon (the paper's gains and the chosen horizon marked)."""
+    """How the ITSE optimum moves with the horizon (the paper's gains and the chosen horizon marked).
+
+    Parameters
+    ----------
+    points
+        Tuning results over horizons.
+    paper
+        The paper's ``(kc, ti_s)``, or ``None``.
+    path
+        PNG to write.
+    chosen_s
+        Horizon to mark, or ``None``.
+
+    Returns
+    -------
+    pathlib.Path
+        The PNG written.
+    """
     h = np.array([p.result.options.horizon_s for p in points])
     fig, (ax_k, ax_t) = new_figure(2, 1, width=8, height=6)
     ax_k.step(h, [p.result.kc for p in points], where="post", color="tab:blue", label="optimal kc")

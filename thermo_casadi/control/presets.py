@@ -54,5 +54,23 @@ def build_named(
     v_max: float,
     **overrides: Any,
 ) -> Controller:
-    """Build the named controller for ``model`` (see the module docstring)."""
+    """Build the named controller for ``model`` (see the module docstring).
+
+    Parameters
+    ----------
+    name
+        ``default``, ``paper``, ``paper_no_antiwindup`` or ``linear_pi``.
+    model
+        The model the law uses.
+    gains
+        PI gains.
+    v_max
+        Heater limit in V.
+    **overrides
+        :class:`~thermo_casadi.control.law.ControllerOptions` fields to change.
+
+    Returns
+    -------
+    Controller
+    """
     return build_controller(model, gains, v_max, preset_options(name, **overrides))

@@ -25,11 +25,14 @@ import casadi as ca
 import numpy as np
 
 from ..errors import ConfigError, ThermoCasadiError
+from ..lm import LMOptions, levenberg_marquardt
 from ..model import HammersteinModel
 from ..model.discretize import augmented_norm, squarings_for, zoh
 from .law import Gains
-from .lm import levenberg_marquardt
 from .pi import DISCRETISATIONS, Discretisation, pi_function
+
+#: Tight tolerances: the ITSE problem has two unknowns and a few dozen residuals.
+LM_OPTIONS = LMOptions(max_iterations=100, gtol=1e-14, xtol=1e-12, ftol=1e-15)
 
 Solver = Literal["lm", "ipopt"]
 SOLVERS: tuple[str, ...] = ("lm", "ipopt")
@@ -171,6 +174,24 @@ def linear_loop_response(
 
     Works on numbers and on CasADi symbols (``kc``, ``ti``), so it serves both
     the optimiser and the plots.
+
+    Parameters
+    ----------
+    Ad, Bd
+        Discretised linear part.
+    kc, ti
+        PI gains (numbers or CasADi symbols).
+    dt_s
+        Sample time in s.
+    discretisation
+        ``"before"`` or ``"after"``.
+    n_samples
+        ``N``.
+
+    Returns
+    -------
+    list
+        ``N + 1`` outputs.
     """
     pi = pi_function(dt_s, discretisation)
     n = Ad.shape[0]
@@ -213,7 +234,21 @@ def _functions_for(model: HammersteinModel, options: TuneOptions) -> tuple[ca.Fu
 
 
 def itse(model: HammersteinModel, options: TuneOptions, kc: float, ti_s: float) -> float:
-    """The ITSE of gains ``(kc, ti_s)``."""
+    """The ITSE of gains ``(kc, ti_s)``.
+
+    Parameters
+    ----------
+    model
+        Model whose linear part is tuned.
+    options
+        Tuning options (tau, dt, horizon, discretisation).
+    kc, ti_s
+        PI gains.
+
+    Returns
+    -------
+    float
+    """
     r = np.array(itse_residual(model, options)([kc, ti_s])[0]).ravel()
     return float(r @ r)
 
@@ -246,9 +281,12 @@ def tune_itse(model: HammersteinModel, options: TuneOptions | None = None) -> Tu
             r, J = res_log(w)
             return np.array(r).ravel(), np.array(J)
 
-        out = levenberg_marquardt(fun, np.log(np.asarray(options.start, dtype=float)))
-        kc, ti = np.exp(out.x)
-        iterations, converged = out.iterations, out.converged
+        # the package's one LM (shared with identification), on log kc, log ti
+        w, report = levenberg_marquardt(
+            lambda w: fun(w)[0], fun, np.log(np.asarray(options.start, dtype=float)), options=LM_OPTIONS
+        )
+        kc, ti = np.exp(w)
+        iterations, converged = report.iterations, report.converged
     else:
         solver = _ipopt_solver(res)
         sol = solver(x0=list(options.start), lbx=[1e-8, 1e-8], ubx=[ca.inf, ca.inf])
@@ -315,6 +353,21 @@ def sweep(
 
     Each point starts from the previous optimum, so a sweep costs a few
     milliseconds per point.
+
+    Parameters
+    ----------
+    model
+        Model whose linear part is tuned.
+    base
+        Options of the sweep's other settings.
+    taus_s
+        Desired-response time constants to tune for (or ``None``).
+    horizons_s
+        ITSE horizons to tune for (or ``None``).
+
+    Returns
+    -------
+    list of SweepPoint
     """
     from .margins import loop_margins
 

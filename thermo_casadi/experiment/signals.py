@@ -11,7 +11,24 @@ LFSR_TAPS = {5: 3, 6: 5, 7: 6, 9: 5, 10: 7, 11: 9}
 
 
 def step(n: int, dt_s: float, v0: float, v1: float, at_s: float) -> np.ndarray:
-    """``v0`` before ``at_s``, ``v1`` from the first sample at or after it."""
+    """A voltage step: ``v0`` before ``at_s``, ``v1`` from the first sample at or after it.
+
+    Parameters
+    ----------
+    n
+        Number of samples.
+    dt_s
+        Sample time in s.
+    v0, v1
+        Voltages before and after, in V.
+    at_s
+        Time of the step in s.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``n`` voltages.
+    """
     t = np.arange(n) * dt_s
     return np.where(t < at_s - 1e-12, v0, v1).astype(float)
 
@@ -38,14 +55,50 @@ def prbs_bits(n_bits: int, order: int = 9, seed: int = 1) -> np.ndarray:
 def prbs(
     n: int, dt_s: float, low: float, high: float, bit_s: float, order: int = 9, seed: int = 1
 ) -> np.ndarray:
-    """PRBS between ``low`` and ``high``, each bit held for ``bit_s`` (rounded to whole samples)."""
+    """PRBS between ``low`` and ``high``, each bit held for ``bit_s`` (rounded to whole samples).
+
+    Parameters
+    ----------
+    n
+        Number of samples.
+    dt_s
+        Sample time in s.
+    low, high
+        The two levels.
+    bit_s
+        Duration of one bit in s.
+    order, seed
+        Shift-register order and start state.
+
+    Returns
+    -------
+    numpy.ndarray
+    """
     per_bit = max(1, round(bit_s / dt_s))
     bits = prbs_bits(-(-n // per_bit), order, seed)
     return np.where(np.repeat(bits, per_bit)[:n] == 1, high, low).astype(float)
 
 
 def multilevel(n: int, dt_s: float, levels: Sequence[float], hold_s: float, seed: int = 1) -> np.ndarray:
-    """Levels drawn at random (never the same twice in a row), each held ``hold_s``."""
+    """Levels drawn at random (never the same twice in a row), each held ``hold_s``.
+
+    Parameters
+    ----------
+    n
+        Number of samples.
+    dt_s
+        Sample time in s.
+    levels
+        The levels to draw from.
+    hold_s
+        How long each level is held, in s.
+    seed
+        Random seed.
+
+    Returns
+    -------
+    numpy.ndarray
+    """
     if len(levels) < 2:
         raise ValueError(f"multilevel: {len(levels)} level(s), expected at least 2")
     rng = np.random.default_rng(seed)

@@ -368,7 +368,28 @@ def run_app(
     quit_after_s: float | None = None,
     dialogs: bool = True,
 ) -> int:
-    """Open the window and run the Tk main loop until it is closed."""
+    """Open the window and run the Tk main loop until it is closed.
+
+    Parameters
+    ----------
+    live
+        The run manager the window controls.
+    autostart
+        Start the schedule when the window opens.
+    screenshot
+        Save a PNG of the window here after ``screenshot_after_s``.
+    screenshot_after_s
+        Delay of the screenshot in s.
+    quit_after_s
+        Close the window (stopping the run) after this many seconds.
+    dialogs
+        Show a message box on a safety trip.
+
+    Returns
+    -------
+    int
+        0 when the window was closed.
+    """
     root = tk.Tk()
     app = App(root, live, dialogs=dialogs)
     if autostart:

@@ -6,10 +6,10 @@ job over several structures, select one and write ``result.json``, model
 YAMLs and plots (see ``docs/identification.md``).
 """
 
+from ..lm import LMOptions, SolverReport, levenberg_marquardt
 from .data import Experiment, check_dataset, check_experiments
 from .fit import FitOptions, fit, simulate_experiment
 from .job import Job, JobResult, ModelSpec, Selection, load_job, run_job, select_model
-from .lm import LMOptions, SolverReport, levenberg_marquardt
 from .report import comparison_table, write_outputs
 from .result import IdentificationResult, Trace
 from .synthetic import ClosedLoopSettings, closed_loop_dataset

@@ -12,12 +12,12 @@ import numpy as np
 
 from ..dataset import Dataset
 from ..errors import IdentificationError
+from ..lm import LMOptions, levenberg_marquardt
 from ..model import HammersteinModel, Structure
 from ..model.discretize import squarings_for
 from .data import Experiment, check_dataset, check_experiments
 from .functions import INITIAL_STATES, phi_names, prediction_function
 from .ipopt import solve_ipopt
-from .lm import LMOptions, levenberg_marquardt
 from .problem import SQUARINGS_MARGIN, PredictionErrorProblem, companion_norm
 from .result import IdentificationResult, Trace
 from .start import equation_error_start
@@ -50,7 +50,7 @@ class FitOptions:
     max_iterations
         Iteration limit of the solver.
     gtol, xtol, ftol
-        Levenberg-Marquardt / Gauss-Newton stopping tolerances (see :mod:`~thermo_casadi.identify.lm`).
+        Levenberg-Marquardt / Gauss-Newton stopping tolerances (see :mod:`~thermo_casadi.lm`).
     ipopt_tol
         IPOPT's ``tol``.
     jit

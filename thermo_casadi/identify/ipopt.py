@@ -17,8 +17,8 @@ from functools import lru_cache
 import casadi as ca
 import numpy as np
 
+from ..lm import SolverReport
 from .functions import prediction_function
-from .lm import SolverReport
 from .problem import PredictionErrorProblem
 
 SUCCESS = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
@@ -89,7 +89,7 @@ def solve_ipopt(
     Returns
     -------
     z, report
-        The solution and a :class:`~thermo_casadi.identify.lm.SolverReport`.
+        The solution and a :class:`~thermo_casadi.lm.SolverReport`.
     """
     t0 = time.perf_counter()
     build = 0.0

@@ -8,8 +8,8 @@ from typing import Any
 
 import numpy as np
 
+from ..lm import SolverReport
 from ..model import HammersteinModel, Structure
-from .lm import SolverReport
 
 
 @dataclass(frozen=True)

@@ -47,6 +47,22 @@ def kalman_gain(
     """Stationary filter gain ``L`` (measurement update) and prior covariance ``P``.
 
     Iterates ``P = A (P - P C' (C P C' + R)^-1 C P) A' + Q`` to a fixed point.
+
+    Parameters
+    ----------
+    A, C
+        State transition and output matrices.
+    Q
+        Process noise covariance.
+    R
+        Measurement noise variance.
+    iterations, tol
+        Fixed-point iteration limit and tolerance.
+
+    Returns
+    -------
+    tuple
+        ``(L, P)``.
     """
     n = A.shape[0]
     C = np.reshape(C, (1, n))

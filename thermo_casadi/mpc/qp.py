@@ -64,6 +64,20 @@ def lqr_tail(
     state: the output can be held on target while the slow mode settles
     (the zero is minimum phase), so this does not force the horizon to
     settle the slow mode itself. Iterated to a fixed point (numpy only).
+
+    Parameters
+    ----------
+    Ad, Bd, C
+        Discretised linear part.
+    rho
+        Weight of the input deviation.
+    iterations
+        Fixed-point iteration limit.
+
+    Returns
+    -------
+    numpy.ndarray
+        The terminal cost matrix.
     """
     n = Ad.shape[0]
     B = np.reshape(Bd, (n, 1))

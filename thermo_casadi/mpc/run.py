@@ -88,8 +88,23 @@ def run_mpc_session(
 ) -> RunResult:
     """Run ``program`` on a :class:`~thermo_casadi.session.Session`'s board with the MPC.
 
-    ``options`` go to ``Session.run`` (``final_hold_s``, ``fan_policy``, ``safety`` ...), which
-    wires the preview and records the solve-time statistics.
+    Parameters
+    ----------
+    session
+        An open session.
+    program
+        The PCR program.
+    controller
+        The MPC (its model at the session's sample time).
+    out_dir
+        Run folder.
+    **options
+        Passed to ``Session.run`` (``final_hold_s``, ``fan_policy``, ``safety`` ...), which
+        wires the preview and records the solve-time statistics.
+
+    Returns
+    -------
+    RunResult
     """
     from ..runtime.prepare import PreparedController
 

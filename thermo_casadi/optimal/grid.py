@@ -70,6 +70,18 @@ def prediction_matrices(
 
     ``F`` is ``(horizon + 1) x n`` and ``G`` lower-triangular ``(horizon + 1) x horizon``
     (Markov parameters ``C Ad^i Bd``).
+
+    Parameters
+    ----------
+    Ad, Bd, C
+        Discretised linear part.
+    horizon
+        Number of inputs.
+
+    Returns
+    -------
+    tuple
+        ``(F, G)``.
     """
     n = Ad.shape[0]
     Bd = np.reshape(Bd, (n, 1))

@@ -11,7 +11,22 @@ IEC_C = -4.183e-12
 
 
 def cvd_resistance(t_c: float, r0_ohm: float = 100.0, a: float = IEC_A, b: float = IEC_B) -> float:
-    """Callendar-Van Dusen resistance ``R(T)`` in ohm (IEC 60751; the C term below 0 C)."""
+    """Callendar-Van Dusen resistance ``R(T)`` in ohm (IEC 60751; the C term below 0 C).
+
+    Parameters
+    ----------
+    t_c
+        Temperature in C.
+    r0_ohm
+        Resistance at 0 C.
+    a, b
+        Coefficients (IEC 60751 defaults).
+
+    Returns
+    -------
+    float
+        Resistance in ohm.
+    """
     r = 1.0 + a * t_c + b * t_c * t_c
     if t_c < 0.0:
         r += IEC_C * (t_c - 100.0) * t_c**3
@@ -23,6 +38,20 @@ def cvd_temperature(r_ohm: float, r0_ohm: float = 100.0, a: float = IEC_A, b: fl
 
     Closed form at or above 0 C; below 0 C a few Newton steps on the full
     equation (converges to 1e-9 C from the quadratic's answer).
+
+    Parameters
+    ----------
+    r_ohm
+        Resistance in ohm.
+    r0_ohm
+        Resistance at 0 C.
+    a, b
+        Coefficients (IEC 60751 defaults).
+
+    Returns
+    -------
+    float
+        Temperature in C.
     """
     ratio = r_ohm / r0_ohm
     if b == 0.0:
