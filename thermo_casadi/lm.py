@@ -258,7 +258,8 @@ def _trial(residual: ResidualFn, z, h, lo, hi, N: int, damped: bool, cost0: floa
         z_new = np.clip(z + h, lo, hi)
         r_new = residual(z_new)
         tries += 1
-        cost_new = 0.5 * float(r_new @ r_new) / N
+        with np.errstate(over="ignore", invalid="ignore"):  # a wild trial point is just rejected
+            cost_new = 0.5 * float(r_new @ r_new) / N
         if not math.isfinite(cost_new):
             cost_new = math.inf
         if damped:
