@@ -156,3 +156,34 @@ def test_run_reports_achieved_over_minimum_time_and_the_mpc_law(tmp_path: Path, 
     assert run["worst_overshoot_c"] <= 0.3
     stats = metrics["controller"]
     assert stats["count"] == run["samples"] and stats["failures"] == 0 and stats["p99_ms"] < 10
+
+
+@pytest.mark.parametrize(("source", "reason"), [("host", "over_temperature"), ("board", "board_fault")])
+def test_over_temperature_trips_on_the_host_or_the_boards_own_cutoff(
+    tmp_path: Path, prepared, source: str, reason: str
+) -> None:
+    from thermo_casadi.board.simconfig import default_sim_config
+    from thermo_casadi.runtime.safety import SafetyLimits
+
+    program = program_from_dict({"stages": [{"steps": [{"temperature_c": 95, "hold_s": 20}]}]})
+    plant = default_sim_config()
+    limits = SafetyLimits()
+    if source == "host":
+        limits = SafetyLimits(max_temperature_c=80.0)  # below the target: the host must stop it
+    else:
+        plant = plant.replace(overtemp_c=80.0)  # the board's own latch fires first
+    with Session.open("sim", plant=plant) as s:
+        result = s.run(program, prepared, out_dir=tmp_path, safety=limits)
+        assert result.status == "tripped" and result.loop.trip_reason == reason
+        assert s.board.simulator.firmware.applied_dac() == 0
+    temps = read_run_log(tmp_path / "log.csv")["temperature_c"]
+    assert temps.max() < 80.0 + 3.0  # stopped on the way up, within a sample or two of the limit
+
+
+def test_bad_program_is_a_clear_error_and_no_run(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("stages:\n  - steps:\n      - {temperature_c: 150, hold_s: 5}\n")
+    assert main(["run", str(bad), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert "bad.yaml: stages[0].steps[0].temperature_c = 150: outside the chip's safe range" in err
+    assert not (tmp_path / "out" / "log.csv").exists()
