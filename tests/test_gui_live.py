@@ -99,3 +99,13 @@ def test_pause_freezes_the_hold_and_save_load_round_trip(live: LiveRun, tmp_path
     assert abs(latest(live)["temperature_c"] - 60) < 0.5  # holding the set point meanwhile
     live.resume()
     wait_for(lambda: live.current_step() == 1)
+
+
+def test_switching_to_the_mpc_while_running(live: LiveRun) -> None:
+    live.edit_steps([(60.0, 20.0), (90.0, 0.0)], start=0)
+    live.start()
+    wait_for(lambda: latest(live).get("t_s", 0) > 3)
+    live.set_tuning(controller="mpc")
+    wait_for(lambda: live._switch.active.__class__.__name__ == "MpcController")
+    wait_for(lambda: live.current_step() == 1 and abs(latest(live)["temperature_c"] - 90) < 0.3)
+    assert live.status()["gains"] is None  # the MPC has no PI gains to show

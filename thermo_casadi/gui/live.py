@@ -19,18 +19,19 @@ from ..control.law import Gains, build_controller
 from ..control.presets import preset_options
 from ..errors import ConfigError, ThermoCasadiError
 from ..model import HammersteinModel, default_model
+from ..mpc.controller import sequencer_preview
 from ..pcr.program import FlatStep, Program, load_program, program_from_dict, program_to_dict
 from ..pcr.runner import RunResult
 from ..pcr.sequencer import ProgramSequencer
 from ..runtime.controllers import LoopController
 from ..runtime.loop import ControlOutput, Sample
-from ..runtime.prepare import PreparedController, compile_prepared, paper_tuned_gains
+from ..runtime.prepare import PreparedController, compile_prepared, paper_tuned_gains, prepare_controller
 from ..serialize import write_yaml
 from ..session import Session
 from .buffer import LiveBuffer
 
 #: The controller choices of the GUI (anti-windup is a separate switch).
-GUI_CONTROLLERS: tuple[str, ...] = ("default", "paper", "linear_pi")
+GUI_CONTROLLERS: tuple[str, ...] = ("default", "paper", "linear_pi", "mpc")
 
 
 def default_gui_program() -> Program:
@@ -61,6 +62,12 @@ class SwitchableController:
     def active(self) -> LoopController:
         """The law in use."""
         return self._active
+
+    @property
+    def model(self) -> HammersteinModel | None:
+        """The active law's model (for the run's time-to-limit report)."""
+        law = self._active
+        return getattr(law, "model", None) or getattr(getattr(law, "controller", None), "model", None)
 
     def switch(self, controller: LoopController) -> None:
         """Use ``controller`` from the next sample on (thread-safe)."""
@@ -149,9 +156,18 @@ class LiveRun:
 
     def _controller(self, name: str, anti_windup: bool) -> PreparedController:
         """Compiled law for a choice, built once and cached."""
-        key = (name, anti_windup)
+        key = (name, anti_windup or name == "mpc")  # the MPC has no integral to wind up
         if key not in self._compiled:
             assert self.session is not None  # connect() comes first
+            if name == "mpc":
+                self._compiled[key] = prepare_controller(
+                    None,
+                    self.out_root / "codegen" / "mpc",
+                    law="mpc",
+                    model=self.model,
+                    v_max=self.session.v_max,
+                )
+                return self._compiled[key]
             if self._gains is None:
                 self._gains = paper_tuned_gains(self.model)
             options = preset_options(name)
@@ -191,6 +207,10 @@ class LiveRun:
     def _current_law(self) -> LoopController:
         prepared = self._controller(self.tuning.controller, self.tuning.anti_windup)
         law = prepared.loop_controller
+        if hasattr(law, "set_preview"):  # the MPC sees the schedule ahead (and has no PI gains)
+            if self.sequencer is not None:
+                law.set_preview(sequencer_preview(self.sequencer, self.model.dt_s))
+            return law
         if self.tuning.kc is not None or self.tuning.ti_s is not None:
             kc, ti = law.gains
             law.retune(self.tuning.kc or kc, self.tuning.ti_s or ti)
@@ -213,9 +233,9 @@ class LiveRun:
         if self.running:
             raise ThermoCasadiError("a run is already in progress: stop it first")
         self.connect()
+        self.sequencer = ProgramSequencer(self.program, final_hold_s=None, auto_resume=False)
         law = self._current_law()
         self._switch = SwitchableController(law)
-        self.sequencer = ProgramSequencer(self.program, final_hold_s=None, auto_resume=False)
         stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S-%f")
         self.run_dir = self.out_root / stamp
         self.buffer.clear()
@@ -226,7 +246,7 @@ class LiveRun:
 
     def _run(self) -> None:
         assert self.session is not None and self._switch is not None and self.run_dir is not None
-        prepared = self._compiled[(self.tuning.controller, self.tuning.anti_windup)]
+        prepared = self._controller(self.tuning.controller, self.tuning.anti_windup)
         as_run = PreparedController(self._switch, prepared.description)  # type: ignore[arg-type]
         try:
             self._result = self.session.run(
@@ -362,7 +382,7 @@ class LiveRun:
             "error": self._error,
             "latest": latest,
             "controller": self.tuning.controller,
-            "gains": self._switch.active.gains if self._switch else None,
+            "gains": getattr(self._switch.active, "gains", None) if self._switch else None,
             "step": self.current_step(),
             "hold_remaining_s": self.sequencer.hold_remaining_s()
             if self.sequencer and self.running
