@@ -21,17 +21,15 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from .board.driver import open_board
 from .board.simconfig import SimConfig, load_sim_config
 from .config import ConfigReader
 from .control.law import Gains
 from .control.presets import build_named
 from .control.tuning import TuneOptions, tune_itse
 from .dataset import Dataset, write_dataset
-from .errors import IdentificationError
 from .experiment.config import ExperimentConfig, experiment_from_reader
-from .experiment.runner import run_experiment
 from .identify import FitOptions, Job, ModelSpec, Selection, run_job
+from .identify.board_data import experiment_dataset
 from .model import HammersteinModel, Structure, save_model
 from .pcr.program import Program, program_from_dict
 from .pcr.report import plot_comparison
@@ -133,22 +131,8 @@ def _experiment(config: dict[str, Any], name: str, duration_s: float | None) -> 
 
 
 def _record(plant: SimConfig, config: ExperimentConfig, seed_offset: int) -> Dataset:
-    """Run one experiment on a fresh simulated chip; the dataset carries only what the host saw."""
-    sim = plant.replace(seed=plant.seed + seed_offset)
-    with open_board("sim", plant=sim) as board:
-        result = run_experiment(board, config)
-    if result.stop_reason != "completed":
-        raise IdentificationError(f"demo experiment {config.name} stopped: {result.stop_reason}")
-    c = result.columns
-    extra = {k: v for k, v in c.items() if k not in ("t_s", "voltage_v", "temperature_c")}
-    meta = {
-        "kind": "experiment",
-        "name": f"{config.name}.csv",
-        "dt_s": result.dt_s,
-        "fan": config.fan,
-        "experiment": config.name,
-    }
-    return Dataset(c["t_s"], c["voltage_v"], c["temperature_c"], columns=extra, meta=meta)
+    """Run one experiment on a fresh simulated chip (its own noise realisation)."""
+    return experiment_dataset(config, plant, seed=plant.seed + seed_offset)
 
 
 def run_demo(

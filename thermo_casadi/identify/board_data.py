@@ -15,16 +15,16 @@ from pathlib import Path
 
 from .. import __version__
 from ..board.driver import open_board
-from ..board.simconfig import load_sim_config
+from ..board.simconfig import SimConfig, load_sim_config
 from ..dataset import Dataset
 from ..errors import IdentificationError
-from ..experiment.config import load_experiment
+from ..experiment.config import ExperimentConfig, load_experiment
 from ..experiment.runner import run_experiment
 
 
 def experiment_dataset(
-    config: str | Path,
-    plant: str | Path | None = None,
+    config: str | Path | ExperimentConfig,
+    plant: str | Path | SimConfig | None = None,
     *,
     noise_std_c: float | None = None,
     seed: int | None = None,
@@ -35,9 +35,9 @@ def experiment_dataset(
     Parameters
     ----------
     config
-        Experiment YAML (step / PRBS / multi-level / PI).
+        Experiment YAML (step / PRBS / multi-level / PI), or one already loaded.
     plant
-        Plant file for the simulated board (default: paper model 4).
+        Plant file or :class:`SimConfig` for the simulated board (default: paper model 4).
     noise_std_c, seed
         Optional overrides of the plant file's sensor noise and random seed
         (e.g. a different noise realisation for a validation record).
@@ -55,8 +55,8 @@ def experiment_dataset(
     IdentificationError
         If the run did not complete (a safety stop or a board error).
     """
-    exp = load_experiment(config)
-    sim = load_sim_config(plant)
+    exp = config if isinstance(config, ExperimentConfig) else load_experiment(config)
+    sim = plant if isinstance(plant, SimConfig) else load_sim_config(plant)
     if noise_std_c is not None:
         sim = replace(sim, noise_std_c=float(noise_std_c))
     if seed is not None:
