@@ -29,6 +29,7 @@ from .model import HammersteinModel
 from .pcr.program import Program
 from .pcr.runner import RunResult, RunSettings, run_program
 from .pcr.sequencer import ProgramSequencer
+from .plant.platinum import cvd_resistance
 from .runtime.loop import ControlLoop, Sample
 from .runtime.prepare import PreparedController, prepare_controller
 from .runtime.safety import SafetyLimits
@@ -229,7 +230,7 @@ class Session:
         """The Pt film is the heater too: its resistance at each temperature (calibration's CVD)."""
         cal = self.board.calibration
         t = np.nan_to_num(np.asarray(temperature_c, dtype=float), nan=DEFAULT_TEMPERATURE_C)
-        return cal.r0_ohm * (1 + cal.a_per_c * t + cal.b_per_c2 * t * t)
+        return np.array([cvd_resistance(float(x), cal.r0_ohm, cal.a_per_c, cal.b_per_c2) for x in t.ravel()])
 
     def _keep_loop(self, loop: ControlLoop) -> None:
         self.loop = loop
