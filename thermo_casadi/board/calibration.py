@@ -106,9 +106,17 @@ class Calibration:
             return math.nan
         return cvd_temperature(self.code_to_ohm(code), self.r0_ohm, self.a_per_c, self.b_per_c2)
 
+    def ohm_to_adc_volts(self, r_ohm: float) -> float:
+        """Voltage at the ADC input for a film resistance (the amplifier's output)."""
+        return self.amp_gain * (r_ohm * self.sense_current_a - self.amp_offset_v)
+
+    def celsius_to_adc_volts(self, t_c: float) -> float:
+        """Voltage at the ADC input at temperature ``t_c``."""
+        return self.ohm_to_adc_volts(cvd_resistance(t_c, self.r0_ohm, self.a_per_c, self.b_per_c2))
+
     def ohm_to_code(self, r_ohm: float) -> int:
         """ADC code for a film resistance (rounded and clamped to the rails)."""
-        v_adc = self.amp_gain * (r_ohm * self.sense_current_a - self.amp_offset_v)
+        v_adc = self.ohm_to_adc_volts(r_ohm)
         code = round(v_adc / self.adc_vref_v * self.adc_max)
         return min(self.adc_max, max(0, code))
 

@@ -1,0 +1,295 @@
+"""Pin-level models of the board's converters, written from their datasheets.
+
+Both see only pin levels; :class:`PinBus` turns the firmware's port writes into
+those levels and the models' outputs back into port inputs. They keep a list of
+``violations``: anything the real part would not do what the firmware meant
+(a read before DRDY, a write to the data register, a wrong start bit, a DAC
+load after the wrong number of clocks), so a test can require none.
+
+AD7715 (16-bit sigma-delta ADC): every access starts with a write to the
+communication register (``0/DRDY ZERO RS1 RS0 R/W STBY G1 G0``; a 1 in the
+first bit is skipped, so idle ones never start a write), which selects the
+register of the next access: setup (8 bits), test, or data (16 bits, read
+only). DIN is latched on SCLK's rising edge, DOUT changes on the falling edge
+(SCLK idles high). A setup write with ``MD1 MD0 = 01`` starts a
+self-calibration: DRDY stays high for 9 output periods (zero- and full-scale
+calibration, 3 each, then the sinc^3 filter's 3-period settling), then falls at
+every new result; reading the data register raises it until the next one.
+RESET low returns every register to its power-on value (setup 0x28).
+
+DAC8043 (12-bit serial DAC): SRI is shifted in MSB first on CLK's rising
+edge; LD low copies the 12-bit shift register into the DAC register.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+SETUP_POWER_ON = 0x28
+CAL_PERIODS = 9
+GAINS = (1, 2, 32, 128)
+RATES = {1: (50, 60, 250, 500), 0: (20, 25, 100, 200)}  # by the setup's CLK bit
+
+
+class AD7715:
+    """The AD7715 at its pins.
+
+    Parameters
+    ----------
+    ain_volts
+        The differential input voltage at the moment of a conversion.
+    vref_v
+        Reference voltage.
+    lockstep
+        Conversions happen only when :meth:`convert_now` is called (one per
+        plant step) instead of at the programmed output rate; the register
+        and DRDY rules are the same.
+    """
+
+    def __init__(self, ain_volts: Callable[[], float], vref_v: float = 2.5, lockstep: bool = False) -> None:
+        self.ain_volts = ain_volts
+        self.vref_v = vref_v
+        self.lockstep = lockstep
+        self.violations: list[str] = []
+        self.conversions = 0
+        self.reads = 0
+        self.setup_writes = 0
+        self._sclk = self._cs = self._reset = 1
+        self._din = 1
+        self.time_s = 0.0
+        self._power_on()
+
+    # -- state --------------------------------------------------------------
+    def _power_on(self) -> None:
+        self.setup = SETUP_POWER_ON
+        self.gain_bits = 0
+        self.data = 0
+        self.calibrated = False
+        self.drdy = 1  # high: no new result
+        self._next_result_s = float("inf")
+        self._interface_reset()
+
+    def _interface_reset(self) -> None:
+        self._phase = "comm"  # comm, write, read
+        self._bits = 0
+        self._shift = 0
+        self._out = 0
+        self._out_bits = 0
+        self._target = 0
+        self.dout = 1
+
+    @property
+    def gain(self) -> int:
+        """The PGA gain selected by the last communication-register write."""
+        return GAINS[self.gain_bits]
+
+    @property
+    def update_hz(self) -> int:
+        """The output rate the setup register selects."""
+        return RATES[(self.setup >> 5) & 1][(self.setup >> 3) & 3]
+
+    @property
+    def unipolar(self) -> bool:
+        """B/U bit of the setup register."""
+        return bool(self.setup & 0x04)
+
+    def code(self) -> int:
+        """The conversion result for the present input (unipolar or bipolar coding)."""
+        v = self.ain_volts() * self.gain / self.vref_v
+        if self.unipolar:
+            raw = round(v * 65535)
+        else:
+            raw = round(32768 + v * 32767)
+        return min(65535, max(0, raw))
+
+    # -- time ---------------------------------------------------------------
+    def advance(self, t_s: float) -> None:
+        """Bring the converter up to time ``t_s`` (free-running mode)."""
+        self.time_s = t_s
+        if self.lockstep:
+            return
+        while self._next_result_s <= t_s:
+            self._result()
+            self._next_result_s += 1.0 / self.update_hz
+
+    def convert_now(self) -> None:
+        """Lock-step mode: one conversion completes now (if the part is set up)."""
+        if self.calibrated or self._next_result_s != float("inf"):
+            self.calibrated = True
+            self._result()
+
+    def next_event_s(self) -> float:
+        """When DRDY next falls by itself (``inf`` in lock-step or before a setup)."""
+        return float("inf") if self.lockstep else self._next_result_s
+
+    def _result(self) -> None:
+        self.calibrated = True
+        self.data = self.code()
+        self.drdy = 0
+        self.conversions += 1
+
+    # -- pins ---------------------------------------------------------------
+    def pins(self, sclk: int, din: int, cs: int, reset: int) -> None:
+        """New levels on the input pins; edges act as on the part."""
+        if not reset:
+            if self._reset:
+                self._power_on()
+            self._reset, self._sclk, self._din, self._cs = 0, sclk, din, cs
+            return
+        self._reset = 1
+        if cs and not self._cs and self._bits:
+            self.violations.append(f"CS raised after {self._bits} bits of a {self._phase} access")
+            self._interface_reset()
+        if not cs:
+            if sclk and not self._sclk:
+                self._rising(din)
+            elif not sclk and self._sclk:
+                self._falling()
+        else:
+            self.dout = 1  # DOUT is high-impedance with CS high: the pull-up wins
+        self._sclk, self._din, self._cs = sclk, din, cs
+
+    def _falling(self) -> None:
+        if self._phase == "read" and self._out_bits:
+            self._out_bits -= 1
+            self.dout = (self._out >> self._out_bits) & 1
+
+    def _rising(self, din: int) -> None:
+        if self._phase == "read":
+            self._bits += 1
+            if self._bits == self._target:  # done; DOUT keeps the last bit until CS rises
+                self._phase, self._bits, self._shift = "comm", 0, 0
+            return
+        if self._phase == "comm" and self._bits == 0 and din:
+            return  # waiting for the 0 that starts a write to the communication register
+        self._shift = (self._shift << 1 | din) & 0xFF
+        self._bits += 1
+        if self._bits < 8:
+            return
+        byte = self._shift
+        self._bits = 0
+        if self._phase == "comm":
+            self._comm(byte)
+        else:
+            self._write_register(byte)
+
+    def _comm(self, byte: int) -> None:
+        if byte & 0x40:
+            self.violations.append(f"communication register 0x{byte:02X}: its ZERO bit must be 0")
+            return
+        self.gain_bits = byte & 0x03
+        register = (byte >> 4) & 0x03
+        read = bool(byte & 0x08)
+        if register == 0:  # the communication register itself
+            if read:
+                self._start_read(byte & 0x7F | self.drdy << 7, 8)
+            return
+        if register == 2:
+            self.violations.append("access to the test register (factory use only)")
+            return
+        if register == 3:
+            if not read:
+                self.violations.append("write to the data register (it is read-only)")
+                return
+            if self.drdy:
+                self.violations.append("data register read before DRDY fell (no new result)")
+            elif not self.calibrated:
+                self.violations.append("data register read before any setup")
+            self.reads += 1
+            self._start_read(self.data, 16)
+            self.drdy = 1  # read: high until the next result
+            return
+        if read:
+            self._start_read(self.setup, 8)
+        else:
+            self._phase, self._target = "write", 1
+
+    def _write_register(self, byte: int) -> None:
+        self.setup = byte
+        self.setup_writes += 1
+        self._phase = "comm"
+        mode = byte >> 6
+        self.drdy = 1
+        if mode == 1:  # self-calibration, then the first result
+            self.calibrated = False
+            self._next_result_s = self.time_s + CAL_PERIODS / self.update_hz
+        elif mode == 0:
+            self._next_result_s = self.time_s + 3 / self.update_hz
+        else:
+            self.violations.append(f"setup 0x{byte:02X}: system calibration needs external inputs")
+            self._next_result_s = float("inf")
+
+    def _start_read(self, value: int, bits: int) -> None:
+        self._phase, self._out, self._out_bits, self._target, self._bits = "read", value, bits, bits, 0
+
+
+@dataclass
+class DAC8043:
+    """The DAC8043 at its pins: shift register, DAC register, and every load seen."""
+
+    code: int = 0
+    shift: int = 0
+    clocks: int = 0
+    loads: list[int] = field(default_factory=list)
+    violations: list[str] = field(default_factory=list)
+    _clk: int = 0
+    _ld: int = 1
+
+    def pins(self, clk: int, sri: int, ld: int) -> None:
+        """New levels on CLK, SRI and LD."""
+        if clk and not self._clk:
+            if not ld:
+                self.violations.append("CLK rose while LD was low (the DAC register follows the shift register)")
+            self.shift = (self.shift << 1 | sri) & 0xFFF
+            self.clocks += 1
+        if not ld and self._ld:
+            if self.clocks != 12:
+                self.violations.append(f"LD after {self.clocks} clocks, not 12")
+            self.code = self.shift
+            self.loads.append(self.code)
+            self.clocks = 0
+        self._clk, self._ld = clk, ld
+
+
+class PinBus:
+    """Port latches of the firmware -> model pins -> port inputs.
+
+    Parameters
+    ----------
+    pins
+        Role -> pin name (``"P1.2"``), as in the board YAML.
+    adc, dac
+        The models.
+    """
+
+    def __init__(self, pins: dict[str, str], adc: AD7715, dac: DAC8043) -> None:
+        self.adc = adc
+        self.dac = dac
+        self.where = {role: (int(p[1]), int(p[3])) for role, p in pins.items()}
+        self.latch = {1: 0xFF, 3: 0xFF}
+        self.fan_level = 1
+
+    def level(self, role: str) -> int:
+        """The level the firmware drives on ``role``'s pin."""
+        port, bit = self.where[role]
+        return (self.latch[port] >> bit) & 1
+
+    def write(self, port: int, latch: int) -> None:
+        """The firmware wrote ``latch`` to ``port``: update the models."""
+        if port not in self.latch:
+            return
+        self.latch[port] = latch
+        lv = self.level
+        self.adc.pins(lv("adc_sclk"), lv("adc_din"), lv("adc_cs"), lv("adc_reset"))
+        self.dac.pins(lv("dac_clk"), lv("dac_sri"), lv("dac_ld"))
+        self.fan_level = lv("fan")
+
+    def outside(self) -> dict[int, int]:
+        """Levels the models drive on the input pins, per port (1 elsewhere)."""
+        out = {1: 0xFF, 3: 0xFF}
+        for role, value in (("adc_dout", self.adc.dout), ("adc_drdy", self.adc.drdy)):
+            port, bit = self.where[role]
+            if not value:
+                out[port] &= ~(1 << bit) & 0xFF
+        return out
