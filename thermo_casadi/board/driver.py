@@ -481,6 +481,19 @@ def _as_sim_config(plant: SimConfig | HammersteinModel | str | Path | None) -> S
     return load_sim_config(plant)
 
 
+#: Devices started in this process: the Python simulated board, and the board's C
+#: firmware compiled for the host against pin-level models of its converters.
+SIMULATED_DEVICES = ("sim", "fw")
+
+
+def _simulated_board(device: str, config: SimConfig, clock: Clock) -> SimulatedBoard:
+    if device == "fw":
+        from ..firmware.hostboard import FirmwareBoard  # the firmware package builds on this one
+
+        return FirmwareBoard(config, clock)
+    return SimulatedBoard(config, clock)
+
+
 def _as_faults(faults: Faults | str | Path | None) -> Faults | None:
     if faults is None or isinstance(faults, Faults):
         return faults
@@ -544,19 +557,19 @@ def open_board(
     """
     cal = _as_calibration(calibration)
     sim: SimulatedBoard | None = None
-    if device == "sim":
+    if device in SIMULATED_DEVICES:
         if clock not in CLOCKS:
             raise ConfigError(f"clock = {clock!r}: expected one of {', '.join(CLOCKS)}")
         config = _as_sim_config(plant)
         extra = _as_faults(faults)
         if extra is not None:
             config = config.replace(faults=extra)
-        sim = SimulatedBoard(config, clock).start()
+        sim = _simulated_board(device, config, clock).start()
         cal = cal or config.sensor
         url = sim.port
     else:
         if plant is not None or faults is not None:
-            raise ConfigError(f"plant and faults apply to device 'sim' only, not to {device!r}")
+            raise ConfigError(f"plant and faults apply to devices 'sim' and 'fw' only, not to {device!r}")
         url = device
     try:
         port = serial.serial_for_url(url, baudrate=baudrate, timeout=timeout_s, write_timeout=timeout_s)
@@ -569,7 +582,7 @@ def open_board(
         calibration=cal,
         timeout_s=timeout_s,
         retries=retries,
-        device="sim:" + url if sim else device,
+        device=f"{device}:{url}" if sim else device,
         simulator=sim,
     )
     try:

@@ -400,7 +400,7 @@ class FrameParser:
     any garbage is always recovered.
     """
 
-    __slots__ = ("_buf", "_escape", "_in_frame", "_need", "errors", "garbage_bytes")
+    __slots__ = ("_buf", "_escape", "_in_frame", "_need", "crc_errors", "errors", "garbage_bytes")
 
     def __init__(self) -> None:
         self._buf = bytearray()
@@ -408,6 +408,7 @@ class FrameParser:
         self._escape = False
         self._need = 0
         self.errors = 0  # frames dropped for a bad CRC, bad length or broken escape
+        self.crc_errors = 0  # of which: complete frames whose CRC failed (the board answers BAD_CRC)
         self.garbage_bytes = 0  # bytes seen outside any frame
 
     @property
@@ -456,6 +457,7 @@ class FrameParser:
                     out.append(Frame(tag=body[1], code=body[2], payload=body[3:]))
                 else:
                     self.errors += 1
+                    self.crc_errors += 1
                 self._in_frame = False
                 buf.clear()
         return out

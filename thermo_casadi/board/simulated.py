@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import contextlib
 import errno
+from collections.abc import Callable
 import os
 import random
 import select
@@ -63,6 +64,9 @@ WATCHDOG_MIN_MS = 10
 #: The over-temperature latch clears only this far below the cutoff.
 OVERTEMP_HYSTERESIS_C = 10.0
 
+#: The board's answer to a complete frame whose CRC failed (its tag could not be trusted).
+BAD_CRC_REPLY = encode(ErrorReply(ErrorCode.BAD_CRC, 0), 0)
+
 _REQUEST_LENGTHS = {
     Cmd.IDENTIFY: 0,
     Cmd.READ: 0,
@@ -100,20 +104,26 @@ class Firmware:
         Plant, electronics, firmware settings and timed faults.
     clock
         ``"lockstep"`` or ``"realtime"``.
+    now
+        The wall clock of the watchdog (default ``time.monotonic``; the
+        conformance tests give the C firmware and this one the same virtual clock).
     """
 
-    def __init__(self, config: SimConfig, clock: Clock = "lockstep") -> None:
+    def __init__(
+        self, config: SimConfig, clock: Clock = "lockstep", now: Callable[[], float] = time.monotonic
+    ) -> None:
         if clock not in CLOCKS:
             raise ValueError(f"clock = {clock!r}: expected one of {', '.join(CLOCKS)}")
         self.config = config
         self.clock = clock
+        self.now = now
         self.sensor = config.sensor
         self.plant = config.build_plant()
         self.noise = random.Random(config.seed)
         self.counters = BoardCounters()
         self.sim_time_s = 0.0  # plant time since start (virtual in lock-step)
         self._plant_time_s = 0.0
-        self._wall_start = time.monotonic()
+        self._wall_start = now()
         self.overtemp_code = self.sensor.celsius_to_code(config.overtemp_c)
         self.clear_code = self.sensor.celsius_to_code(config.overtemp_c - OVERTEMP_HYSTERESIS_C)
         self.dead = False
@@ -128,7 +138,7 @@ class Firmware:
         self.watchdog_ms = round(self.config.watchdog_s * 1000)
         self.latched = False
         self.pending = Status.RESET  # flags reported once
-        self.last_valid_wall = time.monotonic()
+        self.last_valid_wall = self.now()
         self.time_origin_s = self.sim_time_s  # the board's ms counter restarts at power-on
         self._last: tuple[int, int, bytes, bytes] | None = None  # tag, code, payload, reply
         if not first:
@@ -193,7 +203,7 @@ class Firmware:
     # -- time ---------------------------------------------------------------
     def advance(self, wall: float | None = None) -> None:
         """Real time: bring the plant up to the wall clock; both clocks: watchdog and timed faults."""
-        wall = time.monotonic() if wall is None else wall
+        wall = self.now() if wall is None else wall
         if self.clock == "realtime":
             target = wall - self._wall_start
             n = int((target - self._plant_time_s) / REALTIME_STEP_S)
@@ -210,7 +220,8 @@ class Firmware:
         if not self._reset_done and self.sim_time_s >= f.reset_at_s:
             self._reset_done = True
             self._power_on()
-        if self.dac_code > 0 and wall - self.last_valid_wall > self.watchdog_ms / 1000.0:
+        # compared in ms with a ns of slack: float sums of sample periods must not trip it early
+        if self.dac_code > 0 and (wall - self.last_valid_wall) * 1000.0 > self.watchdog_ms + 1e-6:
             # heater off until the host sends a DAC value again
             self.counters.watchdog_trips += 1
             self.dac_code = 0
@@ -229,7 +240,7 @@ class Firmware:
     # -- frames -----------------------------------------------------------------
     def handle(self, frame: Frame, wall: float | None = None) -> bytes | None:
         """Execute one valid frame and return the reply bytes (``None``: the board is dead)."""
-        wall = time.monotonic() if wall is None else wall
+        wall = self.now() if wall is None else wall
         self.advance(wall)
         if self.dead:
             return None
@@ -238,10 +249,27 @@ class Firmware:
         if self._last is not None and self._last[:3] == (frame.tag, frame.code, frame.payload):
             self.counters.duplicates += 1  # a retry: answer again, do not execute again
             return self._last[3]
+        resets = self.counters.resets
         reply = self._execute(frame)
         data = encode(reply, frame.tag)
-        self._last = (frame.tag, frame.code, frame.payload, data)
+        if self.counters.resets == resets:  # a reset during the step wiped the cache with the RAM
+            self._last = (frame.tag, frame.code, frame.payload, data)
         return data
+
+    def receive(self, data: bytes, parser: FrameParser, wall: float | None = None) -> bytes:
+        """Bytes in, reply bytes out (no line faults): what the board sends for ``data``.
+
+        Every complete frame whose CRC fails is answered at once with ERROR
+        BAD_CRC (tag 0), in order with the other replies.
+        """
+        out = bytearray()
+        for b in data:
+            crc_before = parser.crc_errors
+            for frame in parser.feed(bytes((b,))):
+                out += self.handle(frame, wall) or b""
+            if parser.crc_errors > crc_before and not self.dead:
+                out += BAD_CRC_REPLY
+        return bytes(out)
 
     def _execute(self, frame: Frame) -> Message:
         code = frame.code
@@ -306,7 +334,7 @@ class Firmware:
             dt = self.config.sample_time_s
             self.plant.step(self.heater_volts(), dt, self.fan)
             self.sim_time_s += dt
-            self._check(time.monotonic())
+            self._check(self.now())
         return reply
 
 
@@ -386,13 +414,13 @@ class SimulatedBoard:
                         if exc.errno not in (errno.EIO, errno.EAGAIN):
                             raise
                         data = b""
-                    crc_before = parser.errors
-                    frames = parser.feed(data)
-                    for frame in frames:
-                        self._on_frame(frame, now)
-                    if parser.errors > crc_before and not frames and not fw.dead:
-                        # tell the host at once that its frame arrived broken (it retries)
-                        self._send(encode(ErrorReply(ErrorCode.BAD_CRC, 0), 0), corrupt_ok=False)
+                    for b in data:  # byte by byte, as the firmware's UART sees them
+                        crc_before = parser.crc_errors
+                        for frame in parser.feed(bytes((b,))):
+                            self._on_frame(frame, now)
+                        if parser.crc_errors > crc_before and not fw.dead:
+                            # tell the host at once that its frame arrived broken (it retries)
+                            self._send(BAD_CRC_REPLY, corrupt_ok=False)
                 with self._lock:
                     fw.advance(now)
         except BaseException as exc:

@@ -38,6 +38,9 @@ from .models import AD7715, DAC8043, PinBus
 
 _PIN_CALLBACK = ctypes.CFUNCTYPE(None, ctypes.c_uint8, ctypes.c_uint8)
 TX_BUFFER = 4096
+#: Real-time clock: the board has been powered this long when the host opens it (the
+#: AD7715's power-on self-calibration takes 9 output periods, 180 ms at 50 Hz).
+BOOT_S = 0.3
 EXCHANGE_REPLY = Cmd.EXCHANGE | REPLY
 
 
@@ -129,10 +132,14 @@ class HostFirmware:
 
     def _on_pins(self, port: int, latch: int) -> None:
         self.bus.write(port, latch)
-        self.sync_inputs()
+        adc = self.bus.adc
+        if (adc.dout, adc.drdy) != self._seen:
+            self.sync_inputs()
 
     def sync_inputs(self) -> None:
         """Copy the models' output levels onto the firmware's input pins."""
+        adc = self.bus.adc
+        self._seen = (adc.dout, adc.drdy)
         for port, value in self.bus.outside().items():
             self._outside[port] = value
 
@@ -220,6 +227,11 @@ class FirmwareEngine:
         if self.clock == "lockstep":
             self._convert()
 
+    def boot(self) -> None:
+        """Real-time clock: run the board for :data:`BOOT_S` before anyone talks to it."""
+        if self.clock == "realtime" and self._wall_ms == 0:
+            self.run_realtime(BOOT_S)
+
     @property
     def violations(self) -> list[str]:
         """Everything the converter models objected to so far."""
@@ -253,7 +265,9 @@ class FirmwareEngine:
         for frame in self._out.feed(sent):
             self.counters.replies += 1
             encoded = bytes(frame.payload)
-            if frame.tag != 0 and (frame.tag, frame.code, encoded) == self._last_key():
+            if frame.tag == 0:  # ERROR BAD_CRC: not an answer to any request
+                continue
+            if (frame.tag, frame.code, encoded) == self._last_key():  # the cached reply, re-sent
                 self.counters.duplicates += 1
                 continue
             self._last_reply = bytes((frame.tag, frame.code)) + encoded
@@ -267,15 +281,26 @@ class FirmwareEngine:
 
     # -- time -------------------------------------------------------------------
     def step(self, ms: int) -> bytes:
-        """Advance plant and firmware by ``ms`` (lock-step: one sample, or idle time)."""
+        """Advance plant and firmware by ``ms`` (lock-step: one sample, or idle time).
+
+        Longer spans go in pieces of at most one sample period, each ending with
+        a conversion, as the AD7715 would deliver them; the firmware's main loop
+        runs after the timer ticks and before the conversion, so a watchdog that
+        expires during the piece acts before the cutoff sees the new temperature.
+        """
+        out = bytearray()
         w = self.world
-        w.plant.step(w.heater_volts(self.dac.code), ms / 1000.0, self.fan_on)
-        w.time_s += ms / 1000.0
-        if self._faults_due():
-            return self._convert()
-        self.fw.tick(ms)
+        while ms > 0:
+            piece = min(ms, self.dt_ms)
+            ms -= piece
+            w.plant.step(w.heater_volts(self.dac.code), piece / 1000.0, self.fan_on)
+            w.time_s += piece / 1000.0
+            if not self._faults_due():
+                self.fw.tick(piece)
+                out += self.fw.poll()
+            out += self._convert()
         self.counters.dac_loads = len(self.dac.loads)
-        return self._convert()
+        return b"" if w.dead else bytes(out)
 
     def _faults_due(self) -> bool:
         """Dead board / one reset from the schedule; True when the firmware just restarted."""
@@ -330,6 +355,8 @@ class FirmwareBoard(SimulatedBoard):
 
     def __init__(self, config: SimConfig | None = None, clock: Clock = "lockstep", spec: BoardSpec | None = None) -> None:
         super().__init__(config, clock)
+        del self.firmware  # the Python firmware of the base class: the C one answers here
+        self.clock = clock
         self.engine = FirmwareEngine(self.config, clock, spec)
 
     @property
@@ -339,7 +366,10 @@ class FirmwareBoard(SimulatedBoard):
 
     def _serve(self) -> None:
         engine = self.engine
+        engine.boot()
         start = last_input = time.monotonic()
+        if self.clock == "realtime":
+            start -= BOOT_S
         grace = self.config.sample_time_s
         requests = FrameParser()
         pending = bytearray()

@@ -263,12 +263,28 @@ class PinBus:
         The models.
     """
 
+    ADC_INPUTS = ("adc_sclk", "adc_din", "adc_cs", "adc_reset")
+    DAC_INPUTS = ("dac_clk", "dac_sri", "dac_ld")
+
     def __init__(self, pins: dict[str, str], adc: AD7715, dac: DAC8043) -> None:
         self.adc = adc
         self.dac = dac
         self.where = {role: (int(p[1]), int(p[3])) for role, p in pins.items()}
         self.latch = {1: 0xFF, 3: 0xFF}
         self.fan_level = 1
+        self._adc_mask = self._masks(self.ADC_INPUTS)
+        self._dac_mask = self._masks(self.DAC_INPUTS)
+        self._fan = self.where["fan"]
+        self._adc_pins = [self.where[r] for r in self.ADC_INPUTS]
+        self._dac_pins = [self.where[r] for r in self.DAC_INPUTS]
+        self._outputs = (self.where["adc_dout"], self.where["adc_drdy"])
+
+    def _masks(self, roles: tuple[str, ...]) -> dict[int, int]:
+        out = {1: 0, 3: 0}
+        for role in roles:
+            port, bit = self.where[role]
+            out[port] |= 1 << bit
+        return out
 
     def level(self, role: str) -> int:
         """The level the firmware drives on ``role``'s pin."""
@@ -276,20 +292,24 @@ class PinBus:
         return (self.latch[port] >> bit) & 1
 
     def write(self, port: int, latch: int) -> None:
-        """The firmware wrote ``latch`` to ``port``: update the models."""
-        if port not in self.latch:
+        """The firmware wrote ``latch`` to ``port``: update the models whose pins changed."""
+        old = self.latch.get(port)
+        if old is None:
             return
         self.latch[port] = latch
-        lv = self.level
-        self.adc.pins(lv("adc_sclk"), lv("adc_din"), lv("adc_cs"), lv("adc_reset"))
-        self.dac.pins(lv("dac_clk"), lv("dac_sri"), lv("dac_ld"))
-        self.fan_level = lv("fan")
+        changed = old ^ latch
+        lt = self.latch
+        if changed & self._adc_mask[port]:
+            self.adc.pins(*((lt[p] >> b) & 1 for p, b in self._adc_pins))
+        if changed & self._dac_mask[port]:
+            self.dac.pins(*((lt[p] >> b) & 1 for p, b in self._dac_pins))
+        p, b = self._fan
+        self.fan_level = (lt[p] >> b) & 1
 
     def outside(self) -> dict[int, int]:
         """Levels the models drive on the input pins, per port (1 elsewhere)."""
         out = {1: 0xFF, 3: 0xFF}
-        for role, value in (("adc_dout", self.adc.dout), ("adc_drdy", self.adc.drdy)):
-            port, bit = self.where[role]
+        for (port, bit), value in zip(self._outputs, (self.adc.dout, self.adc.drdy), strict=True):
             if not value:
                 out[port] &= ~(1 << bit) & 0xFF
         return out

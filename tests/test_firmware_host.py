@@ -1,0 +1,209 @@
+"""The board's C firmware compiled with gcc: byte-identical to the Python board, and the driver's tests on it."""
+
+from __future__ import annotations
+
+import random
+import re
+import time
+
+import pytest
+
+import tests.test_board as driver_tests
+from tests.conftest import REPO
+from tests.firmware_helpers import PythonReference, need, random_request
+from thermo_casadi.board import Faults, default_sim_config, open_board
+from thermo_casadi.board.protocol import encode_frame
+from thermo_casadi.firmware.hostboard import FirmwareEngine
+from thermo_casadi.firmware.hostbuild import host_sources
+
+QUIET = default_sim_config().replace(noise_std_c=0.0)
+
+
+@pytest.fixture(autouse=True)
+def _gcc() -> None:
+    need("gcc")
+
+
+def doc_examples() -> list[tuple[str, bytes]]:
+    """Every (name, bytes) row of the byte-level example table in docs/protocol.md."""
+    text = (REPO / "docs" / "protocol.md").read_text()
+    rows = re.findall(r"^\| ([^|]+?) \| `([0-9a-f ]+)` \|$", text, flags=re.M)
+    return [(name, bytes.fromhex(hexes)) for name, hexes in rows]
+
+
+def test_every_doc_example_gets_the_same_reply_from_c_and_python() -> None:
+    examples = doc_examples()
+    assert len(examples) == 18
+    requests = [data for _, data in examples if data[3] < 0x80]
+    assert len(requests) == 8
+    c, py = FirmwareEngine(QUIET), PythonReference(QUIET)
+    for data in requests:
+        reply = c.feed(data)
+        assert reply and reply == py.feed(data), data.hex(" ")
+
+
+def test_the_c_firmware_sends_the_doc_replies_byte_for_byte() -> None:
+    doc = dict(doc_examples())
+    assert FirmwareEngine(QUIET).feed(doc["IDENTIFY"]) == doc["IDENTIFY reply"]
+    fw = FirmwareEngine(QUIET)
+    assert fw.feed(doc["HEARTBEAT"]) == doc["HEARTBEAT reply (power-on)"]
+    assert fw.feed(doc["WATCHDOG 500 ms"]) == doc["WATCHDOG reply"]
+    assert fw.feed(doc["SET_FAN on"]) == doc["SET_FAN reply"]
+    assert fw.feed(doc["SET_DAC 2457 (3.0 V)"]) == doc["SET_DAC reply"]
+    assert fw.feed(encode_frame(8, 0x33)) == doc["ERROR: unknown command 0x33"]
+    broken = bytearray(doc["HEARTBEAT"])
+    broken[4] ^= 0x01
+    assert fw.feed(bytes(broken)) == doc["ERROR: bad CRC (tag 0)"]
+    hot = FirmwareEngine(QUIET.replace(overtemp_c=30.0))
+    hot.feed(encode_frame(1, 4, b"\x01"))  # fan on
+    while not hot.feed(encode_frame(2, 5, (4000).to_bytes(2, "big")))[-3] & 0x01:  # until latched
+        hot.feed(encode_frame(3, 7))  # another tag, so the next EXCHANGE is not a retry
+    assert hot.feed(doc["CLEAR_LATCH"]) == doc["CLEAR_LATCH reply (still hot)"]
+    assert fw.violations == [] and hot.violations == []
+
+
+def _conformance(n: int, config_name: str, seed: int) -> None:
+    configs = {
+        "latching": QUIET.replace(overtemp_c=60.0),
+        "faults": QUIET.replace(faults=Faults(reset_at_s=4.0, sensor_short_at_s=7.0, sensor_open_at_s=10.0)),
+    }
+    config = configs[config_name]
+    c, py = FirmwareEngine(config), PythonReference(config)
+    rng = random.Random(seed)
+    previous = b""
+    for i in range(n):
+        request = random_request(rng, previous)
+        previous = request
+        got, want = c.feed(request), py.feed(request)
+        assert got == want, f"request {i} {request.hex(' ')}: C {got.hex(' ')} Python {want.hex(' ')}"
+    counters = py.fw.counters
+    assert counters.duplicates > n // 20 and counters.watchdog_trips > 0  # the stream exercised them
+    if config_name == "latching":
+        assert counters.over_temperature_trips > 0
+    else:
+        assert counters.resets == 1 and py.fw.sensor_fault()
+    assert c.violations == []
+
+
+@pytest.mark.parametrize("config_name", ["latching", "faults"])
+def test_a_random_stream_gets_byte_identical_replies(config_name: str) -> None:
+    _conformance(1500, config_name, seed=11)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("config_name", ["latching", "faults"])
+def test_ten_thousand_random_requests_get_byte_identical_replies(config_name: str) -> None:
+    _conformance(10_000, config_name, seed=2026)
+
+
+# -- the driver's board tests, on --device fw ------------------------------------------------
+SLOW = pytest.mark.slow  # thousands of exchanges through ~80 pin changes each
+DRIVER_TESTS = [
+    "test_lockstep_readings_are_the_model_simulation",
+    pytest.param("test_a_model_object_is_a_plant", marks=SLOW),
+    pytest.param("test_retries_recover_from_drops_corruption_and_garbage", marks=SLOW),
+    "test_over_temperature_cutoff_latches_until_cleared_below_the_limit",
+    "test_sensor_open_and_short_read_at_the_rails",
+    "test_board_reset_is_detected",
+    "test_detached_heater_stops_heating_but_reports_the_dac",
+    pytest.param("test_supply_limit_and_nonlinearity_shape_the_heating", marks=SLOW),
+    "test_reply_delay_beyond_the_timeout_is_a_timeout_not_a_wrong_answer",
+    "test_seeded_noise_does_not_depend_on_other_commands",
+]
+
+
+@pytest.mark.parametrize("name", DRIVER_TESTS)
+def test_driver_board_tests_pass_on_the_host_compiled_firmware(
+    name: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    def open_fw(device: str, **kw: object):  # type: ignore[no-untyped-def]
+        assert device == "sim"
+        return open_board("fw", **kw)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(driver_tests, "open_board", open_fw)
+    test = getattr(driver_tests, name)
+    marks = [m for m in getattr(test, "pytestmark", []) if m.name == "parametrize"]
+    for args in marks[0].args[1] if marks else [()]:
+        test(*args)
+
+
+def test_identify_and_heater_off_on_close() -> None:
+    with open_board("fw", plant=QUIET) as board:
+        info = board.info
+        assert info is not None and (info.simulated, info.lockstep, info.sample_period_s) == (True, True, 0.055)
+        assert board.device.startswith("fw:/dev/")
+        assert board.exchange(3.0).dac_code == 2457
+        engine = board.simulator.engine
+        assert engine.dac.code == 2457  # on the DAC8043's pins
+    assert engine.dac.code == 0 and engine.violations == []  # close() switched the heater off first
+
+
+def test_watchdog_trips_on_the_dac_pins_when_the_host_goes_quiet() -> None:
+    with open_board("fw", plant=QUIET, clock="realtime") as board:
+        assert board.configure_watchdog(0.1) == 0.1
+        assert board.exchange(2.0).dac_code > 0
+        dac = board.simulator.engine.dac
+        t0 = time.monotonic()
+        while dac.code > 0 and time.monotonic() - t0 < 2.0:
+            time.sleep(0.01)
+        assert dac.code == 0 and time.monotonic() - t0 < 1.0
+        r = board.read()
+        assert r.watchdog_tripped and r.dac_code == 0 and not r.heater_on
+        assert not board.read().watchdog_tripped  # reported once
+        assert board.exchange(2.0).heater_on and dac.code > 0
+
+
+def test_watchdog_trips_in_lockstep_when_the_host_is_silent() -> None:
+    with open_board("fw", plant=QUIET) as board:
+        board.configure_watchdog(0.05)
+        assert board.exchange(2.0).heater_on
+        time.sleep(0.3)  # more than a sample period of silence runs on the board
+        r = board.read()
+        assert r.watchdog_tripped and not r.heater_on
+
+
+def test_a_dead_firmware_board_times_out_and_its_heater_is_unpowered() -> None:
+    with open_board("fw", faults=Faults(stop_answering_at_s=0.55), timeout_s=0.05, retries=1) as board:
+        for _ in range(10):
+            board.exchange(1.0)
+        with pytest.raises(Exception, match="no reply to Exchange"):
+            board.exchange(1.0)
+        engine = board.simulator.engine
+        assert engine.world.heater_volts(engine.dac.code) == 0.0
+
+
+# -- pin level ----------------------------------------------------------------------------------
+def _mutated(old: str, new: str) -> dict[str, str]:
+    hal = host_sources()["hal.c"]
+    assert old in hal
+    return {"hal.c": hal.replace(old, new)}
+
+
+READ_ON_WRONG_EDGE = _mutated(
+    "        PIN_LO(PIN_ADC_SCLK);\n        PIN_HI(PIN_ADC_SCLK);\n        b = (b << 1) | PIN_GET(PIN_ADC_DOUT);",
+    "        b = (b << 1) | PIN_GET(PIN_ADC_DOUT);\n        PIN_LO(PIN_ADC_SCLK);\n        PIN_HI(PIN_ADC_SCLK);",
+)
+WRITE_ON_WRONG_EDGE = _mutated(
+    "        PIN_SET(PIN_ADC_DIN, (b & 0x80) != 0);\n        PIN_HI(PIN_ADC_SCLK);",
+    "        PIN_HI(PIN_ADC_SCLK);\n        PIN_SET(PIN_ADC_DIN, (b & 0x80) != 0);",
+)
+
+
+def _read_code(engine: FirmwareEngine) -> int:
+    reply = engine.feed(encode_frame(1, 2))
+    return int.from_bytes(reply[10:12], "big") if len(reply) == 17 else -1
+
+
+def test_firmware_that_samples_dout_on_the_wrong_edge_reads_wrong_codes() -> None:
+    good = FirmwareEngine(QUIET)
+    bad = FirmwareEngine(QUIET, overrides=READ_ON_WRONG_EDGE)
+    truth = QUIET.sensor.celsius_to_code(25.0)
+    assert _read_code(good) == truth
+    assert _read_code(bad) != truth
+
+
+def test_firmware_that_changes_din_after_the_rising_edge_never_sets_the_adc_up() -> None:
+    bad = FirmwareEngine(QUIET, overrides=WRITE_ON_WRONG_EDGE)
+    assert bad.violations or bad.adc.setup_writes == 0 or bad.adc.setup != 0x64
+    reply = bad.feed(encode_frame(1, 2))
+    assert reply[-3] & 0x02  # no valid conversion: SENSOR_OPEN, heater held off
