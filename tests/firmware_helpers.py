@@ -65,10 +65,14 @@ def random_request(rng: random.Random, previous: bytes) -> bytes:
         return bytes((0x7E, n)) + bytes(rng.randrange(256) for _ in range(rng.randrange(0, 20)))
     if r < 0.90:
         code = rng.choice((0, 9, 0x33, 0x7F, 0x81, 0x85, 0xFF))
-        return encode_frame(rng.randrange(1, 256), code, bytes(rng.randrange(256) for _ in range(rng.randrange(4))))
+        return encode_frame(
+            rng.randrange(1, 256), code, bytes(rng.randrange(256) for _ in range(rng.randrange(4)))
+        )
     if r < 0.95:
         code = rng.choice((1, 2, 3, 4, 5, 6, 7, 8))
-        return encode_frame(rng.randrange(1, 256), code, bytes(rng.randrange(256) for _ in range(rng.randrange(17))))
+        return encode_frame(
+            rng.randrange(1, 256), code, bytes(rng.randrange(256) for _ in range(rng.randrange(17)))
+        )
     return bytes(rng.randrange(256) for _ in range(rng.randrange(1, 12)))
 
 

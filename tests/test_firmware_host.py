@@ -1,4 +1,4 @@
-"""The board's C firmware compiled with gcc: byte-identical to the Python board, and the driver's tests on it."""
+"""The board's C firmware compiled with gcc: byte-identical to the Python board; the driver's tests on it."""
 
 from __future__ import annotations
 
@@ -130,7 +130,11 @@ def test_driver_board_tests_pass_on_the_host_compiled_firmware(
 def test_identify_and_heater_off_on_close() -> None:
     with open_board("fw", plant=QUIET) as board:
         info = board.info
-        assert info is not None and (info.simulated, info.lockstep, info.sample_period_s) == (True, True, 0.055)
+        assert info is not None and (info.simulated, info.lockstep, info.sample_period_s) == (
+            True,
+            True,
+            0.055,
+        )
         assert board.device.startswith("fw:/dev/")
         assert board.exchange(3.0).dac_code == 2457
         engine = board.simulator.engine
@@ -179,10 +183,9 @@ def _mutated(old: str, new: str) -> dict[str, str]:
     return {"hal.c": hal.replace(old, new)}
 
 
-READ_ON_WRONG_EDGE = _mutated(
-    "        PIN_LO(PIN_ADC_SCLK);\n        PIN_HI(PIN_ADC_SCLK);\n        b = (b << 1) | PIN_GET(PIN_ADC_DOUT);",
-    "        b = (b << 1) | PIN_GET(PIN_ADC_DOUT);\n        PIN_LO(PIN_ADC_SCLK);\n        PIN_HI(PIN_ADC_SCLK);",
-)
+_CLOCK = "        PIN_LO(PIN_ADC_SCLK);\n        PIN_HI(PIN_ADC_SCLK);\n"
+_SAMPLE = "        b = (b << 1) | PIN_GET(PIN_ADC_DOUT);\n"
+READ_ON_WRONG_EDGE = _mutated(_CLOCK + _SAMPLE, _SAMPLE + _CLOCK)  # DOUT sampled before the falling edge
 WRITE_ON_WRONG_EDGE = _mutated(
     "        PIN_SET(PIN_ADC_DIN, (b & 0x80) != 0);\n        PIN_HI(PIN_ADC_SCLK);",
     "        PIN_HI(PIN_ADC_SCLK);\n        PIN_SET(PIN_ADC_DIN, (b & 0x80) != 0);",

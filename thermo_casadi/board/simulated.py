@@ -20,13 +20,13 @@ from __future__ import annotations
 
 import contextlib
 import errno
-from collections.abc import Callable
 import os
 import random
 import select
 import threading
 import time
 import tty
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Literal
 

@@ -20,6 +20,7 @@ from . import (
     compare_cmd,
     demo_cmd,
     experiment_cmd,
+    firmware_cmd,
     gui_cmd,
     identify_cmd,
     limits_cmd,
@@ -41,6 +42,7 @@ COMMAND_MODULES = [
     gui_cmd,
     demo_cmd,
     limits_cmd,
+    firmware_cmd,
 ]
 
 

@@ -167,7 +167,9 @@ def default_board_spec() -> BoardSpec:
 def _pin(reader: ConfigReader, role: str) -> str:
     value = str(reader.raw(role)).strip().upper().replace("_", ".")
     if not re.fullmatch(r"P[13]\.[0-7]", value) or value not in USABLE_PINS:
-        raise reader.error(role, reader.raw(role), f"one of {', '.join(USABLE_PINS)} (P3.0/P3.1 are the UART)")
+        raise reader.error(
+            role, reader.raw(role), f"one of {', '.join(USABLE_PINS)} (P3.0/P3.1 are the UART)"
+        )
     return value
 
 

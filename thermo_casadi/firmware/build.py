@@ -22,7 +22,9 @@ from .boardfile import IRAM_BYTES, SOURCE_DIR, SOURCES, BoardSpec, config_header
 #: interrupt (measured as the highest SP in s51 runs, rounded up; docs/firmware.md).
 STACK_RESERVE_BYTES = 18
 SDCC_FLAGS = ("-mmcs51", "--opt-code-size", "--model-small")
-INSTALL_HINT = "install it with 'apt-get install sdcc sdcc-ucsim' (Debian/Ubuntu) or from https://sdcc.sourceforge.net"
+INSTALL_HINT = (
+    "install it with 'apt-get install sdcc sdcc-ucsim' (Debian/Ubuntu) or from https://sdcc.sourceforge.net"
+)
 
 
 class FirmwareBuildError(ThermoCasadiError):
@@ -98,8 +100,34 @@ def compile_firmware(spec: BoardSpec, work: Path, header: str | None = None) -> 
     for name in ("main.c", *SOURCES):
         _run([sdcc, *SDCC_FLAGS, "-c", name], work)
         rels.append(name[:-2] + ".rel")
-    _run([sdcc, *SDCC_FLAGS, "--code-size", "65536", "--iram-size", "256", *rels, "-o", "firmware.ihx"], work)
+    try:
+        _run(
+            [sdcc, *SDCC_FLAGS, "--code-size", "65536", "--iram-size", "256", *rels, "-o", "firmware.ihx"],
+            work,
+        )
+    except FirmwareBuildError as exc:
+        if "internal RAM" not in str(exc):
+            raise
+        # direct-addressed variables must sit below 0x80, so the linker gives up first: name the figure
+        need = static_ram_estimate(work) + STACK_RESERVE_BYTES
+        check_sizes(spec, 0, need)
+        raise
     return work / "firmware.ihx"
+
+
+def static_ram_estimate(work: Path) -> int:
+    """Internal RAM the compiled modules ask for (banks, bits, overlay, data), from the ``.rel`` files."""
+    sizes: dict[str, list[int]] = {}
+    for rel in work.glob("*.rel"):
+        for m in re.finditer(r"^A (\w+) size ([0-9A-Fa-f]+)", rel.read_text(errors="replace"), flags=re.M):
+            sizes.setdefault(m.group(1), []).append(int(m.group(2), 16))
+    banks = sum(
+        8 for name in ("REG_BANK_0", "REG_BANK_1", "REG_BANK_2", "REG_BANK_3") if any(sizes.get(name, []))
+    )
+    bits = (sum(sizes.get("BSEG", [])) + 7) // 8
+    return (
+        banks + bits + max(sizes.get("OSEG", [0])) + sum(sizes.get("DSEG", [])) + sum(sizes.get("ISEG", []))
+    )
 
 
 def read_sizes(mem_file: Path) -> tuple[int, int]:
@@ -116,8 +144,9 @@ def check_sizes(spec: BoardSpec, code: int, iram: int) -> None:
     """Raise :class:`FirmwareBuildError` naming the figure that does not fit."""
     if code > spec.code_budget:
         hint = " (the pin-compatible AT89C4051 has 4096: mcu: at89c4051)" if spec.mcu == "at89c2051" else ""
+        chip = spec.mcu.upper()
         raise FirmwareBuildError(
-            f"firmware code is {code} bytes: more than the {spec.code_budget} bytes of {spec.mcu.upper()}{hint}"
+            f"firmware code is {code} bytes: more than the {spec.code_budget} bytes of {chip}{hint}"
         )
     if iram > IRAM_BYTES:
         raise FirmwareBuildError(
@@ -143,7 +172,7 @@ def build_firmware(spec: BoardSpec, out: str | Path, header: str | None = None) 
     ------
     FirmwareBuildError
         sdcc missing or failing, or code / internal RAM over the chip's budget
-        (``firmware.json`` is still written, with the figures).
+        (when sdcc could still link, ``firmware.json`` is written with the figures).
     """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -153,6 +182,8 @@ def build_firmware(spec: BoardSpec, out: str | Path, header: str | None = None) 
         ihx = compile_firmware(spec, work, header)
         code, stack_start = read_sizes(work / "firmware.mem")
         shutil.copy(ihx, out / "firmware.ihx")
+        for report in ("firmware.map", "firmware.mem"):  # symbol addresses (s51 tests) and sizes
+            shutil.copy(work / report, out / report)
         packed = subprocess.run(["packihx", str(ihx)], capture_output=True, text=True, check=False)
         (out / "firmware.hex").write_text(packed.stdout if packed.returncode == 0 else ihx.read_text())
     iram = stack_start + STACK_RESERVE_BYTES

@@ -18,7 +18,6 @@ AD7715's own output rate follow the wall clock.
 
 from __future__ import annotations
 
-import contextlib
 import ctypes
 import errno
 import os
@@ -31,7 +30,15 @@ from dataclasses import dataclass
 
 from ..board.protocol import REPLY, Cmd, FrameParser
 from ..board.simconfig import SimConfig, default_sim_config
-from ..board.simulated import CLOCKS, FIRMWARE_VERSION, POLL_S, SIM_BOARD_ID, BoardCounters, Clock, SimulatedBoard
+from ..board.simulated import (
+    CLOCKS,
+    FIRMWARE_VERSION,
+    POLL_S,
+    SIM_BOARD_ID,
+    BoardCounters,
+    Clock,
+    SimulatedBoard,
+)
 from .boardfile import BoardSpec, config_header, default_board_spec
 from .hostbuild import build_host_library
 from .models import AD7715, DAC8043, PinBus
@@ -219,7 +226,9 @@ class FirmwareEngine:
         self._power_on()
 
     def _power_on(self) -> None:
-        self.adc = AD7715(self.world.ain_volts, self.config.sensor.adc_vref_v, lockstep=self.clock == "lockstep")
+        self.adc = AD7715(
+            self.world.ain_volts, self.config.sensor.adc_vref_v, lockstep=self.clock == "lockstep"
+        )
         self.adc.advance(self.world.time_s)
         self.dac = DAC8043()
         self.bus = PinBus(self.spec.pins, self.adc, self.dac)
@@ -353,7 +362,9 @@ class FirmwareBoard(SimulatedBoard):
     answers broken frames with ERROR BAD_CRC.
     """
 
-    def __init__(self, config: SimConfig | None = None, clock: Clock = "lockstep", spec: BoardSpec | None = None) -> None:
+    def __init__(
+        self, config: SimConfig | None = None, clock: Clock = "lockstep", spec: BoardSpec | None = None
+    ) -> None:
         super().__init__(config, clock)
         del self.firmware  # the Python firmware of the base class: the C one answers here
         self.clock = clock

@@ -97,10 +97,7 @@ class AD7715:
     def code(self) -> int:
         """The conversion result for the present input (unipolar or bipolar coding)."""
         v = self.ain_volts() * self.gain / self.vref_v
-        if self.unipolar:
-            raw = round(v * 65535)
-        else:
-            raw = round(32768 + v * 32767)
+        raw = round(v * 65535) if self.unipolar else round(32768 + v * 32767)
         return min(65535, max(0, raw))
 
     # -- time ---------------------------------------------------------------
@@ -240,7 +237,9 @@ class DAC8043:
         """New levels on CLK, SRI and LD."""
         if clk and not self._clk:
             if not ld:
-                self.violations.append("CLK rose while LD was low (the DAC register follows the shift register)")
+                self.violations.append(
+                    "CLK rose while LD was low (the DAC register follows the shift register)"
+                )
             self.shift = (self.shift << 1 | sri) & 0xFFF
             self.clocks += 1
         if not ld and self._ld:

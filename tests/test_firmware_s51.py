@@ -1,0 +1,101 @@
+"""The sdcc-built firmware.ihx, unmodified, in the s51 8051 simulator, against the protocol and the models.
+
+ucsim answers a console command in ~100 ms when stopped, so these tests run
+on simulated time and are marked slow (docs/firmware.md, "How the tests prove it").
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from tests.firmware_helpers import need
+from thermo_casadi.board.protocol import (
+    Cmd,
+    ErrorCode,
+    ErrorReply,
+    FrameParser,
+    IdentifyReply,
+    Sample,
+    Status,
+    encode,
+    encode_frame,
+)
+from thermo_casadi.firmware import build_firmware, default_board_spec
+from thermo_casadi.firmware.s51 import S51Engine
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope="module")
+def ihx(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    need("sdcc")
+    need("s51")
+    return build_firmware(default_board_spec(), tmp_path_factory.mktemp("fw")).ihx
+
+
+def _frame(data: bytes):  # type: ignore[no-untyped-def]
+    frames = FrameParser().feed(data)
+    assert len(frames) == 1, data.hex(" ")
+    return frames[0]
+
+
+def test_identify_read_fifty_exchanges_on_the_dac_pins_and_a_bad_crc(ihx: Path) -> None:
+    with S51Engine(ihx) as e:
+        assert e.exchange(encode_frame(1, Cmd.IDENTIFY)) == encode(
+            IdentifyReply(1, 1, 0, 0x2051, 16, 12, 0, 0), 1
+        )
+        e.run_for(0.2)  # the AD7715's self-calibration: 9 periods at 50 Hz
+        e.value("((dbad=0)&0)+((dloads=0)&0)")  # count DAC loads from here on
+        sample = _frame(e.exchange(encode_frame(2, Cmd.READ))).message()
+        assert isinstance(sample, Sample)
+        assert sample.adc_code in {w for _, w in e.words}  # the word the AD7715 model converted
+        assert sample.status & Status.RESET and not sample.status & (Status.SENSOR_OPEN | Status.SENSOR_SHORT)
+        codes = [(k * 977 + 126) % 4096 for k in range(50)]  # 126 = 0x007E: stuffed on the wire
+        for k, code in enumerate(codes):
+            reply = _frame(e.exchange(encode_frame(3 + k, Cmd.EXCHANGE, code.to_bytes(2, "big")))).message()
+            assert isinstance(reply, Sample) and reply.dac_code == code and reply.seq == k + 1
+            assert e.dac_code == code  # the DAC8043's register, from its pins
+        dcode, loads, bad = e.dac_register()
+        assert (dcode, loads, bad) == (codes[-1], 50, 0)  # one load per new code, 12 clocks each
+        broken = bytearray(encode_frame(60, Cmd.HEARTBEAT))
+        broken[3] ^= 0x10
+        assert e.exchange(bytes(broken)) == encode(ErrorReply(ErrorCode.BAD_CRC, 0), 0)
+
+
+def test_watchdog_trips_after_its_timeout_in_simulated_time(ihx: Path) -> None:
+    with S51Engine(ihx) as e:
+        e.run_for(0.2)
+        e.exchange(encode_frame(1, Cmd.WATCHDOG, (100).to_bytes(2, "big")))
+        e.mark()
+        reply = _frame(e.exchange(encode_frame(2, Cmd.EXCHANGE, (2000).to_bytes(2, "big")))).message()
+        assert isinstance(reply, Sample) and reply.dac_code == 2000
+        fed = e.value("t_tx0")  # the watchdog was fed just before the reply's first byte
+        e.run_for(0.2)  # the host says nothing
+        assert e.dac_code == 0
+        tripped_ms = (e.value("dlt") - fed) * 1000.0 / e.spec.crystal_hz
+        assert 100.0 <= tripped_ms <= 103.0  # 100 ms of timer ticks, then the main loop's DAC write
+        r = _frame(e.exchange(encode_frame(3, Cmd.READ))).message()
+        assert isinstance(r, Sample) and r.status & Status.WATCHDOG_TRIPPED and r.dac_code == 0
+
+
+def test_with_nothing_on_its_pins_it_still_answers_and_reports_the_sensor(ihx: Path) -> None:
+    with S51Engine(ihx, attach=False) as e:
+        assert _frame(e.exchange(encode_frame(1, Cmd.IDENTIFY))).code == Cmd.IDENTIFY | 0x80
+        e.run_for(0.6)  # DRDY never falls: two ADC time-outs and set-ups meanwhile
+        hb = _frame(e.exchange(encode_frame(2, Cmd.HEARTBEAT))).message()
+        assert hb.status & Status.SENSOR_OPEN  # type: ignore[attr-defined]
+        r = _frame(e.exchange(encode_frame(3, Cmd.EXCHANGE, (1000).to_bytes(2, "big")))).message()
+        assert isinstance(r, Sample) and r.adc_code == 65535 and r.dac_code == 0
+        assert r.status & Status.SENSOR_OPEN and not r.status & Status.HEATER_ON
+
+
+def test_cycle_budget_of_an_exchange_and_the_worst_path(ihx: Path) -> None:
+    from thermo_casadi.firmware.cycles import measure_cycles
+
+    with S51Engine(ihx) as e:
+        budget = measure_cycles(e)
+    sample_cycles = 0.055 * e.spec.machine_hz
+    assert budget["exchange_cycles"] < sample_cycles / 2
+    assert budget["worst_path_cycles"] < sample_cycles
