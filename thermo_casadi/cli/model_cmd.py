@@ -73,6 +73,8 @@ def model_summary(model: HammersteinModel) -> dict[str, Any]:
         "params": dict(model.params),
         "ambient_c": model.ambient_c,
         "dt_s": model.dt_s,
+        "delay_samples": model.structure.delay,
+        "delay_s": model.structure.delay * model.dt_s,
         "poles_per_s": [complex(p) for p in poles],
         "zeros_per_s": [complex(z) for z in model.zeros()],
         "dc_gain_c_per_q": model.dc_gain(),
@@ -111,7 +113,9 @@ def _show(args: argparse.Namespace) -> int:
     print(f"model      {model.name}")
     if model.source:
         print(f"source     {model.source}")
-    print(f"structure  n={s.n}, m={s.m}, input={s.input}, zero={str(s.zero).lower()}")
+    print(f"structure  n={s.n}, m={s.m}, input={s.input}, zero={str(s.zero).lower()}, delay={s.delay}")
+    if s.delay:
+        print(f"dead time  {s.delay} samples = {s.delay * model.dt_s:g} s (input to output)")
     print(f"ambient    {model.ambient_c:g} C    dt {model.dt_s:g} s")
     print("params     " + ", ".join(f"{k}={v:.6g}" for k, v in model.params.items()))
     num, den = model.transfer_function()

@@ -144,10 +144,12 @@ def fit(
     if opt.ambient_c is not None:
         free[structure.n_params] = False
     experiments = check_experiments(datasets, int(free.sum()), structure.input)
+    # the CasADi functions see u(v_{k-d}) as their input: one set serves v / v^2 and every delay
+    core, work = structure.linear_core(), linear_inputs(structure, experiments)
 
     t_start = time.perf_counter()
-    theta0, amb0, start_info = _start(structure, experiments, opt)
-    phi0 = np.concatenate([theta0, [amb0], _x0_start(structure, experiments, theta0, amb0, opt)])
+    theta0, amb0, start_info = _start(core, work, opt)
+    phi0 = np.concatenate([theta0, [amb0], _x0_start(core, work, theta0, amb0, opt)])
     for k, value in opt.fixed.items():
         phi0[names.index(k)] = float(value)
     if opt.ambient_c is not None:
@@ -156,7 +158,7 @@ def fit(
     start_s = time.perf_counter() - t_start
 
     problem = PredictionErrorProblem(
-        structure, experiments, opt.initial_state, phi0, free, default_bounds(structure, opt.bounds), opt.jit
+        core, work, opt.initial_state, phi0, free, default_bounds(structure, opt.bounds), opt.jit
     )
     start_info["cost"] = problem.cost(problem.residual(problem.z_start))
     z0 = problem.z_start
@@ -209,8 +211,7 @@ def fit(
         Trace(e.name, "estimation", e.t_s, e.voltage_v, e.temperature_c, yh)
         for e, yh in zip(experiments, problem.split(yhat), strict=True)
     ]
-    inputs = [structure.u_of_v(e.voltage_v) for e in experiments]
-    tests = residual_tests(problem.split(r), inputs)
+    tests = residual_tests(problem.split(r), [e.voltage_v for e in work])
     val_metrics, val_traces = _validate(model, validation, opt, n_free)
 
     corr = correlation(cov)
@@ -263,12 +264,13 @@ def simulate_experiment(
     """
     if initial_state == "estimate":
         n = model.structure.n
-        names = phi_names(model.structure, 1, "estimate")
+        core, (work,) = model.structure.linear_core(), linear_inputs(model.structure, [experiment])
+        names = phi_names(core, 1, "estimate")
         theta = np.asarray(model.theta)
-        x0_guess = _x0_start(model.structure, [experiment], theta, model.ambient_c, FitOptions("estimate"))
+        x0_guess = _x0_start(core, [work], theta, model.ambient_c, FitOptions("estimate"))
         phi0 = np.concatenate([theta, [model.ambient_c], x0_guess])
         free = np.array([k.startswith("x0_") for k in names])
-        problem = PredictionErrorProblem(model.structure, [experiment], "estimate", phi0, free)
+        problem = PredictionErrorProblem(core, [work], "estimate", phi0, free)
         z, _ = levenberg_marquardt(problem.residual, problem.residual_jacobian, problem.z_start)
         phi = problem.phi_of(z)
         x0 = phi[-n:]
@@ -280,6 +282,18 @@ def simulate_experiment(
         )
     sim = model.replace(dt_s=experiment.dt_s).simulate(experiment.voltage_v, x0=x0)
     return sim.temperature_c, np.asarray(x0)
+
+
+def linear_inputs(structure: Structure, experiments: Sequence[Experiment]) -> list[Experiment]:
+    """The experiments with ``voltage_v`` replaced by what the linear core is fed: ``u(v_{k-d})``.
+
+    Used with :meth:`~thermo_casadi.model.Structure.linear_core` (input ``v``,
+    no delay), so that the built functions do not depend on ``input`` or ``delay``.
+    """
+    return [
+        Experiment(e.name, e.t_s, structure.delayed(structure.u_of_v(e.voltage_v)), e.temperature_c, e.dt_s)
+        for e in experiments
+    ]
 
 
 def identifiability_warnings(names: Sequence[str], corr: np.ndarray, report) -> list[str]:

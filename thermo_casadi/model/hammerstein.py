@@ -77,7 +77,8 @@ class SimulationResult:
     voltage_v
         Heater voltage held over each sample, shape ``(N,)``.
     q
-        Polynomial output ``q(u(v))`` per sample, shape ``(N,)``.
+        Polynomial output ``q(u(v_{k-d}))`` that reaches the linear part at
+        each sample (``d``: the structure's delay), shape ``(N,)``.
     temperature_c
         Model output ``C x_k + ambient_c`` at each sample, shape ``(N,)``.
     states
@@ -235,7 +236,9 @@ class HammersteinModel:
             Voltages ``v_0 .. v_{N-1}``.
         x0
             ``"steady"``: the steady state of ``v_0`` (default); ``"zero"``:
-            at ambient; or an explicit state vector of length ``n``.
+            at ambient; or an explicit state vector of length ``n``. With a
+            ``delay`` of ``d`` samples, ``v_0`` is taken as held for the ``d``
+            samples before ``t_0``.
 
         Returns
         -------
@@ -247,8 +250,9 @@ class HammersteinModel:
         if not np.all(np.isfinite(v)):
             raise ValueError("voltage_v contains NaN or infinite values")
         x_init = self._initial_state(x0, v[0])
-        f = simulation_function(self.structure, float(self.dt_s), self.squarings, v.size)
-        y, x, q = f(self._theta, x_init, v.reshape(1, -1))
+        f = simulation_function(self.structure.with_delay(0), float(self.dt_s), self.squarings, v.size)
+        # the dead time: the linear part sees v_{k-d}, with v_0 held before t_0
+        y, x, q = f(self._theta, x_init, self.structure.delayed(v).reshape(1, -1))
         return SimulationResult(
             t_s=np.arange(v.size) * self.dt_s,
             voltage_v=v,

@@ -4,7 +4,7 @@ Layout (see ``docs/file-formats.md``)::
 
     name: paper_table1_model4
     source: free text
-    structure: {n: 2, m: 2, input: v2, zero: true}
+    structure: {n: 2, m: 2, input: v2, zero: true}   # optional delay: 3 (samples)
     params: {a1: 2.657, a2: 0.281, b1: 9.781, b2: 2.236, p1: 0.0129}
     ambient_c: 25.0
     dt_s: 0.055
@@ -22,17 +22,18 @@ from .hammerstein import HammersteinModel, check_params
 from .structure import INPUT_KINDS, Structure
 
 MODEL_KEYS = ("name", "source", "structure", "params", "ambient_c", "dt_s")
-STRUCTURE_KEYS = ("n", "m", "input", "zero")
+STRUCTURE_KEYS = ("n", "m", "input", "zero", "delay")
 
 
 def structure_from_reader(reader: ConfigReader) -> Structure:
-    """Read ``{n, m, input, zero}`` (``m`` defaults to 1, ``input`` to v2, ``zero`` to true)."""
+    """Read ``{n, m, input, zero, delay}`` (defaults: m 1, input v2, zero true, delay 0 samples)."""
     reader.check_keys(STRUCTURE_KEYS, required=("n",))
     return Structure(
         n=reader.integer("n", minimum=1),
         m=reader.integer("m", 1, minimum=1),
         input=reader.choice("input", INPUT_KINDS, "v2"),  # type: ignore[arg-type]
         zero=reader.boolean("zero", True),
+        delay=reader.integer("delay", 0, minimum=0),
     )
 
 

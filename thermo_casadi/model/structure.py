@@ -11,7 +11,11 @@ The structure follows eqs. (7)-(13) of the paper:
   ``y(s)/q(s) = (b1 s^{n-1} + ... + bn) / (s^n + a1 s^{n-1} + ... + an)``.
 
 ``zero: false`` fixes ``b1 .. b_{n-1}`` at zero (a transfer function without
-zeros). Everything here works on CasADi symbols as well as on numbers, so the
+zeros). ``delay: d`` (whole samples, default 0) is an input dead time: the
+linear part sees ``q(v_{k-d})`` (a transport delay between heater and sensor,
+as on a hot-air rig); it is an integer, not a parameter of ``theta``.
+
+Everything here works on CasADi symbols as well as on numbers, so the
 same expressions serve simulation, identification, tuning and code generation.
 """
 
@@ -21,6 +25,7 @@ from dataclasses import dataclass
 from typing import Literal
 
 import casadi as ca
+import numpy as np
 
 from ..errors import ConfigError
 
@@ -43,12 +48,15 @@ class Structure:
     zero
         ``True`` keeps ``b1 .. b_{n-1}`` free (zeros allowed); ``False`` fixes
         them at zero.
+    delay
+        Input dead time in whole samples, ``>= 0`` (a chip: 0).
     """
 
     n: int = 2
     m: int = 2
     input: InputKind = "v2"
     zero: bool = True
+    delay: int = 0
 
     def __post_init__(self) -> None:
         if isinstance(self.n, bool) or not isinstance(self.n, int) or self.n < 1:
@@ -59,6 +67,8 @@ class Structure:
             raise ConfigError(f"structure.input = {self.input!r}: expected one of {', '.join(INPUT_KINDS)}")
         if not isinstance(self.zero, bool):
             raise ConfigError(f"structure.zero = {self.zero!r}: expected true or false")
+        if isinstance(self.delay, bool) or not isinstance(self.delay, int) or self.delay < 0:
+            raise ConfigError(f"structure.delay = {self.delay!r}: expected a whole number of samples >= 0")
 
     # -- parameter bookkeeping ------------------------------------------------
     @property
@@ -96,11 +106,36 @@ class Structure:
     def label(self) -> str:
         """Short text such as ``n=2, m=2, u=v^2, zero``."""
         u = "v^2" if self.input == "v2" else "v"
-        return f"n={self.n}, m={self.m}, u={u}, {'zero' if self.zero else 'no zero'}"
+        text = f"n={self.n}, m={self.m}, u={u}, {'zero' if self.zero else 'no zero'}"
+        return text + (f", delay={self.delay}" if self.delay else "")
 
     def as_dict(self) -> dict[str, object]:
-        """The YAML form ``{n, m, input, zero}``."""
-        return {"n": self.n, "m": self.m, "input": self.input, "zero": self.zero}
+        """The YAML form ``{n, m, input, zero}`` (plus ``delay`` when it is not 0)."""
+        out: dict[str, object] = {"n": self.n, "m": self.m, "input": self.input, "zero": self.zero}
+        if self.delay:
+            out["delay"] = self.delay
+        return out
+
+    def with_delay(self, delay: int) -> Structure:
+        """The same structure with another input dead time."""
+        return Structure(self.n, self.m, self.input, self.zero, delay)
+
+    def linear_core(self) -> Structure:
+        """The structure the CasADi functions are built for: input ``v`` (fed ``u``), no delay.
+
+        Identification feeds ``u = u_of_v(v)`` already shifted by the delay, so
+        structures that differ only in ``input`` or ``delay`` share one set of
+        built functions.
+        """
+        return Structure(self.n, self.m, "v", self.zero, 0)
+
+    def delayed(self, signal):
+        """``signal`` shifted by :attr:`delay` samples, its first value held before ``t_0``."""
+        x = np.asarray(signal, dtype=float).ravel()
+        if not self.delay or x.size == 0:
+            return x
+        d = min(self.delay, x.size)
+        return np.concatenate([np.full(d, x[0]), x[: x.size - d]])
 
     # -- symbolic pieces (work on casadi SX/MX or on plain numbers) ------------
     def split(self, theta: ca.SX | ca.MX | ca.DM) -> tuple[list, list, list]:
