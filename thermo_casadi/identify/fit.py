@@ -16,9 +16,18 @@ from ..lm import LMOptions, levenberg_marquardt
 from ..model import HammersteinModel, Structure
 from ..model.discretize import squarings_for
 from .data import Experiment, check_dataset, check_experiments
+from .diagnose import (
+    bound_hits,
+    identifiability,
+    identifiability_message,
+    input_levels,
+    pole_problem,
+    status_of,
+)
 from .functions import INITIAL_STATES, phi_names, prediction_function
 from .ipopt import solve_ipopt
 from .problem import SQUARINGS_MARGIN, PredictionErrorProblem, companion_norm
+from .records import units_of
 from .result import IdentificationResult, Trace
 from .start import equation_error_start
 from .stats import correlation, covariance, fit_metrics, residual_tests
@@ -216,6 +225,8 @@ def fit(
 
     corr = correlation(cov)
     warnings = identifiability_warnings(problem.free_names, corr, report)
+    flags, ident, more = _diagnose(problem, phi, phi0, J_phi, metrics["sigma2"], model, report, opt)
+    warnings += more
     warnings += initial_state_warnings(traces + val_traces, opt.initial_state, metrics["rmse_c"])
     grown = [
         k
@@ -251,6 +262,10 @@ def fit(
         wall_s=time.perf_counter() - t_wall,
         warnings=tuple(warnings),
         traces=tuple(traces + val_traces),
+        status=status_of(flags),
+        flags=tuple(flags),
+        identifiability=ident,
+        units=units_of(datasets[0]),
     )
 
 
@@ -282,6 +297,43 @@ def simulate_experiment(
         )
     sim = model.replace(dt_s=experiment.dt_s).simulate(experiment.voltage_v, x0=x0)
     return sim.temperature_c, np.asarray(x0)
+
+
+def _diagnose(problem, phi, phi0, J_phi, sigma2, model, report, opt) -> tuple[list[str], dict, list[str]]:
+    """Flags (see :mod:`.diagnose`), the identifiability analysis and the warnings they raise."""
+    flags: list[str] = []
+    warnings: list[str] = []
+    free = problem.free
+    names = problem.free_names
+    # initial states are nuisance parameters: judge the model parameters with them projected out
+    nuisance = np.array([k.startswith("x0_") for k in names])
+    J_keep = J_phi[:, ~nuisance]
+    if nuisance.any():
+        Q, _ = np.linalg.qr(J_phi[:, nuisance])
+        J_keep = J_keep - Q @ (Q.T @ J_keep)
+    kept = [k for k, x in zip(names, nuisance, strict=True) if not x]
+    ident = identifiability(J_keep, phi[free][~nuisance], kept, sigma2)
+    record_s = sum(problem.lengths) * problem.dt_s
+    pole = pole_problem(model.poles(), record_s)
+    if pole:
+        flags.append("unstable")
+        warnings.append(f"unstable: {pole}; this is not a model of a stable thermal system")
+    hits = bound_hits(names, phi[free], phi0[free], default_bounds(problem.structure, opt.bounds))
+    if hits:
+        flags.append("at_bound")
+        warnings.append(
+            f"at_bound: {', '.join(hits)} ended on a bound: the optimum lies outside the allowed region "
+            f"(for a_i >= 0: the data want an unstable or integrating model; try another structure)"
+        )
+    message = identifiability_message(ident, input_levels(problem.v))
+    if message:
+        flags.append("unidentifiable")
+        warnings.append(message)
+    if report.termination == "max_iterations":
+        flags.append("max_iterations")
+    elif not report.converged:
+        flags.append("not_converged")
+    return flags, ident, warnings
 
 
 def linear_inputs(structure: Structure, experiments: Sequence[Experiment]) -> list[Experiment]:

@@ -77,6 +77,16 @@ class IdentificationResult:
         Problems found with the estimate (e.g. nearly collinear parameters).
     traces
         Measured vs predicted per experiment (for plots; not written to JSON).
+    status
+        ``converged``, or the most serious flag (see :mod:`~thermo_casadi.identify.diagnose`).
+    flags
+        Every flag found: ``unstable``, ``at_bound``, ``unidentifiable``,
+        ``max_iterations``, ``not_converged``.
+    identifiability
+        The SVD analysis of the scaled Jacobian: condition, singular values,
+        undetermined combinations and ``not_meaningful`` standard errors.
+    units
+        ``{"input": ..., "output": ...}`` of the record (default V and C).
     """
 
     name: str
@@ -95,6 +105,22 @@ class IdentificationResult:
     wall_s: float
     warnings: tuple[str, ...] = ()
     traces: tuple[Trace, ...] = field(default=(), repr=False)
+    status: str = "converged"
+    flags: tuple[str, ...] = ()
+    identifiability: Mapping[str, Any] = field(default_factory=dict)
+    units: Mapping[str, str] = field(default_factory=lambda: {"input": "V", "output": "C"})
+
+    @property
+    def std_not_meaningful(self) -> tuple[str, ...]:
+        """Estimates whose standard errors an undetermined combination makes meaningless."""
+        return tuple(self.identifiability.get("not_meaningful", ()))
+
+    @property
+    def validation_fit_percent(self) -> float | None:
+        """Mean validation fit % over the validation datasets, or ``None`` without them."""
+        if not self.validation:
+            return None
+        return float(np.mean([v["fit_percent"] for v in self.validation]))
 
     @property
     def structure(self) -> Structure:
@@ -153,4 +179,10 @@ class IdentificationResult:
             "start": dict(self.start),
             "options": dict(self.options),
             "warnings": list(self.warnings),
+            "status": self.status,
+            "flags": list(self.flags),
+            "identifiability": dict(self.identifiability),
+            "std_not_meaningful": list(self.std_not_meaningful),
+            "validation_fit_percent": self.validation_fit_percent,
+            "units": dict(self.units),
         }

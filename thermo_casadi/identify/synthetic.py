@@ -168,3 +168,73 @@ def closed_loop_dataset(
         columns={"setpoint_c": sp, "dac_code": dac, "adc_code": adc},
         meta=meta,
     )
+
+
+def irregular_record(
+    plant: HammersteinModel,
+    voltage_v: np.ndarray,
+    steps_s: np.ndarray,
+    noise_std_c: float = 0.0,
+    seed: int = 0,
+    skip: int = 0,
+) -> Dataset:
+    """A record sampled at uneven times, as a jittery data logger takes it.
+
+    Sample ``k`` is taken at ``t_k`` (``t_0 = 0``, ``t_{k+1} = t_k + steps_s[k]``);
+    ``v_k`` is held over ``[t_k, t_{k+1})`` and reaches the linear part
+    ``plant.structure.delay`` samples later; each step uses the exact
+    zero-order hold of its own length. The plant starts at rest at ``v_0``.
+
+    Parameters
+    ----------
+    plant
+        The true system.
+    voltage_v
+        Heater commands, one per sample.
+    steps_s
+        Time steps, ``len(voltage_v) - 1`` of them (or more; extra ones are ignored).
+    noise_std_c
+        Gaussian measurement noise (C).
+    seed
+        Seed of the noise.
+    skip
+        Drop this many samples from the start (a record that starts mid-transient).
+
+    Returns
+    -------
+    Dataset
+        Without a sidecar ``dt_s``: the time column is the truth.
+    """
+    v = np.asarray(voltage_v, dtype=float).ravel()
+    steps = np.asarray(steps_s, dtype=float).ravel()[: v.size - 1]
+    if steps.size != v.size - 1 or np.any(steps <= 0):
+        raise ValueError("steps_s: expected len(voltage_v) - 1 positive time steps")
+    A, B, _ = plant.state_space()
+    n = A.shape[0]
+    q = plant.q_of_v(plant.structure.delayed(v))
+    x = plant.steady_state(float(v[0]))
+    y = np.empty(v.size)
+    for k in range(v.size):
+        y[k] = plant.ambient_c + x[-1]
+        if k < steps.size:
+            M = np.zeros((n + 1, n + 1))
+            M[:n, :n], M[:n, n] = A, B.ravel()
+            E = _expm(M * steps[k])
+            x = E[:n, :n] @ x + E[:n, n] * q[k]
+    t = np.concatenate([[0.0], np.cumsum(steps)])
+    y = y + noise_std_c * np.random.default_rng(seed).standard_normal(v.size)
+    meta = {"source": "thermo_casadi.identify.synthetic.irregular_record", "plant": plant.to_dict()}
+    return Dataset(t[skip:] - t[skip], v[skip:], y[skip:], meta=meta)
+
+
+def _expm(M: np.ndarray) -> np.ndarray:
+    """Matrix exponential of a small matrix (Taylor series, scaling and squaring)."""
+    norm = float(np.abs(M).sum(axis=0).max())
+    s = max(0, int(np.ceil(np.log2(norm / 0.5)))) if norm > 0.5 else 0
+    X = M / 2.0**s
+    E = np.eye(M.shape[0])
+    for k in range(14, 0, -1):
+        E = np.eye(M.shape[0]) + X @ E / k
+    for _ in range(s):
+        E = E @ E
+    return E

@@ -1,0 +1,168 @@
+"""Is a fitted model usable? Identifiability from the scaled Jacobian's SVD, stability, bounds.
+
+A fit can end at numbers that look ordinary and are not: a parameter the data
+cannot determine (``v`` and ``v^2`` look alike on a two-level input), a pole
+at the origin (an integrator a thermal system does not have), a coefficient
+stuck on its bound, an iteration limit. :func:`identifiability` and
+:func:`status_flags` find these; ``fit`` records them in the result, the table
+and ``result.json``, and the structure search never selects a flagged model.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+
+#: Condition number of the column-scaled Jacobian above which a direction counts as undetermined.
+CONDITION_LIMIT = 1e8
+#: A combination is also undetermined when its relative standard error exceeds this (100 %).
+RELATIVE_STD_LIMIT = 1.0
+#: A pole slower than this many record lengths is indistinguishable from an integrator.
+SLOW_POLE_RECORDS = 100.0
+#: Relative distance to a finite bound that counts as sitting on it.
+BOUND_TOLERANCE = 1e-6
+#: Order of the flags: the first one present is the status.
+STATUSES = ("unstable", "at_bound", "unidentifiable", "max_iterations", "not_converged", "converged")
+
+
+def identifiability(jacobian: np.ndarray, values: np.ndarray, names: Sequence[str], sigma2: float) -> dict:
+    """Undetermined parameter combinations from the SVD of the column-scaled Jacobian.
+
+    Parameters
+    ----------
+    jacobian
+        ``d yhat / d parameter`` (``N x p``) in the parameters' own units.
+    values
+        The estimates (``p``).
+    names
+        Their names.
+    sigma2
+        Residual variance (the noise level).
+
+    Returns
+    -------
+    dict
+        ``condition`` (of the scaled Jacobian; its square is that of ``J^T J``),
+        ``singular_values`` (scaled, largest first), ``combinations``: one
+        ``{"terms": {name: relative weight}, "singular_value", "relative_std",
+        "text"}`` per undetermined direction, and ``not_meaningful``: the
+        names whose standard errors those directions make meaningless.
+    """
+    J = np.asarray(jacobian, dtype=float)
+    norms = np.linalg.norm(J, axis=0)
+    safe = np.where(norms > 0, norms, 1.0)
+    s, vt = np.linalg.svd(J / safe, full_matrices=False)[1:]
+    s_max = float(s[0]) if s.size else 0.0
+    condition = s_max / float(s[-1]) if s.size and s[-1] > 0 else math.inf
+    sigma = math.sqrt(max(sigma2, 0.0)) if math.isfinite(sigma2) else math.inf
+    combos = []
+    out_names: list[str] = []
+    vals = np.asarray(values, dtype=float)
+    for j in range(s.size):
+        w = vt[j] / safe  # parameter change along this direction, per unit of scaled step
+        # relative change of each parameter (parameters at 0 have no relative scale)
+        rel = np.where(np.abs(vals) > 1e-12, w / np.where(np.abs(vals) > 1e-12, np.abs(vals), 1.0), 0.0)
+        big = float(np.max(np.abs(rel))) if rel.size else 0.0
+        rel_std = (sigma / s[j]) * big if s[j] > 0 else math.inf  # 1-sigma move along it, relative
+        ill = s[j] <= s_max / CONDITION_LIMIT or rel_std > RELATIVE_STD_LIMIT
+        if not ill:
+            continue
+        weights = rel / big if big > 0 else vt[j]
+        members = [i for i in range(len(names)) if abs(weights[i]) >= 0.05]
+        members.sort(key=lambda i: -abs(weights[i]))
+        terms = {names[i]: float(weights[i]) for i in members}
+        text = " ".join(f"{weights[i]:+.2f} {names[i]}" for i in members)
+        combos.append(
+            {
+                "terms": terms,
+                "singular_value": float(s[j]),
+                "relative_std": float(rel_std),
+                "text": text,
+            }
+        )
+        out_names += [names[i] for i in members if names[i] not in out_names]
+    return {
+        "condition": condition,
+        "singular_values": [float(x) for x in s],
+        "combinations": combos,
+        "not_meaningful": out_names,
+    }
+
+
+def identifiability_message(info: Mapping, input_levels: int) -> str | None:
+    """The warning for :func:`identifiability`'s result, or ``None`` when all is determined."""
+    if not info["combinations"]:
+        return None
+    parts = [
+        f"({c['text']}) [relative changes; scaled singular value {c['singular_value']:.1e}, "
+        f"1-sigma {100 * c['relative_std']:.3g} %]"
+        if math.isfinite(c["relative_std"])
+        else f"({c['text']})"
+        for c in info["combinations"]
+    ]
+    advice = (
+        f"the input has only {input_levels} distinct level(s), which cannot separate the terms of the "
+        f"input polynomial: use more levels (a multi-level PRBS or a staircase) or a lower m"
+        if input_levels <= 3
+        else "use a richer input (more levels, a PRBS with varied hold times) or fix one of them"
+    )
+    return (
+        f"not identifiable: the output hardly changes along {'; '.join(parts)}; condition number of the "
+        f"scaled Jacobian {info['condition']:.2e} (limit {CONDITION_LIMIT:.0e}); the standard errors of "
+        f"{', '.join(info['not_meaningful'])} are not meaningful; {advice}"
+    )
+
+
+def input_levels(u: np.ndarray) -> int:
+    """Distinct input levels (to 0.1 % of the range)."""
+    u = np.asarray(u, dtype=float)
+    span = float(np.ptp(u)) or 1.0
+    return int(np.unique(np.round(u / (1e-3 * span))).size)
+
+
+def pole_problem(poles: np.ndarray, record_s: float) -> str | None:
+    """Why the linear part is not a usable stable model, or ``None``."""
+    if poles.size == 0:
+        return None
+    slowest = float(np.max(poles.real))
+    limit = -1.0 / (SLOW_POLE_RECORDS * record_s)
+    if not math.isfinite(slowest) or slowest >= limit:
+        return (
+            f"a pole at {slowest:.3g} 1/s (>= {limit:.2g}: a time constant beyond {SLOW_POLE_RECORDS:g} "
+            f"record lengths acts as an integrator or grows)"
+        )
+    return None
+
+
+def bound_hits(
+    names: Sequence[str],
+    values: np.ndarray,
+    starts: np.ndarray,
+    bounds: Mapping[str, tuple[float, float]],
+) -> list[str]:
+    """Names of estimates that sit on a finite bound.
+
+    "On" is relative to the parameter's own size (its start or end value,
+    whichever is larger): ``a3 = 1.4e-15`` on the bound 0 after starting at
+    ``1e-3`` sits on it; a genuinely small ``a3 = 1e-7`` that started there does not.
+    """
+    out = []
+    for name, value, start in zip(names, values, starts, strict=True):
+        if name not in bounds:
+            continue
+        size = max(abs(float(start)), abs(float(value)), 1e-300)
+        for b in bounds[name]:
+            if math.isfinite(b) and abs(value - b) <= BOUND_TOLERANCE * size:
+                out.append(name)
+                break
+    return out
+
+
+def status_of(flags: Sequence[str]) -> str:
+    """The most serious of ``flags`` (see :data:`STATUSES`), ``converged`` when none."""
+    for s in STATUSES:
+        if s in flags:
+            return s
+    return "converged"
