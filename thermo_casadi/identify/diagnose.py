@@ -147,6 +147,13 @@ def bound_hits(
     "On" is relative to the parameter's own size (its start or end value,
     whichever is larger): ``a3 = 1.4e-15`` on the bound 0 after starting at
     ``1e-3`` sits on it; a genuinely small ``a3 = 1e-7`` that started there does not.
+
+    Parameters
+    ----------
+    names, values, starts
+        Estimated quantities, their end and start values.
+    bounds
+        ``name -> (lower, upper)``.
     """
     out = []
     for name, value, start in zip(names, values, starts, strict=True):
