@@ -16,9 +16,18 @@ from ..lm import LMOptions, levenberg_marquardt
 from ..model import HammersteinModel, Structure
 from ..model.discretize import squarings_for
 from .data import Experiment, check_dataset, check_experiments
+from .diagnose import (
+    bound_hits,
+    identifiability,
+    identifiability_message,
+    input_levels,
+    pole_problem,
+    status_of,
+)
 from .functions import INITIAL_STATES, phi_names, prediction_function
 from .ipopt import solve_ipopt
 from .problem import SQUARINGS_MARGIN, PredictionErrorProblem, companion_norm
+from .records import units_of
 from .result import IdentificationResult, Trace
 from .start import equation_error_start
 from .stats import correlation, covariance, fit_metrics, residual_tests
@@ -144,10 +153,12 @@ def fit(
     if opt.ambient_c is not None:
         free[structure.n_params] = False
     experiments = check_experiments(datasets, int(free.sum()), structure.input)
+    # the CasADi functions see u(v_{k-d}) as their input: one set serves v / v^2 and every delay
+    core, work = structure.linear_core(), linear_inputs(structure, experiments)
 
     t_start = time.perf_counter()
-    theta0, amb0, start_info = _start(structure, experiments, opt)
-    phi0 = np.concatenate([theta0, [amb0], _x0_start(structure, experiments, theta0, amb0, opt)])
+    theta0, amb0, start_info = _start(core, work, opt)
+    phi0 = np.concatenate([theta0, [amb0], _x0_start(core, work, theta0, amb0, opt)])
     for k, value in opt.fixed.items():
         phi0[names.index(k)] = float(value)
     if opt.ambient_c is not None:
@@ -156,7 +167,7 @@ def fit(
     start_s = time.perf_counter() - t_start
 
     problem = PredictionErrorProblem(
-        structure, experiments, opt.initial_state, phi0, free, default_bounds(structure, opt.bounds), opt.jit
+        core, work, opt.initial_state, phi0, free, default_bounds(structure, opt.bounds), opt.jit
     )
     start_info["cost"] = problem.cost(problem.residual(problem.z_start))
     z0 = problem.z_start
@@ -209,12 +220,13 @@ def fit(
         Trace(e.name, "estimation", e.t_s, e.voltage_v, e.temperature_c, yh)
         for e, yh in zip(experiments, problem.split(yhat), strict=True)
     ]
-    inputs = [structure.u_of_v(e.voltage_v) for e in experiments]
-    tests = residual_tests(problem.split(r), inputs)
+    tests = residual_tests(problem.split(r), [e.voltage_v for e in work])
     val_metrics, val_traces = _validate(model, validation, opt, n_free)
 
     corr = correlation(cov)
     warnings = identifiability_warnings(problem.free_names, corr, report)
+    flags, ident, more = _diagnose(problem, phi, phi0, J_phi, metrics["sigma2"], model, report, opt)
+    warnings += more
     warnings += initial_state_warnings(traces + val_traces, opt.initial_state, metrics["rmse_c"])
     grown = [
         k
@@ -250,6 +262,10 @@ def fit(
         wall_s=time.perf_counter() - t_wall,
         warnings=tuple(warnings),
         traces=tuple(traces + val_traces),
+        status=status_of(flags),
+        flags=tuple(flags),
+        identifiability=ident,
+        units=units_of(datasets[0]),
     )
 
 
@@ -263,12 +279,13 @@ def simulate_experiment(
     """
     if initial_state == "estimate":
         n = model.structure.n
-        names = phi_names(model.structure, 1, "estimate")
+        core, (work,) = model.structure.linear_core(), linear_inputs(model.structure, [experiment])
+        names = phi_names(core, 1, "estimate")
         theta = np.asarray(model.theta)
-        x0_guess = _x0_start(model.structure, [experiment], theta, model.ambient_c, FitOptions("estimate"))
+        x0_guess = _x0_start(core, [work], theta, model.ambient_c, FitOptions("estimate"))
         phi0 = np.concatenate([theta, [model.ambient_c], x0_guess])
         free = np.array([k.startswith("x0_") for k in names])
-        problem = PredictionErrorProblem(model.structure, [experiment], "estimate", phi0, free)
+        problem = PredictionErrorProblem(core, [work], "estimate", phi0, free)
         z, _ = levenberg_marquardt(problem.residual, problem.residual_jacobian, problem.z_start)
         phi = problem.phi_of(z)
         x0 = phi[-n:]
@@ -280,6 +297,55 @@ def simulate_experiment(
         )
     sim = model.replace(dt_s=experiment.dt_s).simulate(experiment.voltage_v, x0=x0)
     return sim.temperature_c, np.asarray(x0)
+
+
+def _diagnose(problem, phi, phi0, J_phi, sigma2, model, report, opt) -> tuple[list[str], dict, list[str]]:
+    """Flags (see :mod:`.diagnose`), the identifiability analysis and the warnings they raise."""
+    flags: list[str] = []
+    warnings: list[str] = []
+    free = problem.free
+    names = problem.free_names
+    # initial states are nuisance parameters: judge the model parameters with them projected out
+    nuisance = np.array([k.startswith("x0_") for k in names])
+    J_keep = J_phi[:, ~nuisance]
+    if nuisance.any():
+        Q, _ = np.linalg.qr(J_phi[:, nuisance])
+        J_keep = J_keep - Q @ (Q.T @ J_keep)
+    kept = [k for k, x in zip(names, nuisance, strict=True) if not x]
+    ident = identifiability(J_keep, phi[free][~nuisance], kept, sigma2)
+    record_s = sum(problem.lengths) * problem.dt_s
+    pole = pole_problem(model.poles(), record_s)
+    if pole:
+        flags.append("unstable")
+        warnings.append(f"unstable: {pole}; this is not a model of a stable thermal system")
+    hits = bound_hits(names, phi[free], phi0[free], default_bounds(problem.structure, opt.bounds))
+    if hits:
+        flags.append("at_bound")
+        warnings.append(
+            f"at_bound: {', '.join(hits)} ended on a bound: the optimum lies outside the allowed region "
+            f"(for a_i >= 0: the data want an unstable or integrating model; try another structure)"
+        )
+    message = identifiability_message(ident, input_levels(problem.v))
+    if message:
+        flags.append("unidentifiable")
+        warnings.append(message)
+    if report.termination == "max_iterations":
+        flags.append("max_iterations")
+    elif not report.converged:
+        flags.append("not_converged")
+    return flags, ident, warnings
+
+
+def linear_inputs(structure: Structure, experiments: Sequence[Experiment]) -> list[Experiment]:
+    """The experiments with ``voltage_v`` replaced by what the linear core is fed: ``u(v_{k-d})``.
+
+    Used with :meth:`~thermo_casadi.model.Structure.linear_core` (input ``v``,
+    no delay), so that the built functions do not depend on ``input`` or ``delay``.
+    """
+    return [
+        Experiment(e.name, e.t_s, structure.delayed(structure.u_of_v(e.voltage_v)), e.temperature_c, e.dt_s)
+        for e in experiments
+    ]
 
 
 def identifiability_warnings(names: Sequence[str], corr: np.ndarray, report) -> list[str]:
