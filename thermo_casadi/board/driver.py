@@ -569,7 +569,10 @@ def open_board(
         url = sim.port
     else:
         if plant is not None or faults is not None:
-            raise ConfigError(f"plant and faults apply to devices 'sim' and 'fw' only, not to {device!r}")
+            raise ConfigError(
+                f"plant and faults apply to device 'sim' only (or 'fw', the host-compiled firmware), "
+                f"not to {device!r}"
+            )
         url = device
     try:
         port = serial.serial_for_url(url, baudrate=baudrate, timeout=timeout_s, write_timeout=timeout_s)
