@@ -3,7 +3,7 @@
 In one run, on the paper's controller (model 4, kc 0.2107, ti 0.2242 s, v_max 3.5 V,
 conditional anti-windup, integral updated before the output):
 
-* the generated C through ctypes (``CompiledController``: buffers allocated once);
+* the generated C through ctypes (``CtypesLaw``: buffers allocated once);
 * the same ``casadi.Function`` called from Python;
 * a plain Python implementation of the same law (the baseline; checked to agree);
 

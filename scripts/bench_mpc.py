@@ -26,8 +26,9 @@ import time
 from pathlib import Path
 
 from thermo_casadi.model import paper_model
-from thermo_casadi.mpc import MpcController, MpcSettings, run_mpc_program
-from thermo_casadi.mpc.evaluate import ModelPlantBoard
+from thermo_casadi.mpc import MpcController, MpcSettings
+from thermo_casadi.pcr.evaluate import ModelPlantBoard
+from thermo_casadi.pcr.mpc_run import run_mpc_program
 from thermo_casadi.pcr.program import load_program, program_from_dict, program_to_dict
 from thermo_casadi.pcr.runner import RunSettings
 

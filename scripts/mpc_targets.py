@@ -23,8 +23,9 @@ from pathlib import Path
 import numpy as np
 
 from thermo_casadi.model import HammersteinModel, paper_model
-from thermo_casadi.mpc import MpcController, run_mpc_session
-from thermo_casadi.mpc.evaluate import limit_ratios
+from thermo_casadi.mpc import MpcController
+from thermo_casadi.pcr.evaluate import limit_ratios
+from thermo_casadi.pcr.mpc_run import run_mpc_session
 from thermo_casadi.pcr.program import load_program
 from thermo_casadi.pcr.runlog import read_run_log
 from thermo_casadi.plotting import new_figure, save_figure
@@ -44,7 +45,7 @@ def plant_file(model: HammersteinModel, folder: Path) -> Path:
             "kind": "hammerstein",
             "name": model.name,
             "description": model.source or model.name,
-            "structure": model.structure.as_dict(),
+            "structure": model.structure.to_dict(),
             "params": dict(model.params),
             "ambient_c": model.ambient_c,
             "noise_std_c": 0.02,

@@ -1,37 +1,23 @@
 """Test doubles for the runtime: a model-backed board and a simple controller.
 
 The real simulated board (thermo_casadi.board) is tested through the real
-driver elsewhere; these doubles isolate the loop's own logic.
+driver elsewhere; these doubles isolate the loop's own logic. They have the
+real types' shape: the board returns the real :class:`Reading` (its flags
+are status bits, as from hardware) and the controller implements the real
+:class:`~thermo_casadi.interfaces.Controller` Protocol.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
 
 import numpy as np
 
+from thermo_casadi.board.driver import Reading
+from thermo_casadi.board.protocol import Status
 from thermo_casadi.errors import BoardTimeout
+from thermo_casadi.interfaces import ControlOutput, Preview
 from thermo_casadi.model import HammersteinModel, paper_model
-from thermo_casadi.runtime.loop import ControlOutput
-
-
-@dataclass
-class Flags:
-    sensor_open: bool = False
-    sensor_short: bool = False
-    over_temperature_latched: bool = False
-    watchdog_tripped: bool = False
-    reset_detected: bool = False
-
-
-@dataclass
-class FakeReading:
-    temperature_c: float
-    voltage_v: float
-    flags: Flags = field(default_factory=Flags)
-    adc_code: int = 0
-    dac_code: int = 0
 
 
 class ModelBoard:
@@ -61,14 +47,14 @@ class ModelBoard:
     def temperature(self) -> float:
         return float(self.x[-1]) + self.model.ambient_c
 
-    def exchange(self, voltage_v: float) -> FakeReading:
+    def exchange(self, voltage_v: float) -> Reading:
         if self.dead_after is not None and self.samples >= self.dead_after:
             raise BoardTimeout("no answer after 3 tries (fake)")
         self.voltage = min(max(voltage_v, 0.0), self.v_max)
-        flags = Flags()
+        status = Status(0)
         temp = self.temperature()
         if self.sensor_open_after is not None and self.samples >= self.sensor_open_after:
-            flags.sensor_open = True
+            status |= Status.SENSOR_OPEN
             temp = math.nan
         if self.offset_after is not None and self.samples >= self.offset_after[0]:
             temp += self.offset_after[1]
@@ -80,7 +66,7 @@ class ModelBoard:
         self.applied.append(self.voltage)
         self.x = self.Ad @ self.x + self.Bd.ravel() * float(self.model.q_of_v(v))
         self.samples += 1
-        return FakeReading(temp, self.voltage, flags)
+        return Reading.of_model(temp, self.voltage, k=self.samples - 1, dt_s=self.model.dt_s, status=status)
 
     def heater_off(self) -> None:
         self.heater_off_calls += 1
@@ -97,6 +83,17 @@ class ProportionalController:
         self.kc = kc
         self.v_max = v_max
         self.resets = 0
+        self.previews: list[Preview | None] = []
+
+    @property
+    def model(self) -> None:
+        return None
+
+    def set_preview(self, preview: Preview | None) -> None:
+        self.previews.append(preview)
+
+    def run_stats(self) -> None:
+        return None
 
     def reset(self, temperature_c: float, setpoint_c: float) -> None:
         self.resets += 1

@@ -11,8 +11,8 @@ import pytest
 
 from thermo_casadi.control import Gains, linearizing_pi, setpoint_steps, simulate_closed_loop
 from thermo_casadi.control.codegen import (
-    CompiledController,
-    FunctionController,
+    CtypesLaw,
+    FunctionLaw,
     build_and_load,
     compile_library,
     compiled_or_fallback,
@@ -123,7 +123,7 @@ def test_manifest_and_loading_from_the_directory(built: dict) -> None:
     assert manifest["check"]["max_abs_difference"] <= 1e-12
     assert manifest["param_names"] == list(ctl.param_names)
     with load_controller(_dir_of(built, "m4")) as loaded:
-        assert isinstance(loaded, CompiledController) and loaded.n_params == 7
+        assert isinstance(loaded, CtypesLaw) and loaded.n_params == 7
         assert loaded.manifest["dt_s"] == 0.055 and loaded.manifest["v_max_v"] == 3.3
         assert loaded.diagnostic_names[4] == "saturation" and loaded.n_state == 1
         assert loaded(60.0, 58.0, [3.0])[0] == pytest.approx(ctl(60.0, 58.0, [3.0])[0], rel=1e-15)
@@ -174,7 +174,7 @@ def test_missing_compiler_is_a_clear_error_and_the_fallback_is_announced(
         compile_library(code)
     with pytest.warns(RuntimeWarning, match="falling back to the casadi.Function 'thermo_pi'"):
         fallback = compiled_or_fallback(ctl, tmp_path / "x")
-    assert isinstance(fallback, FunctionController) and fallback.backend == "casadi"
+    assert isinstance(fallback, FunctionLaw) and fallback.backend == "casadi"
     v, s, d = fallback(60.0, 58.0, [3.0])
     assert v == ctl(60.0, 58.0, [3.0])[0] and len(s) == 1 and len(d) == 6
 
@@ -196,10 +196,10 @@ def test_loading_a_directory_without_a_library(tmp_path: Path) -> None:
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         backend = load_controller(tmp_path, fallback=ctl)
-    assert isinstance(backend, FunctionController)
+    assert isinstance(backend, FunctionLaw)
     assert any("falling back" in str(w.message) for w in caught)
     with pytest.raises(CodegenError, match="not found"):
-        CompiledController(tmp_path / "libnothing.so", "nothing")
+        CtypesLaw(tmp_path / "libnothing.so", "nothing")
 
 
 @needs_cc

@@ -30,7 +30,7 @@ def test_step_experiment_end_to_end(tmp_path: Path) -> None:
     cfg = EXPERIMENTS / "step_model4.yaml"
     assert main(["experiment", str(cfg), "--out", str(tmp_path), "--quiet"]) == 0
     ds = read_dataset(tmp_path / "step_2v25_to_3v.csv")
-    for col in ("adc_code", "dac_code", "fan", "voltage_cmd_v"):
+    for col in ("adc_code", "dac_code", "fan", "command_v"):
         assert col in ds.column_names
     assert ds.meta["fan_policy"] == "always_on" and ds.meta["dt_s"] == 0.055
     assert ds.meta["plant"]["name"] == "paper_model4" and ds.meta["stop_reason"] == "completed"

@@ -11,9 +11,10 @@ import pytest
 
 from thermo_casadi.errors import ConfigError
 from thermo_casadi.model import paper_model
-from thermo_casadi.mpc import DisturbanceKalmanFilter, MpcController, MpcSettings, run_mpc_program
-from thermo_casadi.mpc.evaluate import ModelPlantBoard, limit_ratios
+from thermo_casadi.mpc import DisturbanceKalmanFilter, MpcController, MpcSettings
 from thermo_casadi.optimal import q_max
+from thermo_casadi.pcr.evaluate import ModelPlantBoard, limit_ratios
+from thermo_casadi.pcr.mpc_run import run_mpc_program
 from thermo_casadi.pcr.program import program_from_dict
 from thermo_casadi.pcr.runlog import read_run_log
 from thermo_casadi.pcr.runner import RunSettings

@@ -6,11 +6,14 @@ import csv
 import itertools
 import json
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
-from fakes import Flags, ModelBoard, ProportionalController
+from fakes import ModelBoard, ProportionalController
 
+from thermo_casadi.board.driver import Reading
+from thermo_casadi.board.protocol import Status
 from thermo_casadi.errors import SafetyTrip
 from thermo_casadi.runtime.clock import SimulatedClock
 from thermo_casadi.runtime.logger import CsvLog, EventLog
@@ -180,13 +183,16 @@ def test_csv_log_is_durable_and_never_torn(tmp_path: Path) -> None:
 def test_safety_monitor_flags_and_rates() -> None:
     mon = SafetyMonitor(SafetyLimits(), v_max=3.5, dt_s=DT)
     mon.check(60.0, 1.0)
-    for flag, text in [
-        ("sensor_short", "shorted"),
-        ("watchdog_tripped", "watchdog"),
-        ("over_temperature_latched", "cutoff"),
-        ("reset_detected", "reset"),
+    mon.check(60.0, 1.0, Reading.of_model(60.0, 1.0, status=Status.HEATER_ON | Status.FAN_ON))
+    for status, text in [
+        (Status.SENSOR_OPEN, "open"),
+        (Status.SENSOR_SHORT, "shorted"),
+        (Status.WATCHDOG_TRIPPED, "watchdog"),
+        (Status.OVER_TEMPERATURE, "cutoff"),
     ]:
         with pytest.raises(SafetyTrip, match=text):
-            mon.check(60.0, 1.0, Flags(**{flag: True}))
+            mon.check(60.0, 1.0, Reading.of_model(60.0, 1.0, status=status))
+    with pytest.raises(SafetyTrip, match="reset"):
+        mon.check(60.0, 1.0, replace(Reading.of_model(60.0, 1.0), reset_detected=True))
     with pytest.raises(SafetyTrip, match="reading is nan"):
         mon.check(math.nan, 1.0)

@@ -20,6 +20,7 @@ from typing import Any
 
 import yaml
 
+from .deprecation import warn_user_renamed
 from .errors import ConfigError
 
 _MISSING: Any = object()
@@ -113,6 +114,36 @@ class ConfigReader:
         return Path(self.source).parent if self.source else Path.cwd()
 
     # -- structure --------------------------------------------------------
+    def renamed(self, renames: Mapping[str, str]) -> ConfigReader:
+        """This mapping with old keys (``renames``: old -> new) under their new names, with a warning.
+
+        Parameters
+        ----------
+        renames
+            Old key -> new key (the table in ``docs/file-formats.md``).
+
+        Returns
+        -------
+        ConfigReader
+            ``self`` when no old key is present, else a reader over a renamed copy.
+
+        Raises
+        ------
+        ConfigError
+            When a file gives both the old and the new key.
+        """
+        old = [k for k in renames if k in self.data]
+        if not old:
+            return self
+        data = dict(self.data)
+        for key in old:
+            new = renames[key]
+            if new in data:
+                raise ConfigError(f"{self.where(key)}: the old name of {new!r}; give only {new!r}")
+            warn_user_renamed(f"key {key!r}", repr(new), where=self.where())
+            data[new] = data.pop(key)
+        return ConfigReader(data, source=self.source, prefix=self.prefix)
+
     def check_keys(self, allowed: Iterable[str], required: Iterable[str] = ()) -> None:
         """Refuse unknown keys (with a hint) and report missing required ones."""
         allowed = list(allowed)

@@ -19,10 +19,13 @@ from typing import Any
 import numpy as np
 
 from .config import load_yaml
+from .deprecation import warn_user_renamed
 from .errors import ConfigError
 from .serialize import write_yaml
 
 REQUIRED_COLUMNS = ("t_s", "voltage_v", "temperature_c")
+#: Old column names, read under the new name with a warning (``docs/file-formats.md``).
+RENAMED_COLUMNS = {"voltage_cmd_v": "command_v"}
 
 
 @dataclass(frozen=True)
@@ -138,6 +141,10 @@ def read_dataset(path: str | Path) -> Dataset:
     if not rows:
         raise ConfigError(f"{path}: empty file; expected a header row with {', '.join(REQUIRED_COLUMNS)}")
     header = [h.strip() for h in rows[0]]
+    for j, name in enumerate(header):
+        if name in RENAMED_COLUMNS and RENAMED_COLUMNS[name] not in header:
+            warn_user_renamed(f"column {name}", RENAMED_COLUMNS[name], where=str(path))
+            header[j] = RENAMED_COLUMNS[name]
     missing = [c for c in REQUIRED_COLUMNS if c not in header]
     if missing:
         raise ConfigError(

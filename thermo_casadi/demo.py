@@ -43,7 +43,7 @@ IDENTIFICATION_EXPERIMENT: dict[str, Any] = {
     "name": "pi_identification",
     "description": "PI on v^2 with set-point steps 55 -> 95 -> 72 -> 55 -> 85 -> 60 C and a PRBS dither",
     "duration_s": 120,
-    "sample_time_s": 0.055,
+    "dt_s": 0.055,
     "fan": "always_on",
     "max_temperature_c": 110,
     "pi": {
@@ -201,7 +201,7 @@ def run_demo(
     t0 = time.perf_counter()
     say("[3/6] ITSE tuning (tau 0.2 s, horizon 1.25 s)")
     tuned = tune_itse(model, TuneOptions(dt_s=model.dt_s))
-    write_json(out / "03_tune" / "gains.json", tuned.as_json(model=model.to_dict()))
+    write_json(out / "03_tune" / "gains.json", tuned.to_dict(model=model.to_dict()))
     gains = Gains(tuned.kc, tuned.ti_s)
     stage("tune", t0)
 
@@ -213,9 +213,7 @@ def run_demo(
     prepared: dict[str, PreparedController] = {}
     for law in COMPARED if compare else ("default",):
         if law == "mpc":  # its own QP on the identified model; no PI gains
-            prepared[law] = prepare_controller(
-                None, out / "04_codegen" / law, law="mpc", model=model, v_max=v_max
-            )
+            prepared[law] = prepare_controller("mpc", out / "04_codegen" / law, model=model, v_max=v_max)
             continue
         ctl = build_named(law, model, gains, v_max)
         prepared[law] = compile_prepared(
@@ -270,7 +268,7 @@ def run_demo(
     summary = {
         "plant": plant_config.name,
         "identified": {
-            "structure": model.structure.as_dict(),
+            "structure": model.structure.to_dict(),
             "params": dict(model.params),
             "ambient_c": model.ambient_c,
             "poles_per_s": [float(p.real) for p in model.poles()],
@@ -281,7 +279,7 @@ def run_demo(
         "truth": None
         if truth is None
         else {
-            "structure": truth.structure.as_dict(),
+            "structure": truth.structure.to_dict(),
             "params": dict(truth.params),
             "ambient_c": truth.ambient_c,
             "poles_per_s": [float(p.real) for p in truth.poles()],

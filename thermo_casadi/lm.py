@@ -28,6 +28,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .deprecation import renamed_method
+
 ResidualFn = Callable[[np.ndarray], np.ndarray]
 ResidualJacFn = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
 
@@ -102,7 +104,9 @@ class SolverReport:
     jit: bool = False
     log: tuple[dict, ...] = field(default=(), repr=False)
 
-    def as_dict(self, with_log: bool = False) -> dict:
+    as_dict = renamed_method("as_dict", "to_dict")
+
+    def to_dict(self, with_log: bool = False) -> dict:
         """Plain form for ``result.json``."""
         out = {
             "name": self.solver,

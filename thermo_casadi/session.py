@@ -9,9 +9,11 @@
         result = s.run(load_program("configs/pcr/paper_fig10.yaml"), out_dir="out/fig10")
     print(result.status, result.metrics["run"]["worst_overshoot_c"])
 
-``Session.open("sim")`` starts the simulated board in-process, behind the
-real driver and protocol on a pseudo-terminal; it runs lock-step (as fast as
-possible) unless ``realtime=True``. A hardware port always runs in real time.
+``Session.open("sim")`` (short for ``"sim://"``, see
+:mod:`thermo_casadi.board.urlhandler.protocol_sim`) starts the simulated
+board in-process, behind the real driver and protocol on a pseudo-terminal;
+it runs lock-step (as fast as possible) unless ``realtime=True`` or the URL
+says ``clock=realtime``. A hardware port always runs in real time.
 """
 
 from __future__ import annotations
@@ -39,6 +41,11 @@ from .runtime.safety import SafetyLimits
 LOCKSTEP_WATCHDOG_S = 5.0
 #: Temperature assumed for the heater's resistance where a reading is missing.
 DEFAULT_TEMPERATURE_C = 25.0
+
+
+def _is_sim(device: str) -> bool:
+    """``sim`` or a ``sim://`` URL: the plant, faults and clock options apply."""
+    return device == "sim" or device.lower().startswith("sim://")
 
 
 class Session:
@@ -70,33 +77,34 @@ class Session:
         realtime: bool | None = None,
         calibration: Any = None,
     ) -> Session:
-        """Open ``device`` (``"sim"`` or a serial port / pyserial URL).
+        """Open ``device`` (``"sim"``, ``"sim://?..."``, or a serial port / pyserial URL).
 
         Parameters
         ----------
         device
-            ``"sim"`` for the built-in simulated board, else a port.
+            ``"sim"`` / ``"sim://?plant=...&clock=..."`` for the built-in simulated board, else a port.
         plant, faults
-            Simulated board only: plant and fault files (see ``docs/board.md``).
+            Simulated board only: plant and fault files or objects (see ``docs/board.md``).
         realtime
-            Simulated board: real time instead of lock-step (default False).
-            Hardware always runs in real time.
+            Simulated board: real time (``True``) or lock-step (``False``); ``None``: the
+            URL's clock, else lock-step. Hardware always runs in real time.
         calibration
             Calibration file or object (default: the simulated chip's, or built-in).
         """
-        sim = device == "sim"
-        realtime = (not sim) or bool(realtime)
+        clock = None if realtime is None else ("realtime" if realtime else "lockstep")
         board = open_board(
             device,
             plant=plant,
             faults=faults,
-            clock="realtime" if realtime else "lockstep",
+            clock=clock if _is_sim(device) else None,
             calibration=calibration,
         )
+        assert board.info is not None  # open_board identifies the board
         description: dict[str, Any] = {"device": device, "board": dict(vars(board.info))}
-        if sim and board.simulator is not None:
+        if board.simulator is not None:
             description["plant"] = board.simulator.config.to_dict()
-        return cls(board, realtime=realtime, description=description)
+        # a lock-step board answers one sample per exchange; everything else keeps wall time
+        return cls(board, realtime=not board.info.lockstep, description=description)
 
     def __enter__(self) -> Session:
         return self
@@ -122,11 +130,27 @@ class Session:
         self,
         controller: str | Path | None = None,
         *,
-        law: str = "default",
+        law: str | None = None,
         model: HammersteinModel | None = None,
         workdir: str | Path | None = None,
     ) -> PreparedController:
-        """Build and compile a controller for this board (see :func:`prepare_controller`)."""
+        """Build and compile a controller for this board (see :func:`prepare_controller`).
+
+        Parameters
+        ----------
+        controller
+            A controller name, ``gains.json``, ``NAME:gains.json`` or codegen folder.
+        law
+            Deprecated: the name for a ``controller`` path (write ``NAME:gains.json``).
+        model
+            Model for the controller (default: gains.json's, else paper model 4).
+        workdir
+            Folder for the generated code (default: a new temporary folder).
+
+        Returns
+        -------
+        PreparedController
+        """
         workdir = Path(workdir) if workdir else Path(tempfile.mkdtemp(prefix="thermo_casadi_codegen_"))
         if model is not None and abs(model.dt_s - self.dt_s) > 1e-12:
             model = model.replace(dt_s=self.dt_s)
@@ -137,7 +161,7 @@ class Session:
         program: Program,
         controller: PreparedController | str | Path | None = None,
         *,
-        law: str = "default",
+        law: str | None = None,
         model: HammersteinModel | None = None,
         out_dir: str | Path = "out/run",
         final_hold_s: float | None = 10.0,
@@ -154,10 +178,11 @@ class Session:
         program
             The PCR program.
         controller
-            A :class:`PreparedController`, a ``gains.json``, a codegen folder, or
-            ``None`` (tune ``model`` with the paper's settings).
+            A :class:`PreparedController`, a controller name (``default``, ``paper``,
+            ``mpc`` ...), a ``gains.json`` / ``NAME:gains.json``, a codegen folder, or
+            ``None`` (``default``, tuned on ``model`` with the paper's settings).
         law
-            Preset when the controller is built here (``default``, ``paper``, ...).
+            Deprecated: the name for a ``controller`` path (write ``NAME:gains.json``).
         model
             Model for a controller built here (default: paper model 4).
         out_dir
@@ -182,24 +207,16 @@ class Session:
             if isinstance(controller, PreparedController)
             else self.prepare(controller, law=law, model=model, workdir=out / "codegen")
         )
-        ctl = prepared.loop_controller
-        if hasattr(ctl, "set_preview"):  # a predictive controller sees the program ahead
-            from .mpc.controller import sequencer_preview
-
-            sequencer = sequencer or ProgramSequencer(program, final_hold_s=final_hold_s)
-            ctl.set_preview(sequencer_preview(sequencer, self.dt_s))
-        controller_model = getattr(ctl, "model", None) or getattr(
-            getattr(ctl, "controller", None), "model", None
-        )
+        ctl = prepared.controller
         settings = RunSettings(
             dt_s=self.dt_s,
-            v_max=self.v_max,
+            v_max_v=self.v_max,
             realtime=self.realtime,
             fan_policy=fan_policy,  # type: ignore[arg-type]
             final_hold_s=final_hold_s,
             safety=safety or SafetyLimits(),
             heater_resistance_ohm=self._heater_resistance,
-            limits_model=controller_model if report_limits else None,
+            limits_model=ctl.model if report_limits else None,
         )
         if not self.realtime:
             self.board.configure_watchdog(LOCKSTEP_WATCHDOG_S)
@@ -207,7 +224,7 @@ class Session:
         result = run_program(
             program,
             self.board,
-            prepared.loop_controller,
+            ctl,
             out,
             settings,
             metadata={
@@ -220,10 +237,6 @@ class Session:
             retries=lambda: self.board.stats.retries,
             loop_hook=self._keep_loop,
         )
-        if hasattr(ctl, "solve_stats"):
-            from .mpc.run import record_solve_stats
-
-            result = record_solve_stats(result, ctl)  # type: ignore[arg-type]
         return result
 
     def _heater_resistance(self, temperature_c: np.ndarray) -> np.ndarray:

@@ -4,7 +4,7 @@
 name: pi_identification
 description: PI on v^2 with set-point steps 55 -> 95 -> 72 -> 55 -> 85 -> 60 C and a PRBS dither
 duration_s: 120
-sample_time_s: 0.055
+dt_s: 0.055
 fan: always_on
 max_temperature_c: 110
 pi:

@@ -3,7 +3,7 @@
 name: prbs_1v5_3v
 description: PRBS 1.5 / 3.0 V, bit 0.55 s, order 9
 duration_s: 90
-sample_time_s: 0.055
+dt_s: 0.055
 fan: always_on
 input:
   kind: prbs

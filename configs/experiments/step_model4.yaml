@@ -3,7 +3,7 @@
 name: step_2v25_to_3v
 description: heater voltage step 2.25 V -> 3.0 V after 40 s of settling (paper Fig. 4)
 duration_s: 70
-sample_time_s: 0.055
+dt_s: 0.055
 fan: always_on
 input:
   kind: step

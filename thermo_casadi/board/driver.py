@@ -24,13 +24,13 @@ import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any, Protocol, runtime_checkable
 
 import serial
 
 from ..errors import BoardError, BoardProtocolError, BoardTimeout, ConfigError
-from ..model import HammersteinModel
 from .calibration import Calibration, load_calibration
-from .faults import Faults, load_faults
+from .clock import Clock
 from .protocol import (
     REPLY_TYPES,
     ClearLatch,
@@ -51,12 +51,17 @@ from .protocol import (
     Watchdog,
     encode,
 )
-from .simconfig import SimConfig, default_sim_config, load_sim_config
-from .simulated import CLOCKS, Clock, SimulatedBoard
+from .urlhandler import register as _register_url_handlers
+
+_register_url_handlers()  # sim:// (the driver never imports the simulator itself)
+#: Device short forms: ``--device sim`` is ``sim://`` (paper model 4, lock-step).
+SHORT_FORMS: dict[str, str] = {"sim": "sim://"}
 
 DEFAULT_TIMEOUT_S = 0.2
 DEFAULT_RETRIES = 3
 DEFAULT_BAUDRATE = 115200
+#: ``adc_code`` / ``dac_code`` of a reading from a board without converters (:meth:`Reading.of_model`).
+NO_CODE = -1
 
 
 @dataclass(frozen=True)
@@ -89,7 +94,7 @@ class Reading:
         The board's sample sequence number (16 bits, wraps).
     adc_code, dac_code
         Raw ADC code, and the DAC code the board actually applies (0 while an
-        interlock holds the heater off).
+        interlock holds the heater off); :data:`NO_CODE` from a model-backed board.
     voltage_v
         Heater voltage of ``dac_code`` (the quantised, clamped value really applied).
     temperature_c
@@ -113,6 +118,45 @@ class Reading:
     status: Status
     reset_detected: bool = False
     retries: int = 0
+
+    @classmethod
+    def of_model(
+        cls,
+        temperature_c: float,
+        voltage_v: float,
+        *,
+        k: int = 0,
+        dt_s: float = 0.0,
+        status: Status | None = None,
+    ) -> Reading:
+        """A reading from a board without codes (a model-backed plant, a test double).
+
+        Parameters
+        ----------
+        temperature_c
+            The measured temperature (NaN for a sensor fault).
+        voltage_v
+            The heater voltage applied from this sample on.
+        k, dt_s
+            Sample index and sample time: ``seq = k`` and ``t_s = board_time_s = k dt_s``.
+        status
+            Status bits (default: none set, i.e. heater off, no fault).
+
+        Returns
+        -------
+        Reading
+            With ``adc_code = dac_code = -1`` (no converter behind it).
+        """
+        return cls(
+            t_s=k * dt_s,
+            board_time_s=k * dt_s,
+            seq=k & 0xFFFF,
+            adc_code=NO_CODE,
+            dac_code=NO_CODE,
+            voltage_v=float(voltage_v),
+            temperature_c=float(temperature_c),
+            status=Status(0) if status is None else status,
+        )
 
     @property
     def over_temperature_latched(self) -> bool:
@@ -150,6 +194,31 @@ class Reading:
         return bool(self.status & Status.HEATER_ON)
 
 
+@runtime_checkable
+class EmulatedPort(Protocol):
+    """A pyserial port with a board emulated behind it (``sim://``; a firmware emulator).
+
+    :func:`open_board` hands such a port the plant, faults and clock before
+    opening it, and takes the emulated chip's calibration from it; the
+    driver needs nothing else of the emulator.
+    """
+
+    #: The running emulator while the port is open (``error``: why it stopped, else ``None``).
+    emulator: Any
+
+    def configure_emulation(self, *, plant: Any = None, faults: Any = None, clock: str | None = None) -> None:
+        """Plant, faults and clock for the next ``open()`` (``None``: the URL's)."""
+        ...
+
+    def default_calibration(self) -> Calibration:
+        """The emulated chip's true calibration (once the port is open)."""
+        ...
+
+    def open(self) -> None:
+        """Start the emulator and open the port."""
+        ...
+
+
 @dataclass
 class BoardStats:
     """Line statistics of one :class:`Board`."""
@@ -179,7 +248,8 @@ class Board:
     device
         Label for messages (the device name or URL).
     simulator
-        The in-process simulated board behind ``port``, stopped on close.
+        The in-process emulated board behind ``port`` (``sim://``), stopped on close;
+        its ``error`` is reported when it stops answering.
 
     Notes
     -----
@@ -200,7 +270,7 @@ class Board:
         timeout_s: float = DEFAULT_TIMEOUT_S,
         retries: int = DEFAULT_RETRIES,
         device: str = "",
-        simulator: SimulatedBoard | None = None,
+        simulator: Any = None,
     ) -> None:
         if retries < 0:
             raise ValueError(f"retries = {retries!r}: expected >= 0")
@@ -473,20 +543,6 @@ class Board:
                 return "bad" if parser.errors > errors_before else "timeout"
 
 
-def _as_sim_config(plant: SimConfig | HammersteinModel | str | Path | None) -> SimConfig:
-    if isinstance(plant, SimConfig):
-        return plant
-    if isinstance(plant, HammersteinModel):  # e.g. an identified model, with the default board around it
-        return default_sim_config().replace(model=plant, name=plant.name, source="in memory")
-    return load_sim_config(plant)
-
-
-def _as_faults(faults: Faults | str | Path | None) -> Faults | None:
-    if faults is None or isinstance(faults, Faults):
-        return faults
-    return load_faults(faults)
-
-
 def _as_calibration(calibration: Calibration | str | Path | None) -> Calibration | None:
     if calibration is None or isinstance(calibration, Calibration):
         return calibration
@@ -496,34 +552,38 @@ def _as_calibration(calibration: Calibration | str | Path | None) -> Calibration
 def open_board(
     device: str,
     *,
-    plant: SimConfig | HammersteinModel | str | Path | None = None,
-    faults: Faults | str | Path | None = None,
-    clock: Clock = "lockstep",
+    plant: Any = None,
+    faults: Any = None,
+    clock: Clock | None = None,
     calibration: Calibration | str | Path | None = None,
     timeout_s: float = DEFAULT_TIMEOUT_S,
     retries: int = DEFAULT_RETRIES,
     baudrate: int = DEFAULT_BAUDRATE,
     watchdog_s: float | None = None,
 ) -> Board:
-    """Open a board and identify it.
+    """Open a board on any pyserial port or URL, and identify it.
 
     Parameters
     ----------
     device
-        ``"sim"`` for an in-process simulated board (a thread behind a real
-        pseudo-terminal and the real protocol), or a pyserial device / URL.
+        A pyserial device or URL: ``/dev/ttyUSB0``, a pty path, ``socket://host:port``,
+        ``sim://?plant=FILE&faults=FILE&clock=lockstep`` (the simulated board, see
+        :mod:`thermo_casadi.board.urlhandler.protocol_sim`); a short form of
+        :data:`SHORT_FORMS` (``sim`` = ``sim://``).
     plant
-        ``"sim"`` only: a plant file, a :class:`SimConfig`, a
+        Emulated boards only (:class:`EmulatedPort`): a plant file, a
+        :class:`~thermo_casadi.board.simconfig.SimConfig` or a
         :class:`~thermo_casadi.model.HammersteinModel` (simulated with the default
-        noise, limits and firmware), or ``None`` for paper model 4
-        (``configs/plants/paper_model4.yaml``).
+        noise, limits and firmware); replaces the URL's ``plant``; default paper model 4.
     faults
-        ``"sim"`` only: faults replacing the plant file's ``faults:`` (a file or :class:`Faults`).
+        Emulated boards only: faults replacing the plant file's ``faults:`` (a file or
+        :class:`~thermo_casadi.board.faults.Faults`).
     clock
-        ``"sim"`` only: ``"lockstep"`` or ``"realtime"``.
+        Emulated boards: ``"lockstep"`` or ``"realtime"`` (default: the URL's, else lock-step);
+        ignored for hardware, which keeps its own time.
     calibration
-        A calibration file or object. For ``"sim"`` the default is the
-        simulated chip's true calibration; for hardware, :class:`Calibration`'s defaults.
+        A calibration file or object. For an emulated board the default is the
+        emulated chip's true calibration; for hardware, :class:`Calibration`'s defaults.
     timeout_s, retries
         Per-reply timeout and re-sends (see :class:`Board`).
     baudrate
@@ -538,39 +598,42 @@ def open_board(
     Raises
     ------
     ConfigError
-        Bad plant, faults or calibration file, or an unknown clock.
+        Bad plant, faults or calibration file, an unknown clock or URL option,
+        or a plant given for a port that is not emulated.
     BoardError
         The port cannot be opened, or the board does not answer identify.
     """
     cal = _as_calibration(calibration)
-    sim: SimulatedBoard | None = None
-    if device == "sim":
-        if clock not in CLOCKS:
-            raise ConfigError(f"clock = {clock!r}: expected one of {', '.join(CLOCKS)}")
-        config = _as_sim_config(plant)
-        extra = _as_faults(faults)
-        if extra is not None:
-            config = config.replace(faults=extra)
-        sim = SimulatedBoard(config, clock).start()
-        cal = cal or config.sensor
-        url = sim.port
-    else:
-        if plant is not None or faults is not None:
-            raise ConfigError(f"plant and faults apply to device 'sim' only, not to {device!r}")
-        url = device
+    url = SHORT_FORMS.get(device, device)
     try:
-        port = serial.serial_for_url(url, baudrate=baudrate, timeout=timeout_s, write_timeout=timeout_s)
+        port = serial.serial_for_url(
+            url, baudrate=baudrate, timeout=timeout_s, write_timeout=timeout_s, do_not_open=True
+        )
     except (serial.SerialException, OSError, ValueError) as exc:
-        if sim is not None:
-            sim.stop()
         raise BoardError(f"{device}: cannot open serial port: {exc}") from exc
+    emulated = isinstance(port, EmulatedPort)
+    if emulated:
+        port.configure_emulation(plant=plant, faults=faults, clock=clock)
+    elif plant is not None or faults is not None:
+        raise ConfigError(
+            f"plant and faults apply to device 'sim' only, not to {device!r} (sim:// URLs take them too)"
+        )
+    try:
+        port.open()
+    except ConfigError:
+        raise
+    except (serial.SerialException, OSError, ValueError) as exc:
+        raise BoardError(f"{device}: cannot open serial port: {exc}") from exc
+    emulator = port.emulator if emulated else None
+    if emulated:
+        cal = cal or port.default_calibration()
     board = Board(
         port,
         calibration=cal,
         timeout_s=timeout_s,
         retries=retries,
-        device="sim:" + url if sim else device,
-        simulator=sim,
+        device=f"{device}:{port.emulator.port}" if emulated else device,
+        simulator=emulator,
     )
     try:
         board.identify()
@@ -582,7 +645,5 @@ def open_board(
         board._closed = True  # nothing to switch off on a board that never answered
         with contextlib.suppress(Exception):
             port.close()
-        if sim is not None:
-            sim.stop()
         raise
     return board

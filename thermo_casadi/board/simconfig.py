@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from ..config import ConfigReader
+from ..deprecation import renamed_kwargs, warn_renamed
 from ..errors import ConfigError
 from ..model import HammersteinModel, default_model, load_model, model_from_reader
 from ..plant import HammersteinPlant, NetworkParams, Plant, ThermalNetworkPlant
@@ -30,7 +31,7 @@ COMMON_KEYS = (
     "v_max_v",
     "seed",
     "supply_quadratic_per_v",
-    "sample_time_s",
+    "dt_s",
     "watchdog_s",
     "overtemp_c",
     "sensor",
@@ -72,7 +73,7 @@ class SimConfig:
         Seed of every random choice (noise, faults).
     supply_quadratic_per_v
         Small supply nonlinearity: ``v_out = v + c v^2`` before the limit.
-    sample_time_s
+    dt_s
         Plant time advanced per "set DAC then read" exchange by the lock-step clock.
     watchdog_s
         Firmware watchdog timeout after power-up (the host may change it).
@@ -93,7 +94,7 @@ class SimConfig:
     v_max_v: float = 3.5
     seed: int = 0
     supply_quadratic_per_v: float = 0.0
-    sample_time_s: float = 0.055
+    dt_s: float = 0.055
     watchdog_s: float = 0.5
     overtemp_c: float = 120.0
     sensor: Calibration = field(default_factory=Calibration)
@@ -118,6 +119,12 @@ class SimConfig:
             return ThermalNetworkPlant(self.network)
         raise ConfigError(f"plant {self.name}: kind {self.kind!r} without its parameters")
 
+    @property
+    def sample_time_s(self) -> float:
+        """Deprecated name of :attr:`dt_s`."""
+        warn_renamed("SimConfig.sample_time_s", "SimConfig.dt_s")
+        return self.dt_s
+
     def replace(self, **changes: Any) -> SimConfig:
         """A copy with some fields changed (e.g. ``faults=...``)."""
         from dataclasses import replace
@@ -138,7 +145,7 @@ class SimConfig:
             v_max_v=self.v_max_v,
             seed=self.seed,
             supply_quadratic_per_v=self.supply_quadratic_per_v,
-            sample_time_s=self.sample_time_s,
+            dt_s=self.dt_s,
             watchdog_s=self.watchdog_s,
             overtemp_c=self.overtemp_c,
             sensor=self.sensor.to_dict(),
@@ -148,6 +155,11 @@ class SimConfig:
         return out
 
 
+
+SimConfig.__init__ = renamed_kwargs({"sample_time_s": "dt_s"})(SimConfig.__init__)  # type: ignore[method-assign]
+#: Old plant-file keys, read under the new name with a warning (``docs/file-formats.md``).
+RENAMED_KEYS = {"sample_time_s": "dt_s"}
+
 def default_sim_config() -> SimConfig:
     """Paper model 4, v_max 3.5 V, noise 0.02 C, ambient 25 C: ``configs/plants/paper_model4.yaml``."""
     return SimConfig(kind="hammerstein", model=default_model(), name="paper_model4", source="built-in")
@@ -155,6 +167,7 @@ def default_sim_config() -> SimConfig:
 
 def sim_config_from_reader(reader: ConfigReader, name: str = "plant") -> SimConfig:
     """Build a :class:`SimConfig` from a plant mapping (strict: unknown keys are errors)."""
+    reader = reader.renamed(RENAMED_KEYS)
     kind = reader.choice("kind", PLANT_KINDS)
     specific = HAMMERSTEIN_KEYS if kind == "hammerstein" else NETWORK_KEYS
     reader.check_keys(COMMON_KEYS + specific)
@@ -188,7 +201,7 @@ def sim_config_from_reader(reader: ConfigReader, name: str = "plant") -> SimConf
         v_max_v=v_max,
         seed=reader.integer("seed", 0, minimum=0),
         supply_quadratic_per_v=reader.number("supply_quadratic_per_v", 0.0, minimum=-0.1, maximum=0.1),
-        sample_time_s=reader.number("sample_time_s", 0.055, minimum=0.001, maximum=10.0),
+        dt_s=reader.number("dt_s", 0.055, minimum=0.001, maximum=10.0),
         watchdog_s=reader.number("watchdog_s", 0.5, minimum=0.01, maximum=65.535),
         overtemp_c=reader.number("overtemp_c", 120.0, minimum=30.0, maximum=160.0),
         sensor=sensor,

@@ -9,7 +9,7 @@ thread, with the line faults (drops, corruption, garbage, delay) applied to
 the bytes; any serial client, including :func:`thermo_casadi.board.open_board`,
 talks to the slave path exactly as to a USB-serial adapter.
 
-Clocks: ``"lockstep"`` advances the plant exactly one ``sample_time_s`` per
+Clocks: ``"lockstep"`` advances the plant exactly one ``dt_s`` per
 "set DAC then read ADC" exchange (board time is virtual, runs are
 reproducible and as fast as the line allows); ``"realtime"`` advances it with
 the wall clock. The watchdog always runs on the wall clock, like the
@@ -27,8 +27,8 @@ import threading
 import time
 import tty
 from dataclasses import dataclass
-from typing import Literal
 
+from .clock import CLOCKS, Clock
 from .protocol import (
     PROTOCOL_VERSION,
     ClearLatchReply,
@@ -51,8 +51,6 @@ from .protocol import (
 )
 from .simconfig import SimConfig, default_sim_config
 
-Clock = Literal["lockstep", "realtime"]
-CLOCKS: tuple[str, ...] = ("lockstep", "realtime")
 FIRMWARE_VERSION = (1, 0)
 SIM_BOARD_ID = 0x5151
 #: Real-time plant sub-step: DAC changes take effect to within this.
@@ -263,7 +261,7 @@ class Firmware:
                 adc_bits=self.sensor.adc_bits,
                 dac_bits=self.sensor.dac_bits,
                 flags=0x01 | (0x02 if lockstep else 0),
-                sample_period_ms=round(self.config.sample_time_s * 1000) if lockstep else 0,
+                sample_period_ms=round(self.config.dt_s * 1000) if lockstep else 0,
             )
         if code in (Cmd.SET_DAC, Cmd.EXCHANGE):
             dac = msg.dac_code  # type: ignore[attr-defined]
@@ -303,7 +301,7 @@ class Firmware:
         reply = cls(self.seq, t_ms, adc, self.applied_dac(), int(status))
         self.seq = (self.seq + 1) & 0xFFFF
         if advance and self.clock == "lockstep":
-            dt = self.config.sample_time_s
+            dt = self.config.dt_s
             self.plant.step(self.heater_volts(), dt, self.fan)
             self.sim_time_s += dt
             self._check(time.monotonic())

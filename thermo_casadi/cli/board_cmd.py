@@ -15,24 +15,22 @@ from ..board.calibration import Calibration, load_calibration, save_calibration,
 from ..board.driver import open_board
 from ..board.faults import load_faults
 from ..board.simconfig import load_sim_config
-from ..board.simulated import CLOCKS, SimulatedBoard
+from ..board.simulated import SimulatedBoard
 from ..errors import ConfigError
 from ..serialize import write_json
+from .options import add_clock_option
 
 
-def add_device_options(parser: argparse.ArgumentParser, default_clock: str = "lockstep") -> None:
-    """The options every command that talks to a board shares."""
+def add_device_options(parser: argparse.ArgumentParser) -> None:
+    """The options every command that talks to a board shares (``--clock`` default lockstep)."""
     parser.add_argument(
-        "--device", default="sim", help="'sim' (simulated board, default) or a serial port / pyserial URL"
+        "--device",
+        default="sim",
+        help="'sim' (simulated board, default), sim://?plant=FILE&clock=..., or a serial port / pyserial URL",
     )
     parser.add_argument("--plant", type=Path, help="sim only: plant file (default: paper model 4)")
     parser.add_argument("--faults", type=Path, help="sim only: faults file (replaces the plant's faults:)")
-    parser.add_argument(
-        "--clock",
-        choices=CLOCKS,
-        default=default_clock,
-        help=f"sim only: board clock (default {default_clock})",
-    )
+    add_clock_option(parser, what="sim only: board clock")
     parser.add_argument(
         "--calibration", type=Path, help="calibration YAML (default: built-in / the sim's chip)"
     )
@@ -48,7 +46,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     sim.add_argument("--plant", type=Path, help="plant file (default: paper model 4)")
     sim.add_argument("--faults", type=Path, help="faults file (replaces the plant's faults:)")
-    sim.add_argument("--clock", choices=CLOCKS, default="realtime", help="board clock (default realtime)")
+    add_clock_option(sim, what="board clock")
     sim.add_argument("--json", type=Path, help="write the board's counters here when it stops")
     sim.set_defaults(func=_board_sim)
 

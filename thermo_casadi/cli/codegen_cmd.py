@@ -10,7 +10,9 @@ from ..config import ConfigReader
 from ..control.codegen import build_and_load
 from ..control.gainsfile import read_gains_json
 from ..control.law import ANTI_WINDUPS, KINDS, PARAMETER_MODES, ControllerOptions, Gains, build_controller
+from ..control.presets import CONTROLLER_NAMES, preset_options
 from ..model import default_model, load_model
+from .options import DeprecatedFlag
 
 CODEGEN_KEYS = (
     "gains",
@@ -53,10 +55,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--v-max", type=float, help=f"heater limit in V (default {DEFAULT_V_MAX})")
     p.add_argument(
-        "--kind",
-        choices=KINDS,
-        help="model_following (default: reference + feedforward + linearizing PI), "
-        "linearizing (the paper's) or linear_v (baseline)",
+        "--controller",
+        choices=CONTROLLER_NAMES,
+        help="a PI preset: default (model_following with the loop-delay compensation), paper "
+        "(linearizing), paper_no_antiwindup, linear_pi (linear_v); the options below override it "
+        "(without: model_following, conditional anti-windup, name thermo_pi, or the config's kind)",
+    )
+    p.add_argument(
+        "--kind", choices=KINDS, action=DeprecatedFlag, new="--controller NAME", help=argparse.SUPPRESS
     )
     p.add_argument("--reference-tau", type=float, help="model_following: reference time constant in s (0.1)")
     p.add_argument(
@@ -68,7 +74,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--name", help="C function name / symbol prefix (default thermo_pi)")
     p.add_argument("--compiler", help="C compiler command (default $CC, cc, gcc)")
     p.add_argument("--no-compile", action="store_true", help="only write the C source and header")
-    p.set_defaults(func=run)
+    p.set_defaults(func=run, kind=None)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -86,9 +92,11 @@ def run(args: argparse.Namespace) -> int:
         if args.v_max is not None
         else reader.number("v_max_v", DEFAULT_V_MAX, minimum=0, exclusive_minimum=True)
     )
+    preset = preset_options(args.controller) if args.controller else None
     fields: dict[str, Any] = {
-        "kind": args.kind or reader.choice("kind", KINDS, "model_following"),
-        "anti_windup": args.anti_windup or reader.choice("anti_windup", ANTI_WINDUPS, "conditional"),
+        "kind": args.kind or (preset.kind if preset else reader.choice("kind", KINDS, "model_following")),
+        "anti_windup": args.anti_windup
+        or (preset.anti_windup if preset else reader.choice("anti_windup", ANTI_WINDUPS, "conditional")),
         "discretisation": gains_data.get("discretisation", "before"),
         "tracking_time_s": args.tracking_time
         if args.tracking_time is not None
@@ -99,13 +107,15 @@ def run(args: argparse.Namespace) -> int:
         ),
         "operating_point_c": args.operating_point
         if args.operating_point is not None
-        else reader.number("operating_point_c", 55.0),
+        else (preset.operating_point_c if preset else reader.number("operating_point_c", 55.0)),
         "reference_tau_s": args.reference_tau
         if args.reference_tau is not None
         else reader.number("reference_tau_s", 0.1, minimum=0, exclusive_minimum=True),
         "parameters": args.parameters or reader.choice("parameters", PARAMETER_MODES, "passed"),
-        "name": args.name or reader.string("name", "thermo_pi"),
+        "name": args.name or (preset.name if preset else reader.string("name", "thermo_pi")),
     }
+    if preset is not None:
+        fields["delay_samples"] = preset.delay_samples
     controller = build_controller(
         model, Gains(gains_data["kc"], gains_data["ti_s"]), v_max, ControllerOptions(**fields)
     )

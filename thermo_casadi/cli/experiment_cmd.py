@@ -62,7 +62,7 @@ def _experiment(args: argparse.Namespace) -> int:
         calibration=args.calibration,
         watchdog_s=args.watchdog,
     ) as board:
-        dt_hint = board.info.sample_period_s if board.info and board.info.lockstep else config.sample_time_s
+        dt_hint = board.info.sample_period_s if board.info and board.info.lockstep else config.dt_s
         progress = None if args.quiet else (lambda *a: _progress(*a, dt=dt_hint))
         print(
             f"experiment {config.name} ({config.mode}, fan {config.fan}) on {board.device}: "

@@ -9,6 +9,7 @@ from pathlib import Path
 from ..errors import ThermoCasadiError
 from ..model import load_model
 from ..pcr.program import load_program
+from .options import add_clock_option
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -18,7 +19,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="the live window: plots, schedule, tuning, start/stop",
         description="Open the GUI: live temperature / set point and heater voltage / q plots, a schedule "
         "you can edit while it runs, controller and gains set by hand, start / stop / emergency stop, fan "
-        "switch. Runs record to --out like 'thermo-casadi run'. The simulated board runs in real time.",
+        "switch. Runs record to --out like 'thermo-casadi run'. The simulated board runs in real time "
+        "(--clock realtime, the GUI's default; every other command defaults to lockstep).",
     )
     p.add_argument("--device", default="sim", help="'sim' (default) or a serial port / pyserial URL")
     p.add_argument("--plant", type=Path, help="sim only: plant file (default: paper model 4)")
@@ -26,7 +28,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--program", type=Path, help="PCR program to load (default: hold 55 C)")
     p.add_argument("--model", type=Path, help="model for the controllers (default: paper model 4)")
     p.add_argument("--out", type=Path, default=Path("out/gui"), help="run folders go here (out/gui)")
-    p.add_argument("--fast", action="store_true", help="sim: lock-step instead of real time")
+    # the one exception to the lock-step default: a window is there to be watched
+    add_clock_option(p, default="realtime", what="sim")
     p.add_argument("--autostart", action="store_true", help="start the schedule when the window opens")
     p.add_argument("--screenshot", type=Path, help="save a PNG of the window after --screenshot-after s")
     p.add_argument("--screenshot-after", type=float, default=5.0, help="seconds (5)")
@@ -46,7 +49,7 @@ def run(args: argparse.Namespace) -> int:
         args.device,
         plant=args.plant,
         faults=args.faults,
-        realtime=not args.fast,
+        realtime=args.clock == "realtime",
         model=load_model(args.model) if args.model else None,
         out_root=args.out,
         program=load_program(args.program) if args.program else None,

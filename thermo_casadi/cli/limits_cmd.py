@@ -10,6 +10,7 @@ from ..optimal.limits import PCR_TRANSITIONS, LimitOptions, transition_limit
 from ..optimal.report import limits_table, plot_limits
 from ..serialize import write_json
 from .model_cmd import resolve_model
+from .options import DeprecatedFlag
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -26,7 +27,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--from", dest="from_c", type=float, default=55.0, help="start temperature in C (55)")
     p.add_argument("--to", dest="to_c", type=float, default=95.0, help="target temperature in C (95)")
     p.add_argument("--pcr", action="store_true", help="all six PCR transitions instead of --from/--to")
-    p.add_argument("--vmax", type=float, default=3.5, help="heater limit in V (3.5)")
+    p.add_argument("--v-max", type=float, default=3.5, help="heater limit in V (3.5)")
+    p.add_argument(
+        "--vmax", dest="v_max", type=float, action=DeprecatedFlag, new="--v-max", help=argparse.SUPPRESS
+    )
     p.add_argument("--slew", type=float, default=None, metavar="V_PER_S", help="heater slew limit in V/s")
     p.add_argument("--band", type=float, default=0.5, help="band to enter and stay in, +-C (0.5)")
     p.add_argument("--dt", type=float, default=None, help="sample time in s (default: the model's)")
@@ -40,7 +44,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 def _run(args: argparse.Namespace) -> int:
     model = resolve_model(args.file)
     options = LimitOptions(
-        v_max=args.vmax,
+        v_max=args.v_max,
         band_c=args.band,
         dt_s=model.dt_s if args.dt is None else args.dt,
         tail_s=args.tail,
@@ -64,7 +68,7 @@ def _run(args: argparse.Namespace) -> int:
     plot_limits(
         limits,
         out / "limits.png",
-        f"Minimum-time transitions: {model.name}, 0 <= v <= {args.vmax:g} V{slew}, "
+        f"Minimum-time transitions: {model.name}, 0 <= v <= {args.v_max:g} V{slew}, "
         f"dt {options.dt_s:g} s, +-{args.band:g} C for {args.tail:g} s",
     )
     print(limits_table(limits))

@@ -69,7 +69,7 @@ def model_summary(model: HammersteinModel) -> dict[str, Any]:
     return {
         "name": model.name,
         "source": model.source,
-        "structure": model.structure.as_dict(),
+        "structure": model.structure.to_dict(),
         "params": dict(model.params),
         "ambient_c": model.ambient_c,
         "dt_s": model.dt_s,

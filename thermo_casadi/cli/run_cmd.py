@@ -14,9 +14,10 @@ from ..pcr.progress import ProgressLine
 from ..pcr.runner import RunResult
 from ..pcr.sequencer import ProgramSequencer
 from ..runtime.loop import FAN_POLICIES
-from ..runtime.prepare import LAWS
+from ..runtime.prepare import CONTROLLERS
 from ..session import Session
 from .board_cmd import add_device_options
+from .options import DeprecatedFlag
 
 #: Block cycler used for the comparison the run prints.
 COMMERCIAL_RATE_C_PER_S = 3.0
@@ -28,28 +29,23 @@ def register(sub: argparse._SubParsersAction) -> None:
         "run",
         help="run a PCR program on the simulated or a real board",
         description="Run a PCR program in the real-time loop with the compiled controller. "
-        "On --device sim the board runs lock-step (as fast as possible) unless --realtime. "
+        "On a simulated board (--device sim) the loop runs lock-step (as fast as possible) unless "
+        "--clock realtime; hardware always runs in real time. "
         "Writes log.csv, events.jsonl, run.yaml, metrics.json and report.png into --out.",
     )
     p.add_argument("program", type=Path, help="PCR program YAML (configs/pcr/)")
     add_device_options(p)
     p.add_argument(
         "--controller",
-        type=Path,
-        help="gains.json (from tune) or a codegen folder (default: ITSE-tune the model now)",
-    )
-    p.add_argument(
-        "--law",
-        choices=LAWS,
         default="default",
-        help="controller when built here: default (ours), paper, paper_no_antiwindup, linear_pi, mpc",
+        metavar="NAME|gains.json|NAME:gains.json|DIR",
+        help=f"a controller name ({', '.join(CONTROLLERS)}; a PI is ITSE-tuned on the model now), a "
+        "gains.json from tune, NAME:gains.json, or a codegen folder (default: default)",
     )
+    p.add_argument("--law", action=DeprecatedFlag, new="--controller NAME", help=argparse.SUPPRESS)
     p.add_argument(
         "--model", type=Path, help="model YAML for the controller (default: gains.json's, else model 4)"
     )
-    speed = p.add_mutually_exclusive_group()
-    speed.add_argument("--realtime", action="store_true", help="sim: run in real time")
-    speed.add_argument("--fast", action="store_true", help="sim: lock-step, as fast as possible (default)")
     p.add_argument(
         "--final-hold",
         type=float,
@@ -58,16 +54,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--fan", choices=FAN_POLICIES, default="always_on", help="fan policy (always_on)")
     p.add_argument("--out", type=Path, default=Path("out/run"), help="run folder (default out/run)")
-    p.set_defaults(func=run, clock=None)
+    p.set_defaults(func=run, law=None)
 
 
 def run(args: argparse.Namespace) -> int:
     """Run the program; exit 0 if it completed, 3 after a safety trip, 130 on Ctrl-C."""
     program = load_program(args.program)
     model = load_model(args.model) if args.model else None
-    realtime = bool(args.realtime) or args.device != "sim" or args.clock == "realtime"
-    # (--clock comes with the shared device options; --realtime / --fast say the same more plainly)
-    final_hold = args.final_hold if args.final_hold is not None else (None if realtime else 10.0)
+    spec = args.controller if args.law is None else _with_law(args.controller, args.law)
     chip = program.estimate_duration_s(start_c=25.0)
     block = program.estimate_duration_s(COMMERCIAL_RATE_C_PER_S, COMMERCIAL_RATE_C_PER_S, start_c=25.0)
     print(
@@ -75,11 +69,16 @@ def run(args: argparse.Namespace) -> int:
         f"({block / 60:.1f} min on a {COMMERCIAL_RATE_C_PER_S:g} C/s block cycler)"
     )
     with Session.open(
-        args.device, plant=args.plant, faults=args.faults, realtime=realtime, calibration=args.calibration
+        args.device,
+        plant=args.plant,
+        faults=args.faults,
+        realtime=args.clock == "realtime",
+        calibration=args.calibration,
     ) as session:
+        final_hold = args.final_hold if args.final_hold is not None else (None if session.realtime else 10.0)
         interactive = sys.stdin is not None and sys.stdin.isatty()
         sequencer = ProgramSequencer(program, final_hold_s=final_hold, auto_resume=not interactive)
-        prepared = session.prepare(args.controller, law=args.law, model=model, workdir=args.out / "codegen")
+        prepared = session.prepare(spec, model=model, workdir=args.out / "codegen")
         print(
             f"controller: {prepared.description['name']} ({prepared.description['kind']}), "
             f"{prepared.description['backend']}"
@@ -104,6 +103,11 @@ def run(args: argparse.Namespace) -> int:
             signal.signal(signal.SIGTERM, previous)
             progress.close()
     return _report(result)
+
+
+def _with_law(controller: str, law: str) -> str:
+    """The old ``--controller gains.json --law NAME`` as one spec (``NAME:gains.json``)."""
+    return law if controller == "default" else f"{law}:{controller}"
 
 
 def _resume_on_enter(sequencer: ProgramSequencer) -> None:

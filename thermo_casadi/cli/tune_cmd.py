@@ -123,7 +123,7 @@ def run(args: argparse.Namespace) -> int:
     result = tune_itse(model, options)
     out: Path = args.out
     model_entry = {"path": str(model_path) if model_path else None, **model.to_dict()}
-    write_json(out / "gains.json", result.as_json(model=model_entry))
+    write_json(out / "gains.json", result.to_dict(model=model_entry))
     plot_tuning(model, result, out / "gains.png")
     m = loop_margins(model, result.kc, result.ti_s, options.dt_s, options.discretisation)
     print(

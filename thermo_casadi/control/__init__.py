@@ -1,5 +1,12 @@
-"""Control: the linearizing PI law, baselines, closed-loop simulation, ITSE tuning, C code."""
+"""Control: the linearizing PI law, baselines, closed-loop simulation, ITSE tuning, C code.
 
+Vocabulary (see :mod:`thermo_casadi.interfaces`): :class:`ControlLaw` is the
+symbolic law, :class:`CompiledLaw` its runnable backend (:class:`CtypesLaw`
+or :class:`FunctionLaw`); what the loop steps is a controller
+(:class:`~thermo_casadi.runtime.controllers.PiController`).
+"""
+
+from ..deprecation import alias_getattr
 from .closedloop import (
     ClosedLoopResult,
     StepMetrics,
@@ -9,8 +16,9 @@ from .closedloop import (
     step_metrics,
 )
 from .codegen import (
-    CompiledController,
-    FunctionController,
+    CompiledLaw,
+    CtypesLaw,
+    FunctionLaw,
     build_and_load,
     compiled_or_fallback,
     load_controller,
@@ -18,7 +26,7 @@ from .codegen import (
 from .law import (
     DIAGNOSTIC_NAMES,
     STATE_NAMES,
-    Controller,
+    ControlLaw,
     ControllerOptions,
     Gains,
     build_controller,
@@ -32,10 +40,11 @@ __all__ = [
     "DIAGNOSTIC_NAMES",
     "STATE_NAMES",
     "ClosedLoopResult",
-    "CompiledController",
-    "Controller",
+    "CompiledLaw",
+    "ControlLaw",
     "ControllerOptions",
-    "FunctionController",
+    "CtypesLaw",
+    "FunctionLaw",
     "Gains",
     "LoopMargins",
     "StepMetrics",
@@ -54,3 +63,12 @@ __all__ = [
     "step_metrics",
     "tune_itse",
 ]
+
+__getattr__ = alias_getattr(
+    __name__,
+    {
+        "Controller": ("thermo_casadi.control.ControlLaw", lambda: ControlLaw),
+        "CompiledController": ("thermo_casadi.control.CtypesLaw", lambda: CtypesLaw),
+        "FunctionController": ("thermo_casadi.control.FunctionLaw", lambda: FunctionLaw),
+    },
+)

@@ -20,7 +20,7 @@ import casadi as ca
 import numpy as np
 
 from ..model import HammersteinModel
-from .law import DIAGNOSTIC_NAMES, Controller
+from .law import DIAGNOSTIC_NAMES, ControlLaw
 
 
 @dataclass(frozen=True)
@@ -35,7 +35,7 @@ class ClosedLoopResult:
     q
         The plant's ``q(u(v_k))``.
     diagnostics
-        The controller's diagnostics by name (see ``Controller.diagnostic_names``).
+        The controller's diagnostics by name (see ``ControlLaw.diagnostic_names``).
     controller_state
         States ``s_0 .. s_N`` of the controller, shape ``(N + 1, n_state)``.
     plant_state
@@ -62,7 +62,7 @@ _MAX_CACHED = 8
 
 
 def _loop_function(
-    controller: Controller, plant: HammersteinModel, n_samples: int, delay_samples: int = 0
+    controller: ControlLaw, plant: HammersteinModel, n_samples: int, delay_samples: int = 0
 ) -> ca.Function:
     key = ("loop", plant.structure, n_samples, delay_samples)
     if key in controller._cache:
@@ -118,7 +118,7 @@ def plant_steady_state(plant: HammersteinModel, temperature_c: float) -> np.ndar
 
 def simulate_closed_loop(
     plant: HammersteinModel,
-    controller: Controller,
+    controller: ControlLaw,
     setpoint_c: Sequence[float] | np.ndarray,
     *,
     initial_temperature_c: float | None = None,
@@ -134,7 +134,7 @@ def simulate_closed_loop(
     plant
         The simulated plant (may differ from the controller's model: model error).
     controller
-        A :class:`~thermo_casadi.control.law.Controller`; its ``dt_s`` must equal the plant's.
+        A :class:`~thermo_casadi.control.law.ControlLaw`; its ``dt_s`` must equal the plant's.
     setpoint_c
         Set point per sample, ``r_0 .. r_{N-1}`` in C.
     initial_temperature_c
@@ -144,7 +144,7 @@ def simulate_closed_loop(
     state0
         Initial controller state (default: ``controller.initial_state`` — bumpless).
     params
-        Controller parameter vector (default: ``controller.params``).
+        ControlLaw parameter vector (default: ``controller.params``).
     delay_samples
         0: the voltage computed at sample ``k`` heats over ``[t_k, t_k+1)``;
         1: over ``[t_k+1, t_k+2)``, as in the board loop (one exchange per

@@ -8,7 +8,7 @@ Three separate steps (so a microcontroller project can stop after the first):
 2. :func:`compile_library` builds a shared library with the system C compiler
    (``$CC``, ``cc`` or ``gcc``) in a temporary directory, without changing the
    working directory, and moves it into place atomically.
-3. :class:`CompiledController` loads it with ctypes: every symbol has its
+3. :class:`CtypesLaw` loads it with ctypes: every symbol has its
    ``argtypes``/``restype`` (the per-sample call uses an untyped alias with
    pre-built, exactly typed arguments), the integer and real sizes are checked, the work
    arrays are sized from ``<name>_work`` at run time and allocated once,
@@ -36,14 +36,15 @@ import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import casadi as ca
 import numpy as np
 
+from ..deprecation import alias_getattr
 from ..errors import CodegenError
 from ..serialize import write_json
-from .law import DIAGNOSTIC_NAMES, STATE_NAMES, Controller
+from .law import DIAGNOSTIC_NAMES, STATE_NAMES, ControlLaw
 
 #: The integer type of the generated code; ctypes mirrors it with c_longlong.
 CASADI_INT = "long long int"
@@ -51,6 +52,26 @@ _CINT = ctypes.c_longlong
 _REAL = ctypes.c_double
 MANIFEST = "codegen.json"
 DEFAULT_CFLAGS = ("-O2", "-fPIC", "-shared", "-std=c99")
+
+
+class CompiledLaw(Protocol):
+    """A law's runnable backend: :class:`CtypesLaw` (generated C) or :class:`FunctionLaw` (fallback)."""
+
+    n_params: int
+
+    def __call__(
+        self, setpoint_c: float, measurement_c: float, state: Sequence[float], params: Any = None
+    ) -> tuple[float, list[float], list[float]]:
+        """``(v, new_state, diagnostics)`` for one sample."""
+        ...
+
+    def initial_state(self, setpoint_c: float, measurement_c: float, params: Any = None) -> np.ndarray:
+        """Bumpless start: the state holding ``measurement_c`` in steady state."""
+        ...
+
+    def set_params(self, params: Sequence[float]) -> None:
+        """The parameter vector used from the next call on."""
+        ...
 
 
 @dataclass(frozen=True)
@@ -62,7 +83,7 @@ class GeneratedCode:
     name: str
 
 
-def generate_c(controller: Controller, out_dir: str | Path) -> GeneratedCode:
+def generate_c(controller: ControlLaw, out_dir: str | Path) -> GeneratedCode:
     """Write ``<name>.c`` and ``<name>.h`` for ``controller`` into ``out_dir``.
 
     Parameters
@@ -251,10 +272,10 @@ class _Buffers:
         self.in_sizes, self.out_sizes = in_sizes, out_sizes
 
 
-class CompiledController:
+class CtypesLaw:
     """The generated controller loaded from a shared library (see module docstring).
 
-    Call it like :class:`~thermo_casadi.control.law.Controller`:
+    Call it like :class:`~thermo_casadi.control.law.ControlLaw`:
     ``v, new_state, diag = ctl(setpoint_c, measurement_c, state)``. ``params``
     defaults to the values loaded with it (:meth:`set_params` changes them).
 
@@ -392,7 +413,7 @@ class CompiledController:
             self._init.decref()
             self._open = False
 
-    def __enter__(self) -> CompiledController:
+    def __enter__(self) -> CtypesLaw:
         return self
 
     def __exit__(self, *exc: object) -> None:
@@ -403,13 +424,13 @@ class CompiledController:
             self.close()
 
 
-class FunctionController:
+class FunctionLaw:
     """The fallback: the same call interface over the controller's ``casadi.Function``."""
 
     backend = "casadi"
     diagnostic_names = DIAGNOSTIC_NAMES
 
-    def __init__(self, controller: Controller, reason: str = "") -> None:
+    def __init__(self, controller: ControlLaw, reason: str = "") -> None:
         self.controller = controller
         self.name = controller.name
         self.reason = reason
@@ -442,7 +463,7 @@ class FunctionController:
     def close(self) -> None:
         """Nothing to release."""
 
-    def __enter__(self) -> FunctionController:
+    def __enter__(self) -> FunctionLaw:
         return self
 
     def __exit__(self, *exc: object) -> None:
@@ -450,7 +471,7 @@ class FunctionController:
 
 
 def check_against_function(
-    compiled: CompiledController | FunctionController, controller: Controller, n: int = 1000, seed: int = 0
+    compiled: CtypesLaw | FunctionLaw, controller: ControlLaw, n: int = 1000, seed: int = 0
 ) -> float:
     """Largest ``|C - casadi|`` over random samples, for ``codegen.json``.
 
@@ -486,13 +507,13 @@ def check_against_function(
 
 
 def build_and_load(
-    controller: Controller,
+    controller: ControlLaw,
     out_dir: str | Path,
     *,
     compiler: str | None = None,
     compile: bool = True,
     extra: dict[str, Any] | None = None,
-) -> tuple[CompiledController | None, dict[str, Any]]:
+) -> tuple[CtypesLaw | None, dict[str, Any]]:
     """Generate, compile, load and self-check; write ``codegen.json`` in ``out_dir``.
 
     Parameters
@@ -554,7 +575,7 @@ def build_and_load(
         manifest["wall_s"]["compile"] = time.perf_counter() - t1
         manifest["library"] = library.name
         manifest["compile_command"] = cmd
-        compiled = CompiledController(library, controller.name, controller.params)
+        compiled = CtypesLaw(library, controller.name, controller.params)
         compiled.state_names = controller.state_names
         manifest["check"] = {
             "n_samples": 1000,
@@ -565,8 +586,8 @@ def build_and_load(
 
 
 def load_controller(
-    directory: str | Path, *, fallback: Controller | None = None
-) -> CompiledController | FunctionController:
+    directory: str | Path, *, fallback: ControlLaw | None = None
+) -> CtypesLaw | FunctionLaw:
     """Load the compiled controller that :func:`build_and_load` wrote into ``directory``.
 
     Parameters
@@ -575,7 +596,7 @@ def load_controller(
         Folder with ``codegen.json`` and the library.
     fallback
         If given and the library cannot be loaded, return a
-        :class:`FunctionController` over it and announce it with a ``RuntimeWarning``.
+        :class:`FunctionLaw` over it and announce it with a ``RuntimeWarning``.
 
     Raises
     ------
@@ -589,7 +610,7 @@ def load_controller(
         manifest = json.loads((directory / MANIFEST).read_text(encoding="utf-8"))
         if not manifest.get("library"):
             raise CodegenError(f"{directory / MANIFEST}: no library was compiled (made with --no-compile)")
-        compiled = CompiledController(directory / manifest["library"], manifest["name"], manifest["params"])
+        compiled = CtypesLaw(directory / manifest["library"], manifest["name"], manifest["params"])
         compiled.manifest = manifest
         compiled.state_names = tuple(manifest.get("state_names", STATE_NAMES))
         return compiled
@@ -601,7 +622,7 @@ def load_controller(
         return announce_fallback(fallback, str(exc))
 
 
-def announce_fallback(controller: Controller, reason: str) -> FunctionController:
+def announce_fallback(controller: ControlLaw, reason: str) -> FunctionLaw:
     """Return the ``casadi.Function`` backend and warn that the compiled code is not used."""
     warnings.warn(
         f"compiled controller unavailable ({reason}); falling back to the casadi.Function "
@@ -609,12 +630,12 @@ def announce_fallback(controller: Controller, reason: str) -> FunctionController
         RuntimeWarning,
         stacklevel=2,
     )
-    return FunctionController(controller, reason)
+    return FunctionLaw(controller, reason)
 
 
 def compiled_or_fallback(
-    controller: Controller, out_dir: str | Path | None = None, *, compiler: str | None = None
-) -> CompiledController | FunctionController:
+    controller: ControlLaw, out_dir: str | Path | None = None, *, compiler: str | None = None
+) -> CtypesLaw | FunctionLaw:
     """Compile and load ``controller``; if that fails, announce and return the function backend."""
     try:
         if out_dir is None:
@@ -624,3 +645,12 @@ def compiled_or_fallback(
         return compiled
     except CodegenError as exc:
         return announce_fallback(controller, str(exc).splitlines()[0])
+
+
+__getattr__ = alias_getattr(
+    __name__,
+    {
+        "CompiledController": ("thermo_casadi.control.codegen.CtypesLaw", lambda: CtypesLaw),
+        "FunctionController": ("thermo_casadi.control.codegen.FunctionLaw", lambda: FunctionLaw),
+    },
+)

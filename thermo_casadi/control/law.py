@@ -68,6 +68,7 @@ from typing import Any, Literal
 import casadi as ca
 import numpy as np
 
+from ..deprecation import alias_getattr
 from ..errors import ConfigError
 from ..model import HammersteinModel
 from .inversion import DEFAULT_ITERATIONS, increasing_range, invert_q, poly_dq, poly_q
@@ -186,8 +187,11 @@ class ControllerOptions:
 
 
 @dataclass(frozen=True)
-class Controller:
-    """A built controller: the law as a CasADi function plus the numbers to call it with.
+class ControlLaw:
+    """A built law: the symbolic ``casadi.Function`` plus the numbers to call it with.
+
+    (A *law* in the vocabulary of :mod:`thermo_casadi.interfaces`; the loop
+    steps it through :class:`~thermo_casadi.runtime.controllers.PiController`.)
 
     Attributes
     ----------
@@ -425,7 +429,7 @@ def build_controller(
     gains: Gains | Mapping[str, float],
     v_max: float,
     options: ControllerOptions | None = None,
-) -> Controller:
+) -> ControlLaw:
     """Build a controller (the law as one CasADi function) for ``model``.
 
     Parameters
@@ -444,7 +448,7 @@ def build_controller(
 
     Returns
     -------
-    Controller
+    ControlLaw
 
     Raises
     ------
@@ -506,12 +510,12 @@ def build_controller(
     )
     params = np.array(list(values.values())) if options.parameters == "passed" else np.zeros(0)
     params.setflags(write=False)
-    return Controller(function, init_function, params, values, model, gains, v_max, options)
+    return ControlLaw(function, init_function, params, values, model, gains, v_max, options)
 
 
 def linearizing_pi(
     model: HammersteinModel, gains: Gains | Mapping[str, float], v_max: float, **options: Any
-) -> Controller:
+) -> ControlLaw:
     """The paper's linearizing PI (Fig. 9a).
 
     Parameters
@@ -527,7 +531,7 @@ def linearizing_pi(
 
     Returns
     -------
-    Controller
+    ControlLaw
     """
     return build_controller(model, gains, v_max, ControllerOptions(kind="linearizing", **options))
 
@@ -538,7 +542,7 @@ def linear_pi_on_v(
     v_max: float,
     operating_point_c: float = 55.0,
     **options: Any,
-) -> Controller:
+) -> ControlLaw:
     """Baseline of Fig. 12: a PI on ``v`` tuned at one operating point.
 
     Parameters
@@ -556,7 +560,7 @@ def linear_pi_on_v(
 
     Returns
     -------
-    Controller
+    ControlLaw
     """
     return build_controller(
         model,
@@ -572,7 +576,7 @@ def model_following_pi(
     v_max: float,
     reference_tau_s: float = 0.1,
     **options: Any,
-) -> Controller:
+) -> ControlLaw:
     """Our default: reference filter + model-inverse feedforward + linearizing PI on the model error.
 
     Parameters
@@ -590,7 +594,7 @@ def model_following_pi(
 
     Returns
     -------
-    Controller
+    ControlLaw
     """
     return build_controller(
         model,
@@ -598,3 +602,8 @@ def model_following_pi(
         v_max,
         ControllerOptions(kind="model_following", reference_tau_s=reference_tau_s, **options),
     )
+
+
+__getattr__ = alias_getattr(
+    __name__, {"Controller": ("thermo_casadi.control.law.ControlLaw", lambda: ControlLaw)}
+)

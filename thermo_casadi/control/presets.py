@@ -21,7 +21,7 @@ from typing import Any
 
 from ..errors import ConfigError
 from ..model import HammersteinModel
-from .law import Controller, ControllerOptions, Gains, build_controller
+from .law import ControlLaw, ControllerOptions, Gains, build_controller
 
 PRESETS: dict[str, ControllerOptions] = {
     "default": ControllerOptions(
@@ -53,7 +53,7 @@ def build_named(
     gains: Gains | Mapping[str, float],
     v_max: float,
     **overrides: Any,
-) -> Controller:
+) -> ControlLaw:
     """Build the named controller for ``model`` (see the module docstring).
 
     Parameters
@@ -71,6 +71,6 @@ def build_named(
 
     Returns
     -------
-    Controller
+    ControlLaw
     """
     return build_controller(model, gains, v_max, preset_options(name, **overrides))

@@ -24,6 +24,7 @@ from typing import Any, Literal
 import casadi as ca
 import numpy as np
 
+from ..deprecation import renamed_method
 from ..errors import ConfigError, ThermoCasadiError
 from ..lm import LMOptions, levenberg_marquardt
 from ..model import HammersteinModel
@@ -135,7 +136,9 @@ class TuneResult:
         """The optimum as :class:`~thermo_casadi.control.law.Gains`."""
         return Gains(self.kc, self.ti_s)
 
-    def as_json(self, model: Any = None) -> dict[str, Any]:
+    as_json = renamed_method("as_json", "to_dict")
+
+    def to_dict(self, model: Any = None) -> dict[str, Any]:
         """The ``gains.json`` mapping (``model`` replaces the name, e.g. by the full model)."""
         o = self.options
         return {

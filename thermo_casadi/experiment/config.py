@@ -10,12 +10,13 @@ from typing import Any
 import numpy as np
 
 from ..config import ConfigReader
+from ..deprecation import renamed_kwargs, warn_renamed
 from ..errors import ConfigError
 from . import signals
 
 FAN_POLICIES = ("always_on", "while_cooling", "off")
 INPUT_KINDS = ("step", "prbs", "multilevel", "schedule")
-TOP_KEYS = ("name", "description", "duration_s", "sample_time_s", "fan", "max_temperature_c", "input", "pi")
+TOP_KEYS = ("name", "description", "duration_s", "dt_s", "fan", "max_temperature_c", "input", "pi")
 INPUT_KEYS = {
     "step": ("kind", "v0_v", "v1_v", "at_s"),
     "prbs": ("kind", "low_v", "high_v", "bit_s", "order", "seed"),
@@ -53,7 +54,7 @@ class ExperimentConfig:
         Labels (the output files are named after ``name``).
     duration_s
         Length of the record.
-    sample_time_s
+    dt_s
         Host loop period (a lock-step board's own period wins, see ``docs/board.md``).
     fan
         ``always_on``, ``while_cooling`` (on while the heater command is 0 V or, under PI,
@@ -70,13 +71,19 @@ class ExperimentConfig:
 
     name: str
     duration_s: float
-    sample_time_s: float = 0.055
+    dt_s: float = 0.055
     fan: str = "always_on"
     max_temperature_c: float = 110.0
     input: dict[str, Any] | None = None
     pi: PISettings | None = None
     description: str = ""
     source: str = ""
+
+    @property
+    def sample_time_s(self) -> float:
+        """Deprecated name of :attr:`dt_s`."""
+        warn_renamed("ExperimentConfig.sample_time_s", "ExperimentConfig.dt_s")
+        return self.dt_s
 
     @property
     def mode(self) -> str:
@@ -121,7 +128,7 @@ class ExperimentConfig:
             "description": self.description,
             "mode": self.mode,
             "duration_s": self.duration_s,
-            "sample_time_s": self.sample_time_s,
+            "dt_s": self.dt_s,
             "fan": self.fan,
             "max_temperature_c": self.max_temperature_c,
             "source": self.source,
@@ -134,6 +141,13 @@ class ExperimentConfig:
             out["pi"] = asdict(self.pi)
         return out
 
+
+
+ExperimentConfig.__init__ = renamed_kwargs({"sample_time_s": "dt_s"})(  # type: ignore[method-assign]
+    ExperimentConfig.__init__
+)
+#: Old experiment-file keys, read under the new name with a warning (``docs/file-formats.md``).
+RENAMED_KEYS = {"sample_time_s": "dt_s"}
 
 def _points(reader: ConfigReader, key: str, what: str) -> tuple[tuple[float, float], ...]:
     value = reader.raw(key)
@@ -215,6 +229,7 @@ def _pi(reader: ConfigReader) -> PISettings:
 
 def experiment_from_reader(reader: ConfigReader, name: str = "experiment") -> ExperimentConfig:
     """Build an :class:`ExperimentConfig` (strict: unknown keys are errors)."""
+    reader = reader.renamed(RENAMED_KEYS)
     reader.check_keys(TOP_KEYS, required=("duration_s",))
     if reader.has("input") == reader.has("pi"):
         raise ConfigError(
@@ -225,7 +240,7 @@ def experiment_from_reader(reader: ConfigReader, name: str = "experiment") -> Ex
         name=reader.string("name", name),
         description=reader.string("description", ""),
         duration_s=reader.number("duration_s", minimum=0.0, exclusive_minimum=True),
-        sample_time_s=reader.number("sample_time_s", 0.055, minimum=0.005, maximum=10.0),
+        dt_s=reader.number("dt_s", 0.055, minimum=0.005, maximum=10.0),
         fan=reader.choice("fan", FAN_POLICIES, "always_on"),
         max_temperature_c=reader.number("max_temperature_c", 110.0, minimum=30.0, maximum=150.0),
         input=_input(reader.section("input"), 5.0) if reader.has("input") else None,

@@ -101,7 +101,7 @@ def run_experiment(
     config
         The experiment.
     progress
-        Called now and then with ``(k, n, reading, setpoint_c, voltage_cmd_v)``.
+        Called now and then with ``(k, n, reading, setpoint_c, command_v)``.
 
     Returns
     -------
@@ -109,7 +109,7 @@ def run_experiment(
     """
     info = board.info or board.identify()
     lockstep = info.lockstep
-    dt = info.sample_period_s if lockstep and info.sample_period_s > 0 else config.sample_time_s
+    dt = info.sample_period_s if lockstep and info.sample_period_s > 0 else config.dt_s
     n = config.n_samples(dt)
     v_plan = config.voltage_plan(dt) if config.pi is None else None
     sp_plan = config.setpoint_plan(dt) if config.pi is not None else np.full(n, math.nan)
@@ -120,7 +120,7 @@ def run_experiment(
         "voltage_v",
         "temperature_c",
         "setpoint_c",
-        "voltage_cmd_v",
+        "command_v",
         "adc_code",
         "dac_code",
         "fan",

@@ -18,13 +18,13 @@ from typing import Any
 from ..control.law import Gains, build_controller
 from ..control.presets import preset_options
 from ..errors import ConfigError, ThermoCasadiError
+from ..interfaces import Controller, ControlOutput, Preview
 from ..model import HammersteinModel, default_model
-from ..mpc.controller import sequencer_preview
 from ..pcr.program import FlatStep, Program, load_program, program_from_dict, program_to_dict
 from ..pcr.runner import RunResult
-from ..pcr.sequencer import ProgramSequencer
-from ..runtime.controllers import LoopController
-from ..runtime.loop import ControlOutput, Sample
+from ..pcr.sequencer import ProgramSequencer, sequencer_preview
+from ..runtime.controllers import PiController
+from ..runtime.loop import Sample
 from ..runtime.prepare import PreparedController, compile_prepared, paper_tuned_gains, prepare_controller
 from ..serialize import write_yaml
 from ..session import Session
@@ -52,24 +52,31 @@ class SwitchableController:
     the heater does not jump to zero or to an old integral.
     """
 
-    def __init__(self, initial: LoopController) -> None:
+    def __init__(self, initial: Controller) -> None:
         self._active = initial
-        self._pending: LoopController | None = None
+        self._pending: Controller | None = None
         self._lock = threading.Lock()
         self._last: tuple[float, float] | None = None
 
     @property
-    def active(self) -> LoopController:
-        """The law in use."""
+    def active(self) -> Controller:
+        """The controller in use."""
         return self._active
 
     @property
     def model(self) -> HammersteinModel | None:
-        """The active law's model (for the run's time-to-limit report)."""
-        law = self._active
-        return getattr(law, "model", None) or getattr(getattr(law, "controller", None), "model", None)
+        """The active controller's model (for the run's time-to-limit report)."""
+        return self._active.model
 
-    def switch(self, controller: LoopController) -> None:
+    def set_preview(self, preview: Preview | None) -> None:
+        """Hand the preview to the active controller (a switch-in gets it from :class:`LiveRun`)."""
+        self._active.set_preview(preview)
+
+    def run_stats(self) -> dict[str, Any] | None:
+        """The active controller's run statistics."""
+        return self._active.run_stats()
+
+    def switch(self, controller: Controller) -> None:
         """Use ``controller`` from the next sample on (thread-safe)."""
         with self._lock:
             self._pending = controller
@@ -161,9 +168,8 @@ class LiveRun:
             assert self.session is not None  # connect() comes first
             if name == "mpc":
                 self._compiled[key] = prepare_controller(
-                    None,
+                    "mpc",
                     self.out_root / "codegen" / "mpc",
-                    law="mpc",
                     model=self.model,
                     v_max=self.session.v_max,
                 )
@@ -204,12 +210,12 @@ class LiveRun:
         if self._switch is not None:
             self._switch.switch(self._current_law())
 
-    def _current_law(self) -> LoopController:
+    def _current_law(self) -> Controller:
         prepared = self._controller(self.tuning.controller, self.tuning.anti_windup)
-        law = prepared.loop_controller
-        if hasattr(law, "set_preview"):  # the MPC sees the schedule ahead (and has no PI gains)
-            if self.sequencer is not None:
-                law.set_preview(sequencer_preview(self.sequencer, self.model.dt_s))
+        law = prepared.controller
+        if self.sequencer is not None:  # the MPC sees the schedule ahead; a PI ignores it
+            law.set_preview(sequencer_preview(self.sequencer, self.model.dt_s))
+        if not isinstance(law, PiController):  # the MPC has no PI gains
             return law
         if self.tuning.kc is not None or self.tuning.ti_s is not None:
             kc, ti = law.gains
@@ -382,7 +388,9 @@ class LiveRun:
             "error": self._error,
             "latest": latest,
             "controller": self.tuning.controller,
-            "gains": getattr(self._switch.active, "gains", None) if self._switch else None,
+            "gains": self._switch.active.gains
+            if self._switch and isinstance(self._switch.active, PiController)
+            else None,
             "step": self.current_step(),
             "hold_remaining_s": self.sequencer.hold_remaining_s()
             if self.sequencer and self.running

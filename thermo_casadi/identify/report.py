@@ -180,7 +180,7 @@ def write_outputs(
         written["plots"]["comparison"] = str(plot_comparison(results, selected, out / "comparison.png"))
     table = comparison_table(results, selected)
     (out / "table.txt").write_text(table + "\n", encoding="utf-8")
-    payload = {"models": [r.as_dict() for r in results], "selected": selected, **(extra or {})}
+    payload = {"models": [r.to_dict() for r in results], "selected": selected, **(extra or {})}
     written["result"] = str(write_json(out / "result.json", payload))
     written["table"] = str(out / "table.txt")
     return written

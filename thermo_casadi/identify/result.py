@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 
+from ..deprecation import renamed_method
 from ..lm import SolverReport
 from ..model import HammersteinModel, Structure
 
@@ -123,19 +124,21 @@ class IdentificationResult:
             return None
         return float(sum(v["ise_c2s"] for v in self.validation))
 
-    def as_dict(self) -> dict[str, Any]:
+    as_dict = renamed_method("as_dict", "to_dict")
+
+    def to_dict(self) -> dict[str, Any]:
         """The ``models[]`` entry of ``result.json`` (issue 4 layout plus details)."""
         m = self.metrics
         return {
             "name": self.name,
-            "structure": self.structure.as_dict(),
+            "structure": self.structure.to_dict(),
             "params": self.params,
             "std": {k: v for k, v in self.std.items() if k in self.model.params},
             "ise": m["ise_c2s"],
             "fit_percent": m["fit_percent"],
             "rmse_c": m["rmse_c"],
             "aic": m["aic"],
-            "solver": self.solver.as_dict(with_log=True),
+            "solver": self.solver.to_dict(with_log=True),
             "wall_s": self.wall_s,
             "ambient_c": self.model.ambient_c,
             "dt_s": self.model.dt_s,

@@ -287,7 +287,7 @@ class HammersteinModel:
         return {
             "name": self.name,
             "source": self.source,
-            "structure": self.structure.as_dict(),
+            "structure": self.structure.to_dict(),
             "params": dict(self.params),
             "ambient_c": float(self.ambient_c),
             "dt_s": float(self.dt_s),

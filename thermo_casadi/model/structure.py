@@ -22,6 +22,7 @@ from typing import Literal
 
 import casadi as ca
 
+from ..deprecation import renamed_method
 from ..errors import ConfigError
 
 InputKind = Literal["v2", "v"]
@@ -98,7 +99,9 @@ class Structure:
         u = "v^2" if self.input == "v2" else "v"
         return f"n={self.n}, m={self.m}, u={u}, {'zero' if self.zero else 'no zero'}"
 
-    def as_dict(self) -> dict[str, object]:
+    as_dict = renamed_method("as_dict", "to_dict")
+
+    def to_dict(self) -> dict[str, object]:
         """The YAML form ``{n, m, input, zero}``."""
         return {"n": self.n, "m": self.m, "input": self.input, "zero": self.zero}
 

@@ -1,9 +1,13 @@
-"""Model predictive control of a Hammerstein thermal model (QP in q, offset-free, with preview)."""
+"""Model predictive control of a Hammerstein thermal model (QP in q, offset-free, with preview).
 
-from .controller import MpcController, Preview, sequencer_preview, solve_time_stats
+Running it on a PCR program (preview from the sequencer, solve-time
+statistics in ``metrics.json``) is the PCR layer's job:
+:func:`thermo_casadi.pcr.mpc_run.run_mpc_program`, or ``Session.run``.
+"""
+
+from .controller import MpcController, Preview, solve_time_stats
 from .estimator import DisturbanceKalmanFilter, kalman_gain
 from .qp import MpcQp
-from .run import record_solve_stats, run_mpc_program, run_mpc_session
 from .settings import CODEGEN_SOLVERS, QP_SOLVERS, MpcSettings
 
 __all__ = [
@@ -15,9 +19,5 @@ __all__ = [
     "MpcSettings",
     "Preview",
     "kalman_gain",
-    "record_solve_stats",
-    "run_mpc_program",
-    "run_mpc_session",
-    "sequencer_preview",
     "solve_time_stats",
 ]

@@ -1,6 +1,6 @@
 """The model predictive controller: estimator + QP in q + inverse nonlinearity, loop-compatible.
 
-Each sample (the :class:`~thermo_casadi.runtime.loop.ControllerLike` protocol):
+Each sample (the :class:`~thermo_casadi.interfaces.Controller` Protocol):
 
 1. the Kalman filter takes the measured temperature (state + input disturbance);
 2. the reference for the next ``N`` samples comes from the preview (the PCR
@@ -16,8 +16,8 @@ Each sample (the :class:`~thermo_casadi.runtime.loop.ControllerLike` protocol):
 **Preview.** Pass ``preview=`` to the constructor or call
 :meth:`MpcController.set_preview` with a callable ``preview(n) -> list`` of
 the targets of the current and the next ``n - 1`` samples (index 0 = the
-sample being controlled). For a PCR program use
-:func:`sequencer_preview` (``ProgramSequencer.preview(n, dt_s)``).
+sample being controlled). A PCR run gives it the program's
+(:func:`~thermo_casadi.pcr.sequencer.sequencer_preview`).
 """
 
 from __future__ import annotations
@@ -30,24 +30,13 @@ from typing import Any
 import numpy as np
 
 from ..errors import CodegenError
+from ..interfaces import ControlOutput, Preview
 from ..model import HammersteinModel
 from ..optimal.inverse import v_of_q
-from ..runtime.loop import ControlOutput
 from .codegen import CompiledFunction, compile_function
 from .estimator import DisturbanceKalmanFilter
 from .qp import FREE, MpcQp
 from .settings import MpcSettings
-
-Preview = Callable[[int], Sequence[float]]
-
-
-def sequencer_preview(sequencer: Any, dt_s: float) -> Preview:
-    """A preview callable for a :class:`~thermo_casadi.pcr.sequencer.ProgramSequencer`."""
-
-    def preview(n: int) -> list[float]:
-        return [float(x) for x in sequencer.preview(n, dt_s)]
-
-    return preview
 
 
 def solve_time_stats(times_s: Sequence[float]) -> dict[str, float | int | None]:
@@ -216,7 +205,7 @@ class MpcController:
         self._z, self._lam_x, self._lam_a = z, lam_x, lam_a
         self.max_slack_c = max(self.max_slack_c, float(z[-1]))
         q = min(max(float(z[0]) / scale, 0.0), self.qp.q_max)
-        v = v_of_q(self.model, q, self.settings.v_max)
+        v = v_of_q(self.model, q, self.settings.v_max_v)
         q_new = float(self.model.q_of_v(v))
         self.filter.predict(self.q_pending)  # the command in flight acts over [k, k+1]
         self.q_prev, self.q_pending = self.q_pending, q_new
@@ -226,6 +215,10 @@ class MpcController:
         return ControlOutput(voltage_v=v, q=q_new, integral=delta, saturated=saturated)
 
     # -- statistics ---------------------------------------------------------------------
+    def run_stats(self) -> dict[str, Any]:
+        """The Protocol's run statistics: :meth:`solve_stats`."""
+        return self.solve_stats()
+
     def solve_stats(self) -> dict[str, Any]:
         """Solve-time statistics (median/p99/max in ms), backend, failures, largest band slack."""
         return {
@@ -256,4 +249,4 @@ class MpcController:
             self.backend = f"casadi:{self.settings.solver}"
 
 
-__all__ = ["MpcController", "Preview", "sequencer_preview", "solve_time_stats"]
+__all__ = ["MpcController", "Preview", "solve_time_stats"]

@@ -46,15 +46,6 @@ SLACK_L1 = 1e3
 SLACK_L2 = 10.0
 
 
-def lyapunov_tail(Ad: np.ndarray, C: np.ndarray) -> np.ndarray:
-    """``P`` with ``P = Ad' P Ad + C' C`` (``Ad`` stable): the tail cost with the input held."""
-    n = Ad.shape[0]
-    C = np.reshape(C, (1, n))
-    lhs = np.eye(n * n) - np.kron(Ad.T, Ad.T)
-    P = np.linalg.solve(lhs, (C.T @ C).reshape(-1, order="F")).reshape(n, n, order="F")
-    return 0.5 * (P + P.T)
-
-
 def lqr_tail(
     Ad: np.ndarray, Bd: np.ndarray, C: np.ndarray, rho: float, iterations: int = 100000
 ) -> np.ndarray:
@@ -156,7 +147,7 @@ class MpcQp:
         C = np.asarray(C).ravel()
         n = Ad.shape[0]
         self.layout = QpLayout(n, N)
-        self.q_max = q_max(model, settings.v_max)
+        self.q_max = q_max(model, settings.v_max_v)
         self.gain = model.dc_gain()
         F, G = prediction_matrices(Ad, Bd, C, N)
         Gamma = np.zeros((n, N))  # x_N = Ad^N x + Gamma q

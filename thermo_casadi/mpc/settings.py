@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from ..deprecation import renamed_kwargs, warn_renamed
 from ..errors import ConfigError
 
 #: CasADi conic plugins the controller accepts (all ship with the PyPI wheel 3.8).
@@ -19,8 +20,9 @@ class MpcSettings:
 
     Attributes
     ----------
-    v_max
-        Heater limit in V; the QP bounds ``0 <= q <= q(v_max)``.
+    v_max_v
+        Heater limit in V; the QP bounds ``0 <= q <= q(v_max_v)`` (``v_max=`` is its
+        deprecated spelling).
     horizon
         Prediction horizon in samples (one free ``q`` per sample).
     weight_move
@@ -53,7 +55,7 @@ class MpcSettings:
         and call it through ctypes; falls back to CasADi, announced, if no compiler.
     """
 
-    v_max: float = 3.5
+    v_max_v: float = 3.5
     horizon: int = 50
     weight_move: float = 1e-3
     weight_tail_input: float = 1e-2
@@ -66,9 +68,15 @@ class MpcSettings:
     solver: str = "daqp"
     codegen: bool = False
 
+    @property
+    def v_max(self) -> float:
+        """Deprecated name of :attr:`v_max_v`."""
+        warn_renamed("MpcSettings.v_max", "MpcSettings.v_max_v")
+        return self.v_max_v
+
     def __post_init__(self) -> None:
         for key in (
-            "v_max",
+            "v_max_v",
             "weight_tail_input",
             "hold_tol_c",
             "overshoot_tol_c",
@@ -100,3 +108,6 @@ class MpcSettings:
                 f"mpc.codegen = true with solver {self.solver!r}: C generation is supported for "
                 f"{', '.join(CODEGEN_SOLVERS)}"
             )
+
+
+MpcSettings.__init__ = renamed_kwargs({"v_max": "v_max_v"})(MpcSettings.__init__)  # type: ignore[method-assign]

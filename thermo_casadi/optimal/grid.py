@@ -122,7 +122,7 @@ def _bisect(
     solves = 1
     best = feasible(n_max)
     if best is None:
-        raise ThermoCasadiError(f"{what}: not reachable within {n_max} samples; raise --max-time or --vmax")
+        raise ThermoCasadiError(f"{what}: not reachable within {n_max} samples; raise --max-time or --v-max")
     lo, hi = -1, n_max  # lo infeasible (or below 0), hi feasible
     sol0 = feasible(0)
     solves += 1

@@ -35,7 +35,24 @@ def zoom_window(log: Mapping[str, np.ndarray], max_span_s: float = 60.0) -> tupl
 def plot_run(
     log: Mapping[str, np.ndarray], path: str | Path, title: str, metrics: Mapping[str, Any] | None = None
 ) -> Path:
-    """Write the run report: whole run (left) and one cycle (right)."""
+    """Write the run report: whole run (left) and one cycle (right).
+
+    Parameters
+    ----------
+    log
+        The run's ``log.csv`` columns (:func:`~thermo_casadi.pcr.runlog.read_run_log`).
+    path
+        The PNG to write.
+    title
+        Figure title (program name, and how the run ended).
+    metrics
+        The run's metrics, for the annotations (optional).
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
     fig, axes = new_figure(2, 2, width=13, height=7.5, sharex=False)
     (ax_t, ax_tz, ax_v, ax_vz) = axes
     t = log["t_s"]

@@ -16,13 +16,14 @@ from pathlib import Path
 from typing import Any
 
 from .. import __version__
+from ..deprecation import renamed_kwargs, warn_renamed
+from ..interfaces import Controller
 from ..model import HammersteinModel
 from ..runtime.clock import Clock, MonotonicClock, SimulatedClock
 from ..runtime.logger import CsvLog, EventLog
 from ..runtime.loop import (
     LOG_COLUMNS,
     BoardLike,
-    ControllerLike,
     ControlLoop,
     FanPolicy,
     LoopResult,
@@ -34,7 +35,7 @@ from .metrics import run_metrics
 from .program import Program, program_to_dict
 from .report import plot_run
 from .runlog import read_run_log
-from .sequencer import ProgramSequencer
+from .sequencer import ProgramSequencer, sequencer_preview
 
 
 @dataclass(frozen=True)
@@ -45,8 +46,8 @@ class RunSettings:
     ----------
     dt_s
         Sample time in s.
-    v_max
-        Heater limit in V (for the safety checks).
+    v_max_v
+        Heater limit in V (for the safety checks; ``v_max=`` is its deprecated spelling).
     realtime
         Real time on the monotonic clock, or lock-step as fast as possible.
     fan_policy
@@ -65,13 +66,22 @@ class RunSettings:
     """
 
     dt_s: float = 0.055
-    v_max: float = 3.5
+    v_max_v: float = 3.5
     realtime: bool = False
     fan_policy: FanPolicy = "always_on"
     final_hold_s: float | None = 10.0
     safety: SafetyLimits = field(default_factory=SafetyLimits)
     heater_resistance_ohm: float | Callable[[Any], Any] | None = None
     limits_model: HammersteinModel | None = None
+
+    @property
+    def v_max(self) -> float:
+        """Deprecated name of :attr:`v_max_v`."""
+        warn_renamed("RunSettings.v_max", "RunSettings.v_max_v")
+        return self.v_max_v
+
+
+RunSettings.__init__ = renamed_kwargs({"v_max": "v_max_v"})(RunSettings.__init__)  # type: ignore[method-assign]
 
 
 @dataclass(frozen=True)
@@ -96,7 +106,7 @@ class RunResult:
 def run_program(
     program: Program,
     board: BoardLike,
-    controller: ControllerLike,
+    controller: Controller,
     out_dir: str | Path,
     settings: RunSettings | None = None,
     *,
@@ -114,7 +124,9 @@ def run_program(
     program
         A validated program.
     board, controller
-        The board driver and a stateful controller (see :mod:`thermo_casadi.runtime.loop`).
+        The board driver and a controller (:class:`~thermo_casadi.interfaces.Controller`);
+        the controller is given the program's preview, and its ``run_stats()`` (if not
+        ``None``) go into ``metrics["controller"]``.
     out_dir
         Folder for the run's files (created).
     settings
@@ -138,6 +150,7 @@ def run_program(
     events = EventLog(out / "events.jsonl")
     seq = sequencer or ProgramSequencer(program, final_hold_s=settings.final_hold_s)
     seq.attach_events(lambda kind, t, **f: events.log(kind, t, **f))
+    controller.set_preview(sequencer_preview(seq, settings.dt_s))
     started = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
     write_yaml(
         out / "run.yaml",
@@ -147,7 +160,7 @@ def run_program(
             "program": program_to_dict(program),
             "settings": {
                 "dt_s": settings.dt_s,
-                "v_max_v": settings.v_max,
+                "v_max_v": settings.v_max_v,
                 "realtime": settings.realtime,
                 "fan_policy": settings.fan_policy,
                 "final_hold_s": settings.final_hold_s,
@@ -160,7 +173,7 @@ def run_program(
     loop = ControlLoop(
         board,
         controller,
-        SafetyMonitor(settings.safety, settings.v_max, settings.dt_s),
+        SafetyMonitor(settings.safety, settings.v_max_v, settings.dt_s),
         clock,
         dt_s=settings.dt_s,
         realtime=settings.realtime,
@@ -175,14 +188,43 @@ def run_program(
     finally:
         log.close()
         events.close()
-    metrics = write_run_outputs(out, program.name, result, settings, events.events)
+    metrics = write_run_outputs(
+        out, program.name, result, settings, events.events, controller_stats=controller.run_stats()
+    )
     return RunResult(out, result, metrics)
 
 
 def write_run_outputs(
-    out: Path, title: str, result: LoopResult, settings: RunSettings, events: list[dict[str, Any]]
+    out: Path,
+    title: str,
+    result: LoopResult,
+    settings: RunSettings,
+    events: list[dict[str, Any]],
+    *,
+    controller_stats: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """Compute ``metrics.json`` from ``log.csv`` as written and draw ``report.png``."""
+    """Compute ``metrics.json`` from ``log.csv`` as written and draw ``report.png``.
+
+    Parameters
+    ----------
+    out
+        The run folder.
+    title
+        Title of ``report.png``.
+    result
+        How the loop ended.
+    settings
+        The run's settings.
+    events
+        The event log's entries.
+    controller_stats
+        The controller's ``run_stats()`` (``metrics["controller"]``), if any.
+
+    Returns
+    -------
+    dict
+        The metrics as written.
+    """
     log = read_run_log(out / "log.csv")
     metrics = run_metrics(
         log,
@@ -196,12 +238,14 @@ def write_run_outputs(
         },
     )
     if settings.limits_model is not None:
-        add_limit_ratios(metrics, settings.limits_model, settings.v_max, settings.dt_s)
+        add_limit_ratios(metrics, settings.limits_model, settings.v_max_v, settings.dt_s)
     metrics["status"] = result.status
     metrics["trip"] = (
         {"reason": result.trip_reason, "detail": result.trip_detail} if result.trip_reason else None
     )
     metrics["hold_starts"] = [e for e in events if e["event"] == "hold_start"]
+    if controller_stats is not None:
+        metrics["controller"] = controller_stats
     write_json(out / "metrics.json", metrics)
     if log["t_s"].size:
         suffix = "" if result.ok else f"  [{result.status}: {result.trip_reason or ''}]"
@@ -215,6 +259,17 @@ def add_limit_ratios(metrics: dict[str, Any], model: HammersteinModel, v_max: fl
     The warm-up and transitions smaller than the band get ``None``; the run
     gets ``worst_time_ratio`` and ``mean_time_ratio`` over the program's
     transitions (the warm-up left out).
+
+    Parameters
+    ----------
+    metrics
+        The run's metrics (changed in place).
+    model
+        The model whose limit the run is compared with (the controller's).
+    v_max
+        Heater limit in V.
+    dt_s
+        The run's sample time.
     """
     from ..optimal.limits import minimum_times
 

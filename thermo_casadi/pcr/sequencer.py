@@ -21,6 +21,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import replace
 from typing import Any
 
+from ..interfaces import Preview
 from ..runtime.loop import SetpointCommand
 from .program import FlatStep, Program
 
@@ -257,3 +258,25 @@ class ProgramSequencer:
         if step.final_hold:
             return self.final_hold_s is not None and t_s - self._hold_start >= self.final_hold_s
         return t_s - self._hold_start >= step.hold_s
+
+
+def sequencer_preview(sequencer: ProgramSequencer, dt_s: float) -> Preview:
+    """The program's coming targets as a controller's preview (``preview(n) -> n targets``).
+
+    Parameters
+    ----------
+    sequencer
+        The sequencer the run follows (a live edit shows up in the next preview).
+    dt_s
+        The loop's sample time.
+
+    Returns
+    -------
+    Preview
+        See :data:`thermo_casadi.interfaces.Preview`.
+    """
+
+    def preview(n: int) -> list[float]:
+        return [float(x) for x in sequencer.preview(n, dt_s)]
+
+    return preview

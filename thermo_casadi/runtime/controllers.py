@@ -1,47 +1,38 @@
-"""The loop's view of a controller: the pure law plus the state it carries.
+"""The PI-family controller the loop steps: a compiled law plus the state it carries.
 
-The law (generated C through ctypes, or the ``casadi.Function`` fallback) is
-a pure function ``(setpoint, measurement, state, params) -> (v, state,
-diagnostics)``; :class:`LoopController` keeps the state between samples and
-lets another thread change the tuning, applied at the next sample.
+The compiled law (generated C through ctypes, or the ``casadi.Function``
+fallback; :class:`~thermo_casadi.control.codegen.CompiledLaw`) is a pure
+function ``(setpoint, measurement, state, params) -> (v, state,
+diagnostics)``; :class:`PiController` keeps the state between samples and
+lets another thread change the tuning, applied at the next sample. It
+implements :class:`~thermo_casadi.interfaces.Controller`.
 """
 
 from __future__ import annotations
 
 import threading
 from collections.abc import Sequence
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 
-from ..control.law import Controller
+from ..control.codegen import CompiledLaw
+from ..control.law import ControlLaw
+from ..deprecation import alias_getattr
 from ..errors import ConfigError
-from .loop import ControlOutput
+from ..interfaces import ControlOutput, Preview
+from ..model import HammersteinModel
 
 
-class Law(Protocol):
-    """A compiled or function-backed controller law (see :mod:`thermo_casadi.control.codegen`)."""
-
-    n_params: int
-
-    def __call__(
-        self, setpoint_c: float, measurement_c: float, state: Sequence[float], params: Any = None
-    ) -> tuple[float, list[float], list[float]]: ...
-
-    def initial_state(self, setpoint_c: float, measurement_c: float, params: Any = None) -> np.ndarray: ...
-
-    def set_params(self, params: Sequence[float]) -> None: ...
-
-
-class LoopController:
-    """:class:`~thermo_casadi.runtime.loop.ControllerLike` over a law.
+class PiController:
+    """A :class:`~thermo_casadi.interfaces.Controller` over a compiled PI-family law.
 
     Parameters
     ----------
     law
         The compiled (or fallback) law.
     controller
-        The controller it was generated from (names of parameters, model, kind).
+        The symbolic law it was generated from (names of parameters, model, kind).
     label
         Name shown in logs and the GUI (e.g. the preset name).
     params
@@ -49,7 +40,11 @@ class LoopController:
     """
 
     def __init__(
-        self, law: Law, controller: Controller, label: str = "", params: Sequence[float] | None = None
+        self,
+        law: CompiledLaw,
+        controller: ControlLaw,
+        label: str = "",
+        params: Sequence[float] | None = None,
     ) -> None:
         self.law = law
         self.controller = controller
@@ -64,6 +59,19 @@ class LoopController:
     def kind(self) -> str:
         """The law's kind (``model_following``, ``linearizing``, ``linear_v``)."""
         return self.controller.options.kind
+
+    @property
+    def model(self) -> HammersteinModel:
+        """The model the law was designed on."""
+        return self.controller.model
+
+    def set_preview(self, preview: Preview | None) -> None:
+        """A PI does not look ahead: the preview is ignored."""
+        del preview
+
+    def run_stats(self) -> dict[str, Any] | None:
+        """No run statistics of its own (``None``)."""
+        return None
 
     @property
     def state(self) -> list[float]:
@@ -128,3 +136,12 @@ class LoopController:
         if pending is not None:
             self._params = pending
             self.law.set_params(pending)
+
+
+__getattr__ = alias_getattr(
+    __name__,
+    {
+        "LoopController": ("thermo_casadi.runtime.controllers.PiController", lambda: PiController),
+        "Law": ("thermo_casadi.control.codegen.CompiledLaw", lambda: CompiledLaw),
+    },
+)

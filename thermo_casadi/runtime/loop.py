@@ -36,7 +36,9 @@ from typing import Any, Literal, Protocol
 
 import numpy as np
 
+from ..board.driver import NO_CODE, Reading
 from ..errors import BoardError, SafetyTrip
+from ..interfaces import Controller, ControlOutput
 from .clock import Clock
 from .logger import CsvLog, EventLog
 from .safety import SafetyMonitor
@@ -69,8 +71,8 @@ LOG_COLUMNS = (
 class BoardLike(Protocol):
     """What the loop needs of a board driver."""
 
-    def exchange(self, voltage_v: float) -> Any:
-        """Set the heater voltage and read one sample (attributes ``temperature_c`` etc.)."""
+    def exchange(self, voltage_v: float) -> Reading:
+        """Set the heater voltage and read one sample."""
         ...
 
     def heater_off(self) -> None:
@@ -82,26 +84,8 @@ class BoardLike(Protocol):
         ...
 
 
-@dataclass(frozen=True)
-class ControlOutput:
-    """One controller step: the voltage to apply and what it knows about itself."""
-
-    voltage_v: float
-    q: float = math.nan
-    integral: float = math.nan
-    saturated: int = 0
-
-
-class ControllerLike(Protocol):
-    """A stateful controller wrapper (the law itself is a pure function)."""
-
-    def reset(self, temperature_c: float, setpoint_c: float) -> None:
-        """Bumpless start from the current temperature."""
-        ...
-
-    def step(self, setpoint_c: float, temperature_c: float) -> ControlOutput:
-        """Compute the voltage for the coming sample."""
-        ...
+#: The loop's controller Protocol (an old name of :class:`~thermo_casadi.interfaces.Controller`).
+ControllerLike = Controller
 
 
 @dataclass(frozen=True)
@@ -134,7 +118,7 @@ class Sample:
     temperature_c: float
     output: ControlOutput
     fan: bool
-    reading: Any
+    reading: Reading
 
 
 @dataclass(frozen=True)
@@ -185,7 +169,7 @@ class ControlLoop:
     board
         Board driver (real or simulated); see :class:`BoardLike`.
     controller
-        See :class:`ControllerLike`.
+        See :class:`~thermo_casadi.interfaces.Controller`.
     safety
         Host interlocks.
     clock
@@ -204,7 +188,7 @@ class ControlLoop:
     def __init__(
         self,
         board: BoardLike,
-        controller: ControllerLike,
+        controller: Controller,
         safety: SafetyMonitor,
         clock: Clock,
         *,
@@ -286,7 +270,7 @@ class ControlLoop:
                     reading = self.board.exchange(v)
                 work0 = time.perf_counter()
                 temperature = float(reading.temperature_c)
-                self.safety.check(temperature, v, getattr(reading, "flags", reading), setpoint)
+                self.safety.check(temperature, v, reading, setpoint)
                 if self.stop_event.is_set():
                     status = "stopped"
                     events.log("stop", t_s, by="request")
@@ -310,19 +294,19 @@ class ControlLoop:
                         command.setpoint_c,
                         command.target_c,
                         temperature,
-                        float(getattr(reading, "voltage_v", math.nan)),  # applied from t_k on
+                        reading.voltage_v,  # applied from t_k on
                         v,  # the command, applied from the next exchange on
                         out.q,
                         out.integral,
                         out.saturated,
-                        getattr(reading, "adc_code", None),
-                        getattr(reading, "dac_code", None),
+                        None if reading.adc_code == NO_CODE else reading.adc_code,
+                        None if reading.dac_code == NO_CODE else reading.dac_code,
                         fan,
                         command.stage,
                         command.cycle,
                         command.step,
                         command.step_name,
-                        int(getattr(reading, "status", 0) or 0),
+                        int(reading.status),
                         late * 1e3,
                     )
                 )

@@ -1,13 +1,20 @@
-"""Turning "which controller" into a compiled law the loop can run.
+"""The controller factory: turning "which controller" into something the loop can run.
 
-A user names a controller in one of three ways, and each ends in the same
-place — the law generated as C, compiled, loaded through ctypes and wrapped in
-a :class:`~thermo_casadi.runtime.controllers.LoopController`:
+This module sits above every controller kind (the PI family in
+:mod:`thermo_casadi.control`, the MPC in :mod:`thermo_casadi.mpc`) and is
+the only one that knows them all. A user names a controller with one word
+(``--controller SPEC``, ``Session.run(controller=SPEC)``):
 
-* a preset name (``default``, ``paper``, ``paper_no_antiwindup``,
-  ``linear_pi``) with a model and gains;
-* a ``gains.json`` from ``thermo-casadi tune`` (its model and gains);
+* a name of :data:`CONTROLLERS`: a PI preset (``default``, ``paper``,
+  ``paper_no_antiwindup``, ``linear_pi``; gains ITSE-tuned on the model now)
+  or ``mpc``;
+* a ``gains.json`` from ``thermo-casadi tune`` (its model and gains, the
+  ``default`` preset), or ``NAME:gains.json`` for another preset;
 * a folder written by ``thermo-casadi codegen`` (``codegen.json`` + library).
+
+A PI preset ends as the law generated as C, compiled, loaded through ctypes
+and wrapped in a :class:`~thermo_casadi.runtime.controllers.PiController`;
+``mpc`` as a :class:`~thermo_casadi.mpc.controller.MpcController`.
 
 If no C compiler is available the ``casadi.Function`` runs instead, and this
 is announced (a ``RuntimeWarning`` and the ``backend`` recorded in run.yaml).
@@ -22,25 +29,43 @@ from pathlib import Path
 from typing import Any
 
 from ..config import ConfigReader
-from ..control.codegen import build_and_load, load_controller
+from ..control.codegen import announce_fallback, build_and_load, load_controller
 from ..control.gainsfile import read_gains_json
-from ..control.law import Controller, ControllerOptions, Gains, build_controller
+from ..control.law import ControlLaw, ControllerOptions, Gains, build_controller
 from ..control.presets import CONTROLLER_NAMES, build_named
 from ..control.tuning import TuneOptions, tune_itse
+from ..deprecation import alias_getattr, warn_renamed
 from ..errors import CodegenError, ConfigError
+from ..interfaces import Controller
 from ..model import HammersteinModel, default_model, model_from_reader
-from .controllers import LoopController
+from ..mpc.controller import MpcController
+from ..mpc.settings import MpcSettings
+from .controllers import PiController
 
-#: Every ``--law``: the PI presets, and the model predictive controller.
-LAWS: tuple[str, ...] = (*CONTROLLER_NAMES, "mpc")
+#: Every controller name: the PI presets, and the model predictive controller.
+CONTROLLERS: tuple[str, ...] = (*CONTROLLER_NAMES, "mpc")
 
 
 @dataclass(frozen=True)
 class PreparedController:
-    """A loop-ready controller and where it came from (for run.yaml)."""
+    """A loop-ready controller and where it came from (for run.yaml).
 
-    loop_controller: LoopController
+    Attributes
+    ----------
+    controller
+        What the loop steps (a :class:`~thermo_casadi.interfaces.Controller`).
+    description
+        Name, kind, gains, backend, model ... as recorded in ``run.yaml``.
+    """
+
+    controller: Controller
     description: dict[str, Any]
+
+    @property
+    def loop_controller(self) -> Controller:
+        """Deprecated name of :attr:`controller`."""
+        warn_renamed("PreparedController.loop_controller", "PreparedController.controller")
+        return self.controller
 
 
 def paper_tuned_gains(model: HammersteinModel) -> Gains:
@@ -50,15 +75,30 @@ def paper_tuned_gains(model: HammersteinModel) -> Gains:
 
 
 def compile_prepared(
-    controller: Controller, workdir: Path, label: str, source: dict[str, Any]
+    controller: ControlLaw, workdir: Path, label: str, source: dict[str, Any]
 ) -> PreparedController:
-    """Generate, compile and load ``controller`` (announced fallback without a compiler)."""
+    """Generate, compile and load ``controller`` (announced fallback without a compiler).
+
+    Parameters
+    ----------
+    controller
+        The symbolic law.
+    workdir
+        Folder for the generated C and library.
+    label
+        Name shown in logs and the GUI (the preset name).
+    source
+        Where the gains came from, recorded in the description.
+
+    Returns
+    -------
+    PreparedController
+        A :class:`~thermo_casadi.runtime.controllers.PiController` and its description.
+    """
     try:
         law, manifest = build_and_load(controller, workdir, extra={"source": source})
         backend = "compiled C (ctypes)"
     except CodegenError as exc:
-        from ..control.codegen import announce_fallback
-
         law, manifest = announce_fallback(controller, str(exc)), {}
         backend = "casadi.Function (no C compiler)"
     assert law is not None  # build_and_load compiles (compile=True) or raises
@@ -74,14 +114,50 @@ def compile_prepared(
         "codegen_dir": str(workdir) if manifest else None,
         **source,
     }
-    return PreparedController(LoopController(law, controller, label), description)
+    return PreparedController(PiController(law, controller, label), description)
+
+
+def parse_controller_spec(spec: str | Path | None) -> tuple[str, Path | None]:
+    """``(name, path or None)`` of a controller spec (see the module docstring).
+
+    Parameters
+    ----------
+    spec
+        ``None`` (``default``), a name of :data:`CONTROLLERS`, a path
+        (``gains.json`` or a codegen folder), or ``NAME:gains.json``.
+
+    Returns
+    -------
+    tuple
+        The controller name (``default`` for a bare path) and the path.
+
+    Raises
+    ------
+    ConfigError
+        An unknown name, or a path that does not exist.
+    """
+    if spec is None:
+        return "default", None
+    text = str(spec)
+    if text in CONTROLLERS:
+        return text, None
+    name, sep, rest = text.partition(":")
+    if sep and name in CONTROLLERS and rest:
+        return name, Path(rest)
+    path = Path(text)
+    if not path.exists():
+        raise ConfigError(
+            f"controller = {text!r}: expected one of {', '.join(CONTROLLERS)}, a gains.json, "
+            "NAME:gains.json or a codegen folder"
+        )
+    return "default", path
 
 
 def prepare_controller(
     spec: str | Path | None,
     workdir: str | Path,
     *,
-    law: str = "default",
+    law: str | None = None,
     model: HammersteinModel | None = None,
     v_max: float = 3.5,
 ) -> PreparedController:
@@ -90,12 +166,12 @@ def prepare_controller(
     Parameters
     ----------
     spec
-        ``None`` (tune ``model`` with the paper's ITSE settings), a
-        ``gains.json`` path, or a codegen folder.
+        A controller name, ``gains.json``, ``NAME:gains.json`` or codegen
+        folder (see the module docstring); ``None``: ``default``.
     workdir
         Folder for the generated C and library.
     law
-        Preset name (see :mod:`thermo_casadi.control.presets`); ignored for a codegen folder.
+        Deprecated: the name, for a ``spec`` that is a path (write ``NAME:gains.json``).
     model
         Model for the law (default: the model in ``gains.json``, else paper model 4).
     v_max
@@ -104,14 +180,19 @@ def prepare_controller(
     Raises
     ------
     ConfigError
-        Unknown preset, unreadable gains file or codegen folder.
+        Unknown name, unreadable gains file or codegen folder.
     """
-    if law not in LAWS:
-        raise ConfigError(f"controller = {law!r}: expected one of {', '.join(LAWS)}")
+    name, path = parse_controller_spec(spec)
+    if law is not None:
+        warn_renamed("law=", "controller='NAME' or 'NAME:gains.json'", where="prepare_controller")
+        if law not in CONTROLLERS:
+            raise ConfigError(f"controller = {law!r}: expected one of {', '.join(CONTROLLERS)}")
+        name = law
     workdir = Path(workdir)
-    if spec is not None and Path(spec).is_dir():
-        return _from_codegen_dir(Path(spec))
-    if law == "mpc":
+    if path is not None and path.is_dir():
+        return _from_codegen_dir(path)
+    spec = path
+    if name == "mpc":
         return _mpc(spec, workdir, model, v_max)
     if spec is not None:
         gains, gains_model = read_gains(Path(spec))
@@ -121,17 +202,14 @@ def prepare_controller(
         model = model or default_model()
         gains = paper_tuned_gains(model)
         source = {"gains_file": None, "tuned": "ITSE, tau 0.2 s, horizon 1.25 s, integral before output"}
-    controller = build_named(law, model, gains, v_max)
-    return compile_prepared(controller, workdir, law, source)
+    controller = build_named(name, model, gains, v_max)
+    return compile_prepared(controller, workdir, name, source)
 
 
 def _mpc(
     spec: str | Path | None, workdir: Path, model: HammersteinModel | None, v_max: float
 ) -> PreparedController:
     """The model predictive controller on ``model`` (or the one in ``gains.json``), QP compiled to C."""
-    from ..mpc.controller import MpcController
-    from ..mpc.settings import MpcSettings
-
     if model is None and spec is not None:
         _, model = read_gains(Path(spec))
     model = model or default_model()
@@ -139,12 +217,12 @@ def _mpc(
         warnings.simplefilter("always")
         mpc = MpcController(
             model,
-            MpcSettings(v_max=v_max),
+            MpcSettings(v_max_v=v_max),
             codegen_dir=workdir / "mpc",
             on_notice=lambda msg: warnings.warn(msg, RuntimeWarning, stacklevel=2),
         )
     description = {"name": "mpc", "kind": "mpc", **mpc.describe()}
-    return PreparedController(mpc, description)  # type: ignore[arg-type]
+    return PreparedController(mpc, description)
 
 
 def read_gains(path: Path) -> tuple[Gains, HammersteinModel | None]:
@@ -186,5 +264,10 @@ def _from_codegen_dir(folder: Path) -> PreparedController:
         "backend": backend,
         "codegen_dir": str(folder),
     }
-    loop = LoopController(law, controller, options.name, params=manifest.get("params"))
+    loop = PiController(law, controller, options.name, params=manifest.get("params"))
     return PreparedController(loop, description)
+
+
+__getattr__ = alias_getattr(
+    __name__, {"LAWS": ("thermo_casadi.runtime.prepare.CONTROLLERS", lambda: CONTROLLERS)}
+)

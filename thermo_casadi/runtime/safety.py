@@ -30,8 +30,8 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass
-from typing import Any
 
+from ..board.driver import Reading
 from ..config import ConfigReader
 from ..errors import SafetyTrip
 
@@ -114,7 +114,11 @@ class SafetyMonitor:
         self._last: float | None = None
 
     def check(
-        self, temperature_c: float, applied_v: float, flags: Any = None, setpoint_c: float = math.inf
+        self,
+        temperature_c: float,
+        applied_v: float,
+        reading: Reading | None = None,
+        setpoint_c: float = math.inf,
     ) -> None:
         """Check one sample.
 
@@ -126,10 +130,10 @@ class SafetyMonitor:
             Heater voltage held over the sample that ended with this reading.
         setpoint_c
             The set point in force (``inf`` if unknown: the chip always "wants heat").
-        flags
-            Object with boolean attributes ``sensor_open``, ``sensor_short``,
-            ``over_temperature_latched``, ``watchdog_tripped``, ``reset_detected``
-            (any missing attribute counts as False).
+        reading
+            The board's reading, whose flags (``sensor_open``, ``sensor_short``,
+            ``over_temperature_latched``, ``watchdog_tripped``, ``reset_detected``)
+            are checked; ``None`` when there is no board (a model run).
 
         Raises
         ------
@@ -138,16 +142,16 @@ class SafetyMonitor:
             ``over_temperature``, ``cannot_control``.
         """
         lim = self.limits
-        if flags is not None:
-            if getattr(flags, "sensor_open", False):
+        if reading is not None:
+            if reading.sensor_open:
                 raise SafetyTrip("sensor_fault", "sensor open: ADC at its upper rail")
-            if getattr(flags, "sensor_short", False):
+            if reading.sensor_short:
                 raise SafetyTrip("sensor_fault", "sensor shorted: ADC at its lower rail")
-            if getattr(flags, "over_temperature_latched", False):
+            if reading.over_temperature_latched:
                 raise SafetyTrip("board_fault", "the board's own over-temperature cutoff has latched")
-            if getattr(flags, "watchdog_tripped", False):
+            if reading.watchdog_tripped:
                 raise SafetyTrip("board_fault", "the board's watchdog switched the heater off")
-            if getattr(flags, "reset_detected", False):
+            if reading.reset_detected:
                 raise SafetyTrip("board_fault", "the board was reset (sequence number jumped)")
         if not math.isfinite(temperature_c):
             raise SafetyTrip("sensor_fault", f"temperature reading is {temperature_c}")

@@ -4,7 +4,7 @@
 name: table1_estimation
 description: rough PI, 19 set-point steps between 42 and 94 C, 300 s
 duration_s: 300
-sample_time_s: 0.055
+dt_s: 0.055
 fan: always_on
 max_temperature_c: 110
 pi:

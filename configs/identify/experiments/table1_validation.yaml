@@ -2,7 +2,7 @@
 name: table1_validation
 description: rough PI, 18 set-point steps between 45 and 91 C, 300 s
 duration_s: 300
-sample_time_s: 0.055
+dt_s: 0.055
 fan: always_on
 max_temperature_c: 110
 pi:

@@ -14,20 +14,10 @@ from typing import Any
 
 import numpy as np
 
+from ..board.driver import Reading
 from ..model import HammersteinModel
 from ..optimal.limits import minimum_times
-from ..pcr.metrics import transition_metrics
-
-
-@dataclass
-class PlantReading:
-    """What the board returns per sample."""
-
-    temperature_c: float
-    voltage_v: float = 0.0
-    flags: Any = None
-    adc_code: int | None = None
-    dac_code: int | None = None
+from .metrics import transition_metrics
 
 
 @dataclass
@@ -59,6 +49,7 @@ class ModelPlantBoard:
     start_c: float | None = None
     true_temperature_c: list[float] = field(default_factory=list)
     applied_v: list[float] = field(default_factory=list)
+    samples: int = 0
 
     def __post_init__(self) -> None:
         self.Ad, self.Bd = self.plant.discretise()
@@ -71,7 +62,7 @@ class ModelPlantBoard:
             q0 = (self.start_c - self.plant.ambient_c) / self.plant.dc_gain()
             self.x = np.linalg.solve(-A, B.ravel() * q0)
 
-    def exchange(self, voltage_v: float) -> PlantReading:
+    def exchange(self, voltage_v: float) -> Reading:
         """Read the temperature now, then hold ``voltage_v`` over the coming sample."""
         v = min(max(float(voltage_v), 0.0), self.v_max)
         true = float(self.C @ self.x) + self.plant.ambient_c
@@ -79,7 +70,8 @@ class ModelPlantBoard:
         self.applied_v.append(v)
         self.x = self.Ad @ self.x + self.Bd * float(self.plant.q_of_v(v))
         noise = float(self.rng.normal(0.0, self.noise_c)) if self.noise_c else 0.0
-        return PlantReading(true + noise, v)
+        self.samples += 1
+        return Reading.of_model(true + noise, v, k=self.samples - 1, dt_s=self.plant.dt_s)
 
     def set_voltage(self, voltage_v: float) -> None:
         """Nothing to do in lock-step: the next exchange applies it."""

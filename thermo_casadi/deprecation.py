@@ -1,0 +1,162 @@
+"""Old names kept for one release: each use warns with the new name.
+
+Python names warn with a ``DeprecationWarning`` (for programmers, shown
+under pytest and ``-W default``); what a user types or writes in a file (a
+CLI flag, a YAML key, a CSV column) warns with a :class:`UserDeprecation`,
+a ``FutureWarning`` so that Python shows it by default.
+
+The renames are listed in ``docs/file-formats.md`` ("Renamed names"). Three
+tools cover them:
+
+* :func:`warn_renamed` for an old CLI flag, YAML key or CSV column read;
+* :func:`renamed_kwargs` for an old keyword argument of a function or a
+  dataclass constructor;
+* :func:`alias_getattr` for an old module attribute (a class or function
+  that has a new name), as a module-level ``__getattr__``.
+"""
+
+from __future__ import annotations
+
+import functools
+import warnings
+from collections.abc import Callable, Mapping
+from typing import Any, TypeVar
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+
+class UserDeprecation(FutureWarning):
+    """An old CLI flag, YAML key or CSV column (shown by default, unlike ``DeprecationWarning``)."""
+
+
+def warn_renamed(
+    old: str,
+    new: str,
+    *,
+    where: str = "",
+    stacklevel: int = 3,
+    category: type[Warning] = DeprecationWarning,
+) -> None:
+    """Warn that ``old`` is now ``new``.
+
+    Parameters
+    ----------
+    old, new
+        The old and the new spelling (``"--vmax"``, ``"--v-max"``).
+    where
+        What holds it (a file name, a command), put in front of the message.
+    stacklevel
+        Passed to :func:`warnings.warn` (3: the caller of the caller).
+    category
+        ``DeprecationWarning`` for Python names, :class:`UserDeprecation` for
+        what users type or write in files.
+    """
+    prefix = f"{where}: " if where else ""
+    warnings.warn(
+        f"{prefix}{old} is deprecated and will be removed in the next release; use {new}",
+        category,
+        stacklevel=stacklevel,
+    )
+
+
+def warn_user_renamed(old: str, new: str, *, where: str = "") -> None:
+    """:func:`warn_renamed` for a CLI flag, YAML key or CSV column (a :class:`UserDeprecation`).
+
+    Parameters
+    ----------
+    old, new
+        The old and the new spelling.
+    where
+        The file or command that holds it.
+    """
+    warn_renamed(old, new, where=where, stacklevel=4, category=UserDeprecation)
+
+
+def renamed_kwargs(renames: Mapping[str, str]) -> Callable[[F], F]:
+    """Decorator: accept the old keyword names in ``renames`` (old -> new), with a warning.
+
+    Passing both the old and the new name is a ``TypeError``, as for any
+    duplicated argument.
+
+    Parameters
+    ----------
+    renames
+        Old keyword name -> new keyword name.
+    """
+
+    def decorate(func: F) -> F:
+        @functools.wraps(func)
+        def wrapper(*args: Any, **kwargs: Any) -> Any:
+            for old, new in renames.items():
+                if old in kwargs:
+                    if new in kwargs:
+                        raise TypeError(f"{func.__qualname__}() got both {old}= (deprecated) and {new}=")
+                    warn_renamed(f"{old}=", f"{new}=", where=func.__qualname__)
+                    kwargs[new] = kwargs.pop(old)
+            return func(*args, **kwargs)
+
+        return wrapper  # type: ignore[return-value]
+
+    return decorate
+
+
+def renamed_method(old: str, new: str) -> Callable[..., Any]:
+    """A method ``old`` that warns and calls ``new`` (``as_dict = renamed_method("as_dict", "to_dict")``).
+
+    Parameters
+    ----------
+    old, new
+        The old and the new method name.
+
+    Returns
+    -------
+    callable
+        The method to put in the class body under the old name.
+    """
+
+    def method(self: Any, *args: Any, **kwargs: Any) -> Any:
+        cls = type(self).__name__
+        warn_renamed(f"{cls}.{old}()", f"{cls}.{new}()")
+        return getattr(self, new)(*args, **kwargs)
+
+    method.__name__ = old
+    method.__doc__ = f"Deprecated name of :meth:`{new}`."
+    return method
+
+
+def alias_getattr(
+    module_name: str, aliases: Mapping[str, tuple[str, Callable[[], Any]]]
+) -> Callable[[str], Any]:
+    """A module ``__getattr__`` that serves old names with a warning.
+
+    Parameters
+    ----------
+    module_name
+        The module's ``__name__`` (for the message and the ``AttributeError``).
+    aliases
+        Old name -> (new name for the message, a function returning the object).
+
+    Returns
+    -------
+    callable
+        Assign it to the module's ``__getattr__``.
+    """
+
+    def module_getattr(name: str) -> Any:
+        if name in aliases:
+            new, get = aliases[name]
+            warn_renamed(f"{module_name}.{name}", new)
+            return get()
+        raise AttributeError(f"module {module_name!r} has no attribute {name!r}")
+
+    return module_getattr
+
+
+__all__ = [
+    "UserDeprecation",
+    "alias_getattr",
+    "renamed_kwargs",
+    "renamed_method",
+    "warn_renamed",
+    "warn_user_renamed",
+]
