@@ -88,8 +88,10 @@ def test_codegen_from_gains_json(tmp_path: Path) -> None:
                 "3.2",
                 "--out",
                 str(out),
-                "--kind",
-                "linearizing",
+                "--controller",
+                "paper",
+                "--name",
+                "thermo_pi",
             ]
         )
         == 0

@@ -143,7 +143,7 @@ def test_run_command_end_to_end(tmp_path: Path, repo: Path, capsys: pytest.Captu
 
 def test_run_reports_achieved_over_minimum_time_and_the_mpc_law(tmp_path: Path, repo: Path) -> None:
     program = repo / "configs" / "pcr" / "paper_fig10.yaml"
-    assert main(["run", str(program), "--law", "mpc", "--out", str(tmp_path / "mpc")]) == 0
+    assert main(["run", str(program), "--controller", "mpc", "--out", str(tmp_path / "mpc")]) == 0
     metrics = json.loads((tmp_path / "mpc" / "metrics.json").read_text())
     by_pair = {(t["from_c"], t["to_c"]): t for t in metrics["transitions"] if not t["warmup"]}
     # the physical limit of model 4 at 3.5 V for entering +-0.5 C and staying (optimal.limits)

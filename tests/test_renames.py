@@ -1,0 +1,148 @@
+"""Every rename keeps the old spelling for one release: it warns and means the same.
+
+The table of renames is in ``docs/file-formats.md`` ("Renamed names"); each
+row has a case here.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from thermo_casadi.cli import build_parser, main
+from thermo_casadi.config import ConfigReader
+from thermo_casadi.dataset import read_dataset
+from thermo_casadi.deprecation import UserDeprecation
+from thermo_casadi.errors import ConfigError
+from thermo_casadi.experiment.config import ExperimentConfig, experiment_from_reader
+from thermo_casadi.model import paper_model
+from thermo_casadi.mpc.settings import MpcSettings
+from thermo_casadi.pcr.runner import RunSettings
+
+
+@pytest.mark.parametrize(
+    ("old", "new"),
+    [
+        (["limits", "--vmax", "3.2"], ["limits", "--v-max", "3.2"]),
+        (["run", "p.yaml", "--realtime"], ["run", "p.yaml", "--clock", "realtime"]),
+        (["run", "p.yaml", "--fast"], ["run", "p.yaml", "--clock", "lockstep"]),
+        (["gui", "--fast"], ["gui", "--clock", "lockstep"]),
+        (["board-sim", "--realtime"], ["board-sim", "--clock", "realtime"]),
+    ],
+)
+def test_old_cli_flags_warn_and_parse_like_the_new_ones(old: list[str], new: list[str]) -> None:
+    parser = build_parser()
+    flag = next(a for a in old if a.startswith("--"))
+    with pytest.warns(UserDeprecation, match=f"{flag} is deprecated"):
+        args_old = parser.parse_args(old)
+    args_new = parser.parse_args(new)
+    assert vars(args_old) == vars(args_new)
+
+
+def test_old_law_and_kind_flags_warn_and_keep_their_meaning() -> None:
+    parser = build_parser()
+    with pytest.warns(UserDeprecation, match="--law is deprecated .* use --controller NAME"):
+        assert parser.parse_args(["run", "p.yaml", "--law", "paper"]).law == "paper"
+    with pytest.warns(UserDeprecation, match="--kind is deprecated .* use --controller NAME"):
+        assert parser.parse_args(["codegen", "--kind", "linear_v"]).kind == "linear_v"
+
+
+def test_one_clock_default_everywhere_but_the_window() -> None:
+    parser = build_parser()
+    calibrate = ["calibrate", "--point", "25", "--out", "c.yaml"]
+    for argv in (["run", "p.yaml"], ["experiment", "e.yaml"], ["board-sim"], calibrate):
+        assert parser.parse_args(argv).clock == "lockstep", argv
+    assert parser.parse_args(["gui"]).clock == "realtime"  # a window is there to be watched
+
+
+def test_old_yaml_key_sample_time_s_reads_as_dt_s(repo: Path) -> None:
+    step = {"kind": "step", "v0_v": 0.0, "v1_v": 1.0, "at_s": 1.0}
+    data = {"duration_s": 2.0, "sample_time_s": 0.05, "input": step}
+    with pytest.warns(UserDeprecation, match="exp.yaml: key 'sample_time_s' is deprecated.*use 'dt_s'"):
+        cfg = experiment_from_reader(ConfigReader(data, source="exp.yaml"))
+    assert cfg.dt_s == 0.05
+    both = {**data, "dt_s": 0.05}
+    with pytest.raises(ConfigError, match=r"exp\.yaml: sample_time_s: the old name of 'dt_s'"):
+        experiment_from_reader(ConfigReader(both, source="exp.yaml"))
+    with pytest.warns(DeprecationWarning, match=r"ExperimentConfig\.sample_time_s"):
+        assert cfg.sample_time_s == 0.05
+    with pytest.warns(DeprecationWarning, match="sample_time_s="):
+        assert ExperimentConfig(name="x", duration_s=1.0, sample_time_s=0.02).dt_s == 0.02
+
+
+def test_old_plant_key_sample_time_s_reads_as_dt_s(tmp_path: Path, repo: Path) -> None:
+    from thermo_casadi.board.simconfig import load_sim_config
+
+    text = (repo / "configs" / "plants" / "paper_model4.yaml").read_text()
+    plant = tmp_path / "old.yaml"
+    plant.write_text(text + "\nsample_time_s: 0.04\n")
+    with pytest.warns(UserDeprecation, match="old.yaml: key 'sample_time_s'"):
+        assert load_sim_config(plant).dt_s == 0.04
+
+
+def test_old_dataset_column_voltage_cmd_v_reads_as_command_v(tmp_path: Path) -> None:
+    path = tmp_path / "old.csv"
+    path.write_text("t_s,voltage_v,temperature_c,voltage_cmd_v\n0,0,25,1.5\n0.055,1.5,25.1,1.5\n")
+    with pytest.warns(UserDeprecation, match="column voltage_cmd_v"):
+        data = read_dataset(path)
+    assert np.allclose(data.column("command_v"), [1.5, 1.5])
+
+
+def test_old_python_names_warn_and_are_the_new_objects() -> None:
+    import thermo_casadi.control as control
+    from thermo_casadi.control import codegen, law
+    from thermo_casadi.runtime import controllers, prepare
+
+    for module, old, new in [
+        (law, "Controller", law.ControlLaw),
+        (control, "Controller", control.ControlLaw),
+        (codegen, "CompiledController", codegen.CtypesLaw),
+        (codegen, "FunctionController", codegen.FunctionLaw),
+        (controllers, "LoopController", controllers.PiController),
+        (prepare, "LAWS", prepare.CONTROLLERS),
+    ]:
+        with pytest.warns(DeprecationWarning, match=old):
+            assert getattr(module, old) is new
+    with pytest.raises(AttributeError, match="no attribute 'Controllr'"):
+        law.Controllr  # noqa: B018
+
+
+def test_old_keyword_and_attribute_names_of_settings() -> None:
+    with pytest.warns(DeprecationWarning, match="v_max="):
+        mpc = MpcSettings(v_max=3.2)
+    assert mpc == MpcSettings(v_max_v=3.2)
+    with pytest.warns(DeprecationWarning, match="MpcSettings.v_max"):
+        assert mpc.v_max == 3.2
+    with pytest.warns(DeprecationWarning, match="v_max="):
+        assert RunSettings(v_max=3.0) == RunSettings(v_max_v=3.0)
+    with pytest.raises(TypeError, match="both v_max= \\(deprecated\\) and v_max_v="):
+        MpcSettings(v_max=3.0, v_max_v=3.0)
+
+
+def test_as_dict_and_as_json_are_to_dict() -> None:
+    structure = paper_model(4).structure
+    with pytest.warns(DeprecationWarning, match="Structure.as_dict\\(\\)"):
+        assert structure.as_dict() == structure.to_dict()
+
+
+def test_prepared_controller_and_law_keyword(tmp_path: Path) -> None:
+    from thermo_casadi.runtime.prepare import prepare_controller
+
+    with pytest.warns(DeprecationWarning, match="law="):
+        prepared = prepare_controller(None, tmp_path, law="paper")
+    with pytest.warns(DeprecationWarning, match="loop_controller"):
+        assert prepared.loop_controller is prepared.controller
+    assert prepared.description["name"] == "paper" and prepared.description["kind"] == "linearizing"
+
+
+def test_run_with_the_old_law_flag_still_runs_the_named_controller(tmp_path: Path, repo: Path) -> None:
+    program = repo / "configs" / "pcr" / "paper_fig10.yaml"
+    with pytest.warns(UserDeprecation, match="--law"):
+        code = main(["run", str(program), "--law", "linear_pi", "--out", str(tmp_path), "--final-hold", "0"])
+    assert code == 0
+    run = (tmp_path / "run.yaml").read_text()
+    assert "kind: linear_v" in run
+    assert json.loads((tmp_path / "metrics.json").read_text())["status"] == "completed"
