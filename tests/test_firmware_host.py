@@ -13,6 +13,7 @@ from tests.conftest import REPO
 from tests.firmware_helpers import PythonReference, need, random_request
 from thermo_casadi.board import Faults, default_sim_config, open_board
 from thermo_casadi.board.protocol import encode_frame
+from thermo_casadi.errors import BoardTimeout
 from thermo_casadi.firmware.hostboard import FirmwareEngine
 from thermo_casadi.firmware.hostbuild import host_sources
 
@@ -167,10 +168,11 @@ def test_watchdog_trips_in_lockstep_when_the_host_is_silent() -> None:
 
 
 def test_a_dead_firmware_board_times_out_and_its_heater_is_unpowered() -> None:
-    with open_board("fw", faults=Faults(stop_answering_at_s=0.55), timeout_s=0.05, retries=1) as board:
+    with open_board("fw", faults=Faults(stop_answering_at_s=0.55), timeout_s=1.0, retries=1) as board:
         for _ in range(10):
             board.exchange(1.0)
-        with pytest.raises(Exception, match="no reply to Exchange"):
+        board.timeout_s = 0.05  # (generous while alive: a 2-core VM shared by 7 is slow at times)
+        with pytest.raises(BoardTimeout, match="no reply to Exchange"):
             board.exchange(1.0)
         engine = board.simulator.engine
         assert engine.world.heater_volts(engine.dac.code) == 0.0

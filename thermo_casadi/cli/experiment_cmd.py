@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from .. import __version__
-from ..board.driver import Board, Reading, open_board
+from ..board.driver import SHORT_FORMS, Board, Reading, open_board
 from ..board.simconfig import load_sim_config
 from ..dataset import Dataset, write_dataset
 from ..errors import SafetyTrip
@@ -53,16 +53,17 @@ def _progress(k: int, n: int, r: Reading, setpoint: float, v_cmd: float, dt: flo
 def _experiment(args: argparse.Namespace) -> int:
     config = load_experiment(args.config)
     out: Path = args.out or Path("out") / "experiments" / config.name
-    plant = load_sim_config(args.plant) if args.device == "sim" else None
+    emulated = args.device in SHORT_FORMS
+    plant = load_sim_config(args.plant) if emulated else None
     with open_board(
         args.device,
-        plant=plant if args.device == "sim" else args.plant,  # a plant for a real port is refused there
+        plant=plant if emulated else args.plant,  # a plant for a real port is refused there
         faults=args.faults,
         clock=args.clock,
         calibration=args.calibration,
         watchdog_s=args.watchdog,
     ) as board:
-        dt_hint = board.info.sample_period_s if board.info and board.info.lockstep else config.sample_time_s
+        dt_hint = board.info.sample_period_s if board.info and board.info.lockstep else config.dt_s
         progress = None if args.quiet else (lambda *a: _progress(*a, dt=dt_hint))
         print(
             f"experiment {config.name} ({config.mode}, fan {config.fan}) on {board.device}: "

@@ -110,7 +110,7 @@ def host_header(config: SimConfig, clock: Clock, spec: BoardSpec | None = None) 
     return config_header(
         spec,
         flags=0x01 | (0x02 if lockstep else 0),
-        sample_period_ms=round(config.sample_time_s * 1000) if lockstep else 0,
+        sample_period_ms=round(config.dt_s * 1000) if lockstep else 0,
         overrides={"FW_MAJOR": FIRMWARE_VERSION[0], "FW_MINOR": FIRMWARE_VERSION[1]},
     )
 
@@ -217,7 +217,7 @@ class FirmwareEngine:
         self.library = build_host_library(host_header(self.config, clock, self.spec), overrides)
         self.world = Electronics(self.config)
         self.counters = EngineCounters()
-        self.dt_ms = round(self.config.sample_time_s * 1000)
+        self.dt_ms = round(self.config.dt_s * 1000)
         self._wall_ms = 0  # realtime: ms of board time already run
         self._reset_done = False
         self._last_reply = b""
@@ -381,7 +381,7 @@ class FirmwareBoard(SimulatedBoard):
         start = last_input = time.monotonic()
         if self.clock == "realtime":
             start -= BOOT_S
-        grace = self.config.sample_time_s
+        grace = self.config.dt_s
         requests = FrameParser()
         pending = bytearray()
         try:
