@@ -51,8 +51,8 @@ ADC_RATES = {2457600: (50, 60, 250, 500), 1000000: (20, 25, 100, 200)}
 ADC_GAINS = (1, 2, 32, 128)
 OVERTEMP_HYSTERESIS_C = 10.0
 #: Timer 0 is stopped for this many machine cycles while the 1 ms tick reloads
-#: itself (counted from the compiled ISR, checked in s51: docs/firmware.md).
-TICK_STOP_CYCLES = 9
+#: itself: measured in s51, 934 cycles per tick with 9 here, 922 (1 ms) with 21 (docs/firmware.md).
+TICK_STOP_CYCLES = 21
 BOARD_KEYS = (
     "name",
     "description",
