@@ -45,8 +45,11 @@ def test_set_point_changes_while_running_are_followed(live: LiveRun) -> None:
 
 
 def test_gain_and_controller_changes_apply_while_running(live: LiveRun) -> None:
+    prefilled = live.gains()  # what the window's kc / ti fields show before the first run
     live.start()
     wait_for(lambda: latest(live).get("t_s", 0) > 5)
+    assert live.status()["gains"] == pytest.approx((prefilled.kc, prefilled.ti_s))
+    assert prefilled.kc == pytest.approx(0.2107, rel=0.05)  # the paper's ITSE gains on model 4
     live.set_tuning(kc=0.3, ti_s=0.3)
     wait_for(lambda: live.status()["gains"] == (0.3, 0.3))
     live.set_tuning(controller="paper", anti_windup=False)

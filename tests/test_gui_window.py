@@ -65,6 +65,10 @@ def test_window_runs_screenshots_and_closes_mid_run_safely(tmp_path: Path, displ
         timeout=120,
     )
     assert proc.returncode == 0, proc.stderr
+    # the GUI's own --screenshot, and a clean close: no callback fired into a destroyed window
+    assert f"screenshot {shot}" in proc.stdout
+    for sign in ("Traceback", "TclError", "invalid command name", "Exception in Tkinter callback"):
+        assert sign not in proc.stderr, proc.stderr
     image = Image.open(shot).convert("RGB")
     assert image.size[0] >= 1000 and image.size[1] >= 600
     colors = image.getcolors(maxcolors=1 << 20)

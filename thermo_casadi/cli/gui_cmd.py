@@ -29,8 +29,17 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--fast", action="store_true", help="sim: lock-step instead of real time")
     p.add_argument("--autostart", action="store_true", help="start the schedule when the window opens")
     p.add_argument("--screenshot", type=Path, help="save a PNG of the window after --screenshot-after s")
-    p.add_argument("--screenshot-after", type=float, default=5.0, help="seconds (5)")
-    p.add_argument("--quit-after", type=float, help="close the window after this many seconds")
+    p.add_argument(
+        "--screenshot-after",
+        type=float,
+        default=5.0,
+        help="seconds, from the start of the run with --autostart (5)",
+    )
+    p.add_argument(
+        "--quit-after",
+        type=float,
+        help="close the window after this many seconds (counted the same; after the screenshot)",
+    )
     p.add_argument("--no-dialogs", action="store_true", help="no message boxes (for automation)")
     p.set_defaults(func=run)
 

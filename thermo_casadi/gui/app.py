@@ -9,7 +9,9 @@ never delay a sample.
 from __future__ import annotations
 
 import os
+import sys
 import tkinter as tk
+from collections.abc import Callable
 from pathlib import Path
 from tkinter import filedialog, messagebox, ttk
 from typing import Any
@@ -22,6 +24,8 @@ from .live import GUI_CONTROLLERS, LiveRun
 
 POLL_MS = 200
 WINDOWS_S = ("30", "60", "120", "300", "900")
+#: Unit of the PI's gain kc: the linearizing PI's output is the model input q (V^2).
+KC_UNIT = "V²/°C"
 
 
 class App:
@@ -44,6 +48,12 @@ class App:
         self.live = live
         self.dialogs = dialogs
         self._last_state = "idle"
+        self._pending: set[str] = set()  # ids of our `after` callbacks, cancelled on close
+        self.closed = False
+        self._shot_pending = False
+        self._quit_requested = False
+        #: What went wrong in an automated screenshot (the exit status is 1 then).
+        self.failure: str | None = None
         root.title(f"thermo_casadi — {live.device}")
         root.geometry("1280x780")
         root.protocol("WM_DELETE_WINDOW", self.on_close)
@@ -57,7 +67,20 @@ class App:
         self.status.grid(row=1, column=0, columnspan=2, sticky="ew")
         self.banner = tk.Label(root, text="", fg="white", bg="#b00020", font=("TkDefaultFont", 12, "bold"))
         self.refresh_schedule()
-        self.root.after(POLL_MS, self.poll)
+        self._prefill_gains()
+        self.after(POLL_MS, self.poll)
+
+    def after(self, delay_ms: int, callback: Callable[[], Any]) -> str:
+        """``root.after`` that remembers the callback, so closing the window can cancel it."""
+
+        def fire() -> None:
+            self._pending.discard(ident)
+            if not self.closed:
+                callback()
+
+        ident = self.root.after(delay_ms, fire)
+        self._pending.add(ident)
+        return ident
 
     # -- layout ------------------------------------------------------------------------
     def _build_plot(self) -> None:
@@ -156,7 +179,7 @@ class App:
             tune, values=GUI_CONTROLLERS, textvariable=self.ctl_var, width=11, state="readonly"
         ).grid(row=0, column=1, sticky="w")
         ttk.Checkbutton(tune, text="anti-windup", variable=self.aw_var).grid(row=0, column=2, sticky="w")
-        ttk.Label(tune, text="kc").grid(row=1, column=0, sticky="w")
+        ttk.Label(tune, text=f"kc ({KC_UNIT})").grid(row=1, column=0, sticky="w")
         ttk.Entry(tune, textvariable=self.kc_var, width=8).grid(row=1, column=1, sticky="w")
         ttk.Label(tune, text="ti (s)").grid(row=2, column=0, sticky="w")
         ttk.Entry(tune, textvariable=self.ti_var, width=8).grid(row=2, column=1, sticky="w")
@@ -260,10 +283,33 @@ class App:
         if path:
             self._guard(self.live.save_program, path)
 
+    def _prefill_gains(self) -> None:
+        """Show the gains the PI laws will use (tuned on the model) in the kc / ti fields."""
+        gains = self._guard(self.live.gains)
+        if gains is not None:
+            self.kc_var.set(f"{gains.kc:.4g}")
+            self.ti_var.set(f"{gains.ti_s:.4g}")
+
     def on_close(self) -> None:
-        """Closing the window stops the run (heater off) and closes the board."""
-        self.live.close()
-        self.root.destroy()
+        """Closing the window stops the run (heater off), closes the board and the window.
+
+        Pending timers (ours and the canvas's idle redraw) are cancelled first, so
+        nothing fires into a destroyed application.
+        """
+        if self.closed:
+            return
+        self.closed = True
+        for ident in list(self._pending):
+            self.root.after_cancel(ident)
+        self._pending.clear()
+        idle = getattr(self.canvas, "_idle_draw_id", None)  # matplotlib's pending draw_idle
+        if idle:
+            self.canvas.get_tk_widget().after_cancel(idle)
+            self.canvas._idle_draw_id = None
+        try:
+            self.live.close()
+        finally:
+            self.root.destroy()
 
     # -- refresh ---------------------------------------------------------------------------
     def refresh_schedule(self) -> None:
@@ -284,7 +330,8 @@ class App:
             self._update_plot()
             self._update_status()
         finally:
-            self.root.after(POLL_MS, self.poll)
+            if not self.closed:
+                self.after(POLL_MS, self.poll)
 
     def _update_plot(self) -> None:
         data = self.live.buffer.window(float(self.window_var.get()))
@@ -318,9 +365,11 @@ class App:
             f"controller {st['controller']}",
         ]
         if st["gains"]:
-            parts.append(f"kc {st['gains'][0]:.4g}, ti {st['gains'][1]:.4g} s")
+            parts.append(f"kc {st['gains'][0]:.4g} {KC_UNIT}, ti {st['gains'][1]:.4g} s")
         if st.get("late_ms") is not None:
-            parts.append(f"jitter {st['late_ms']:.2f} ms (worst {st['worst_late_ms']:.1f})")
+            parts.append(f"late {st['late_ms']:.2f} ms (worst {st['worst_late_ms']:.1f} ms)")
+        elif st.get("jitter_p99_ms") is not None:
+            parts.append(f"lateness p99 {st['jitter_p99_ms']:.2f} ms")
         if st["overruns"] is not None:
             parts.append(f"overruns {st['overruns']}")
         parts.append("safety OK" if not st["trip"] else "SAFETY TRIP")
@@ -346,10 +395,16 @@ class App:
                 self.tree.item(iid, tags=want)
 
     def screenshot(self, path: str | Path) -> Path:
-        """Save a PNG of this window as it is on screen (X11)."""
+        """Save a PNG of this window as it is on screen (X11).
+
+        Draws the plots and the pending geometry first, but runs no other
+        event (``update()`` would, and a due close could destroy the window
+        under us).
+        """
         from PIL import ImageGrab
 
-        self.root.update()
+        self.canvas.draw()
+        self.root.update_idletasks()
         x, y = self.root.winfo_rootx(), self.root.winfo_rooty()
         w, h = self.root.winfo_width(), self.root.winfo_height()
         image = ImageGrab.grab(bbox=(x, y, x + w, y + h), xdisplay=os.environ.get("DISPLAY"))
@@ -357,6 +412,59 @@ class App:
         path.parent.mkdir(parents=True, exist_ok=True)
         image.save(path)
         return path
+
+    # -- scripted use (tests, documentation figures) ---------------------------------------
+    def automate(
+        self,
+        *,
+        autostart: bool = False,
+        screenshot: Path | None = None,
+        screenshot_after_s: float = 5.0,
+        quit_after_s: float | None = None,
+    ) -> None:
+        """Start, take a screenshot and close the window on timers.
+
+        The delays count from the moment the run has started (``autostart``:
+        after the controller is compiled, which may take seconds on a slow
+        machine) or else from now, and the window closes only once the
+        screenshot is saved, so a late timer can never close it first.
+        """
+
+        def timers() -> None:
+            if screenshot is not None:
+                self._shot_pending = True
+                self.after(int(screenshot_after_s * 1000), lambda: self._draw_for_screenshot(screenshot))
+            if quit_after_s is not None:
+                self.after(int(quit_after_s * 1000), self._request_quit)
+
+        if autostart:
+            self.after(300, lambda: (self.on_start(), timers()))
+        else:
+            timers()
+
+    def _draw_for_screenshot(self, path: Path) -> None:
+        self._update_plot()
+        self._update_status()
+        self.canvas.draw()
+        self.root.update_idletasks()
+        self.after(150, lambda: self._grab(path))  # let the event loop hand the frame to the X server
+
+    def _grab(self, path: Path) -> None:
+        try:
+            print(f"screenshot {self.screenshot(path)}", flush=True)
+        except Exception as exc:  # reported and turned into exit status 1; the run still stops safely
+            self.failure = f"screenshot failed: {type(exc).__name__}: {exc}"
+            print(f"thermo-casadi: {self.failure}", file=sys.stderr)
+        finally:
+            self._shot_pending = False
+            if self._quit_requested:
+                self.on_close()
+
+    def _request_quit(self) -> None:
+        if self._shot_pending:
+            self._quit_requested = True  # closes right after the screenshot
+        else:
+            self.on_close()
 
 
 def run_app(
@@ -379,24 +487,25 @@ def run_app(
     screenshot
         Save a PNG of the window here after ``screenshot_after_s``.
     screenshot_after_s
-        Delay of the screenshot in s.
+        Delay of the screenshot in s (from the start of the run with ``autostart``).
     quit_after_s
-        Close the window (stopping the run) after this many seconds.
+        Close the window (stopping the run) after this many seconds, counted
+        like ``screenshot_after_s``, and never before the screenshot is saved.
     dialogs
         Show a message box on a safety trip.
 
     Returns
     -------
     int
-        0 when the window was closed.
+        0 when the window was closed, 1 if the requested screenshot could not be saved.
     """
     root = tk.Tk()
     app = App(root, live, dialogs=dialogs)
-    if autostart:
-        root.after(300, app.on_start)
-    if screenshot is not None:
-        root.after(int(screenshot_after_s * 1000), lambda: print(f"screenshot {app.screenshot(screenshot)}"))
-    if quit_after_s is not None:
-        root.after(int(quit_after_s * 1000), app.on_close)
+    app.automate(
+        autostart=autostart,
+        screenshot=screenshot,
+        screenshot_after_s=screenshot_after_s,
+        quit_after_s=quit_after_s,
+    )
     root.mainloop()
-    return 0
+    return 1 if app.failure else 0

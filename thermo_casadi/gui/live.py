@@ -153,6 +153,21 @@ class LiveRun:
             self.session = Session.open(self.device, **self._open_args)
             if abs(self.model.dt_s - self.session.dt_s) > 1e-12:
                 self.model = self.model.replace(dt_s=self.session.dt_s)
+                self._gains = None  # tuned for the other sample time
+
+    def gains(self) -> Gains:
+        """The PI gains the GUI's PI laws use: the user's, else ITSE-tuned on the model (paper settings).
+
+        Tuned once (a fraction of a second) and cached, so the window can show
+        them in its gain fields before the first run.
+        """
+        tuned = self._tuned_gains()
+        return Gains(self.tuning.kc or tuned.kc, self.tuning.ti_s or tuned.ti_s)
+
+    def _tuned_gains(self) -> Gains:
+        if self._gains is None:
+            self._gains = paper_tuned_gains(self.model)
+        return self._gains
 
     def _controller(self, name: str, anti_windup: bool) -> PreparedController:
         """Compiled law for a choice, built once and cached."""
@@ -168,12 +183,11 @@ class LiveRun:
                     v_max=self.session.v_max,
                 )
                 return self._compiled[key]
-            if self._gains is None:
-                self._gains = paper_tuned_gains(self.model)
             options = preset_options(name)
             if not anti_windup:
                 options = replace(options, anti_windup="none", name=f"{options.name}_naw")
-            ctl = build_controller(self.model, self._gains, self.session.v_max, options)
+            # tuned on the model once; the user's kc / ti are applied by retune
+            ctl = build_controller(self.model, self._tuned_gains(), self.session.v_max, options)
             workdir = self.out_root / "codegen" / options.name
             self._compiled[key] = compile_prepared(ctl, workdir, name, {"gui": True})
         return self._compiled[key]
