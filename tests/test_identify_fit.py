@@ -11,7 +11,8 @@ from identify_helpers import MODEL_N3, model4, random_steps, simulated_dataset
 from thermo_casadi.dataset import Dataset
 from thermo_casadi.identify import FitOptions, fit
 from thermo_casadi.identify.data import check_experiments
-from thermo_casadi.identify.functions import phi_names
+from thermo_casadi.identify.functions import phi_names, prediction_function, prediction_jacobian_function
+from thermo_casadi.identify.ipopt import ipopt_solver
 from thermo_casadi.identify.problem import PredictionErrorProblem
 from thermo_casadi.model import HammersteinModel, Structure, paper_model
 
@@ -176,12 +177,15 @@ def test_lm_iteration_log_decreases_the_cost_and_names_its_stopping_rule():
 def test_second_fit_of_the_same_structure_builds_nothing():
     truth = model4()
     data = simulated_dataset(truth, n=1234, seed=51)
+    built = (prediction_function, prediction_jacobian_function, ipopt_solver)
     fit(truth.structure, data)
-    again = fit(truth.structure, simulated_dataset(truth, n=1234, seed=52))
-    assert again.solver.build_s < 1e-3  # the cached functions are looked up, not built
     fit(truth.structure, data, FitOptions(solver="ipopt"))
-    again = fit(truth.structure, simulated_dataset(truth, n=1234, seed=53), FitOptions(solver="ipopt"))
-    assert again.solver.build_s < 1e-3  # the nlpsol instance too
+    misses = [f.cache_info().misses for f in built]
+    again = fit(truth.structure, simulated_dataset(truth, n=1234, seed=52))
+    fit(truth.structure, simulated_dataset(truth, n=1234, seed=53), FitOptions(solver="ipopt"))
+    # the cached functions and the nlpsol instance are looked up, not built again
+    assert [f.cache_info().misses for f in built] == misses
+    assert again.solver.converged
 
 
 def test_validation_with_estimated_initial_state_fits_only_the_start_of_the_held_out_record():

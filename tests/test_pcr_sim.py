@@ -155,7 +155,10 @@ def test_run_reports_achieved_over_minimum_time_and_the_mpc_law(tmp_path: Path, 
     assert run["worst_time_ratio"] <= 1.25  # the MPC within 1.25x of the limit on every transition
     assert run["worst_overshoot_c"] <= 0.3
     stats = metrics["controller"]
-    assert stats["count"] == run["samples"] and stats["failures"] == 0 and stats["p99_ms"] < 10
+    assert stats["count"] == run["samples"] and stats["failures"] == 0
+    # solve times are reported, never asserted here (a loaded machine is slower): the p99 < 10 ms
+    # floor is checked by scripts/bench_mpc.py
+    assert 0 < stats["median_ms"] <= stats["p99_ms"] <= stats["max_ms"]
 
 
 @pytest.mark.parametrize(("source", "reason"), [("host", "over_temperature"), ("board", "board_fault")])

@@ -118,17 +118,26 @@ def _lp(c: np.ndarray, A: np.ndarray, lba: np.ndarray, uba: np.ndarray, lbx, ubx
 def _bisect(
     feasible: Callable[[int], np.ndarray | None], n_max: int, what: str
 ) -> tuple[int, np.ndarray, int]:
-    """Smallest ``N`` in ``0 .. n_max`` with a feasible solution (feasibility is monotone in ``N``)."""
-    solves = 1
-    best = feasible(n_max)
-    if best is None:
-        raise ThermoCasadiError(f"{what}: not reachable within {n_max} samples; raise --max-time or --vmax")
-    lo, hi = -1, n_max  # lo infeasible (or below 0), hi feasible
-    sol0 = feasible(0)
-    solves += 1
-    if sol0 is not None:
-        return 0, sol0, solves
-    lo = 0
+    """Smallest ``N`` in ``0 .. n_max`` with a feasible solution (feasibility is monotone in ``N``).
+
+    Gallops up from 0 (0, 1, 2, 4, ...) and then bisects, so the LPs stay
+    near the size of the answer: the transitions we meet take a few seconds
+    out of the 30 s allowed, and an LP over the whole allowance costs ten
+    times one near the answer. Only an unreachable target pays for ``n_max``.
+    """
+    solves = 0
+    lo, n = -1, 0  # lo: the largest N known infeasible
+    while True:
+        sol = feasible(n)
+        solves += 1
+        if sol is not None:
+            hi, best = n, sol
+            break
+        if n >= n_max:
+            raise ThermoCasadiError(
+                f"{what}: not reachable within {n_max} samples; raise --max-time or --vmax"
+            )
+        lo, n = n, min(n_max, max(1, 2 * n))
     while hi - lo > 1:
         mid = (lo + hi) // 2
         sol = feasible(mid)
@@ -201,14 +210,14 @@ class GridProblem:
 
         def feasible(n: int) -> np.ndarray | None:
             H = n + tail
+            if self.slew is None:
+                # secondary objective: least heater energy among the fastest sequences
+                return self._band_lp(x0, n, H, t1_c - band_c, t1_c + band_c)
             F, G = prediction_matrices(self.Ad, self.Bd, self.C, H)
             free = F @ x0 + self.model.ambient_c
             rows = slice(n, H + 1)
             lo = t1_c - band_c - free[rows]
             hi = t1_c + band_c - free[rows]
-            if self.slew is None:
-                # secondary objective: least heater energy among the fastest sequences
-                return _lp(np.ones(H), G[rows], lo, hi, np.zeros(H), np.full(H, self.q_max))
             return self._slew_nlp(G[rows], lo, hi, t0_c, H)
 
         n, q, solves = _bisect(feasible, n_max, f"{t0_c} -> {t1_c} C within +-{band_c} C")
@@ -295,6 +304,50 @@ class GridProblem:
         if x[-1] > 1e-5:
             return None
         return np.asarray(self.model.q_of_v(x[:-1]), dtype=float)
+
+    def _band_lp(self, x0: np.ndarray, n: int, H: int, lo_c: float, hi_c: float) -> np.ndarray | None:
+        """Least-energy ``q[0..H-1]`` with ``lo_c <= y_k <= hi_c`` for ``k = n .. H``; ``None`` if none.
+
+        Sparse in state-space form (the states are variables, tied by
+        ``x_{k+1} = Ad x_k + Bd q_k``): a few nonzeros per sample instead of
+        the dense lower triangle of the Markov-parameter form, which made each
+        LP of a 16 s tail cost a tenth of a second.
+        """
+        ns = self.Ad.shape[0]
+        amb = self.model.ambient_c
+        if n == 0 and not lo_c <= float(self.C @ x0) + amb <= hi_c:
+            return None
+        nq = H
+        col_x = lambda k: nq + (k - 1) * ns  # noqa: E731  (first column of x_k, k >= 1)
+        rows, cols, vals = [], [], []
+        Bd = np.ravel(self.Bd)
+        for k in range(H):  # x_{k+1} - Ad x_k - Bd q_k = (Ad x0 for k = 0, else 0)
+            for i in range(ns):
+                r = k * ns + i
+                rows += [r, r]
+                cols += [col_x(k + 1) + i, k]
+                vals += [1.0, -Bd[i]]
+                if k >= 1:
+                    rows += [r] * ns
+                    cols += [col_x(k) + j for j in range(ns)]
+                    vals += [-self.Ad[i, j] for j in range(ns)]
+        n_dyn = H * ns
+        band_rows = range(max(n, 1), H + 1)
+        for m, k in enumerate(band_rows):  # lo <= C x_k + ambient <= hi
+            rows += [n_dyn + m] * ns
+            cols += [col_x(k) + j for j in range(ns)]
+            vals += list(self.C)
+        n_rows, n_vars = n_dyn + len(band_rows), nq + H * ns
+        A = ca.DM.triplet(rows, cols, vals, n_rows, n_vars)
+        first = np.zeros(n_dyn)
+        first[:ns] = self.Ad @ x0
+        lba = np.concatenate([first, np.full(len(band_rows), lo_c - amb)])
+        uba = np.concatenate([first, np.full(len(band_rows), hi_c - amb)])
+        lbx = np.concatenate([np.zeros(nq), np.full(H * ns, -np.inf)])
+        ubx = np.concatenate([np.full(nq, self.q_max), np.full(H * ns, np.inf)])
+        c = np.concatenate([np.ones(nq), np.zeros(H * ns)])
+        z = _lp(c, A, lba, uba, lbx, ubx)
+        return None if z is None else z[:nq]
 
     def _v_steady(self, temperature_c: float) -> float:
         return float(v_of_q_array(self.model, np.array([self.q_steady(temperature_c)]), self.v_max)[0])
