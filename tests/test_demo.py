@@ -1,4 +1,4 @@
-"""The one-command demo: end to end (shortened), and its built-in configs equal the shipped ones."""
+"""The one-command demo: end to end (shortened), on the shipped configs."""
 
 from __future__ import annotations
 
@@ -10,17 +10,9 @@ import yaml
 
 from thermo_casadi import demo
 from thermo_casadi.cli import main
-from thermo_casadi.pcr.program import load_program, program_from_dict
 
 
-def test_builtin_program_and_experiment_equal_the_shipped_configs(repo: Path) -> None:
-    shipped = load_program(repo / "configs" / "pcr" / "paper_fig10.yaml")
-    assert program_from_dict(demo.FIG10_PROGRAM).flatten() == shipped.flatten()
-    exp = yaml.safe_load((repo / "configs" / "experiments" / "pi_identification.yaml").read_text())
-    assert exp == demo.IDENTIFICATION_EXPERIMENT
-
-
-def test_demo_end_to_end_learns_the_plant_and_meets_the_targets(tmp_path: Path) -> None:
+def test_demo_end_to_end_learns_the_plant_and_meets_the_targets(tmp_path: Path, repo: Path) -> None:
     result = demo.run_demo(tmp_path, experiment_s=60, pcr_cycles=2, compare=False, say=lambda s: None)
     s = result.summary
     # identified from its own experiment, close to the (hidden) truth
@@ -48,6 +40,11 @@ def test_demo_end_to_end_learns_the_plant_and_meets_the_targets(tmp_path: Path) 
     ):
         assert (tmp_path / path).exists(), path
     assert json.loads((tmp_path / "summary.json").read_text())["runs"]["fig10"]["status"] == "completed"
+    # it ran the shipped configs (found by name, so it runs the same from an installed package)
+    assert s["configs"]["fig10"] == str(repo / "configs" / "pcr" / "paper_fig10.yaml")
+    assert s["configs"]["estimation"] == str(repo / "configs" / "experiments" / "pi_identification.yaml")
+    side = yaml.safe_load((tmp_path / "01_experiment" / "estimation.yaml").read_text())
+    assert side["name"] == "estimation.csv" and side["experiment"]["name"] == "pi_identification"
     assert "identified:" in result.text and "truth:" in result.text
 
 

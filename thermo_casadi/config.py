@@ -21,6 +21,7 @@ from typing import Any
 import yaml
 
 from .errors import ConfigError
+from .packaged import resolve_config
 
 _MISSING: Any = object()
 
@@ -92,8 +93,19 @@ class ConfigReader:
         self.prefix = prefix
 
     @classmethod
-    def from_file(cls, path: str | Path) -> ConfigReader:
-        """Load ``path`` with :func:`load_yaml` and wrap it."""
+    def from_file(cls, path: str | Path, kind: str | tuple[str, ...] | None = None) -> ConfigReader:
+        """Load ``path`` with :func:`load_yaml` and wrap it.
+
+        Parameters
+        ----------
+        path
+            The file; with ``kind``, a path that does not exist may name a
+            shipped config (:func:`thermo_casadi.packaged.resolve_config`).
+        kind
+            The shipped-config folder(s) this loader reads (``"pcr"``, ...).
+        """
+        if kind is not None:
+            path = resolve_config(path, kind)
         return cls(load_yaml(path), source=path)
 
     # -- messages ---------------------------------------------------------

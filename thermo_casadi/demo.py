@@ -7,10 +7,9 @@ plant's parameters (only the board's own limits, as a host knows its supply).
 The truth is looked up only afterwards, for the summary's "identified vs
 truth" line, and only when the plant is a Hammerstein model.
 
-The experiment and programs are defined here, in code, so the demo works from
-an installed package; ``tests/test_demo.py`` checks that they equal the
-shipped ``configs/experiments/pi_identification.yaml`` and
-``configs/pcr/paper_fig10.yaml``.
+The experiments and programs are the shipped configs (``thermo-casadi configs
+list``), found by name so the demo runs the same from an installed package:
+:data:`DEMO_CONFIGS`.
 """
 
 from __future__ import annotations
@@ -22,7 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from .board.simconfig import SimConfig, load_sim_config
-from .config import ConfigReader
+from .config import ConfigReader, load_yaml
 from .control.law import Gains
 from .control.presets import build_named
 from .control.tuning import TuneOptions, tune_itse
@@ -31,6 +30,7 @@ from .experiment.config import ExperimentConfig, experiment_from_reader
 from .identify import FitOptions, Job, ModelSpec, Selection, run_job
 from .identify.board_data import experiment_dataset
 from .model import HammersteinModel, Structure, save_model
+from .packaged import find_config
 from .pcr.program import Program, program_from_dict
 from .pcr.report import plot_comparison
 from .pcr.runlog import read_run_log
@@ -38,70 +38,14 @@ from .runtime.prepare import PreparedController, compile_prepared, prepare_contr
 from .serialize import write_json
 from .session import Session
 
-#: Estimation record: a rough PI on v^2 with set-point steps and a PRBS dither.
-IDENTIFICATION_EXPERIMENT: dict[str, Any] = {
-    "name": "pi_identification",
-    "description": "PI on v^2 with set-point steps 55 -> 95 -> 72 -> 55 -> 85 -> 60 C and a PRBS dither",
-    "duration_s": 120,
-    "sample_time_s": 0.055,
-    "fan": "always_on",
-    "max_temperature_c": 110,
-    "pi": {
-        "kc_v2_per_c": 0.2,
-        "ti_s": 0.4,
-        "setpoints": [[0, 55], [20, 95], [40, 72], [60, 55], [80, 85], [100, 60]],
-        "dither": {"amplitude_v2": 0.4, "bit_s": 0.22, "seed": 3},
-    },
-}
-#: Validation record: other set points, another dither sequence.
-VALIDATION_EXPERIMENT: dict[str, Any] = {
-    **IDENTIFICATION_EXPERIMENT,
-    "name": "pi_validation",
-    "description": "PI on v^2 with set-point steps 60 -> 90 -> 50 -> 75 C and another PRBS dither",
-    "duration_s": 80,
-    "pi": {
-        "kc_v2_per_c": 0.2,
-        "ti_s": 0.4,
-        "setpoints": [[0, 60], [20, 90], [40, 50], [60, 75]],
-        "dither": {"amplitude_v2": 0.4, "bit_s": 0.22, "seed": 11},
-    },
-}
-#: The set points of the paper's Figs. 10-12 (configs/pcr/paper_fig10.yaml).
-FIG10_PROGRAM: dict[str, Any] = {
-    "name": "paper Fig. 10 set points",
-    "description": "from room temperature to 55 C, then 95, 55, 72, 95, 72, 55 C, 10 s each",
-    "stages": [
-        {"name": "start", "steps": [{"name": "preheat", "temperature_c": 55, "hold_s": 10}]},
-        {
-            "name": "steps",
-            "steps": [
-                {"name": "denature", "temperature_c": 95, "hold_s": 10},
-                {"name": "anneal", "temperature_c": 55, "hold_s": 10},
-                {"name": "extend", "temperature_c": 72, "hold_s": 10},
-                {"name": "denature", "temperature_c": 95, "hold_s": 10},
-                {"name": "extend", "temperature_c": 72, "hold_s": 10},
-                {"name": "anneal", "temperature_c": 55, "hold_s": 10},
-            ],
-        },
-    ],
-}
-#: A short PCR: 10 cycles of 95 / 55 / 72 C with short holds.
-SHORT_PCR_PROGRAM: dict[str, Any] = {
-    "name": "short PCR (10 cycles)",
-    "description": "95 C 30 s; 10 x (95 C 5 s, 55 C 10 s, 72 C 10 s); 72 C 30 s",
-    "stages": [
-        {"name": "initial denaturation", "steps": [{"name": "denature", "temperature_c": 95, "hold_s": 30}]},
-        {
-            "name": "cycling",
-            "cycles": 10,
-            "steps": [
-                {"name": "denature", "temperature_c": 95, "hold_s": 5},
-                {"name": "anneal", "temperature_c": 55, "hold_s": 10},
-                {"name": "extend", "temperature_c": 72, "hold_s": 10},
-            ],
-        },
-        {"name": "final", "steps": [{"name": "final extension", "temperature_c": 72, "hold_s": 30}]},
-    ],
+#: The shipped configs the demo runs, by role: the estimation and validation
+#: records (a rough PI on v^2 with set-point steps and a PRBS dither), the
+#: paper's Figs. 10-12 set points, and a short PCR (10 cycles).
+DEMO_CONFIGS: dict[str, str] = {
+    "estimation": "experiments/pi_identification",
+    "validation": "experiments/pi_validation",
+    "fig10": "pcr/paper_fig10",
+    "short_pcr": "pcr/short_pcr",
 }
 #: Structures the demo fits (the paper's models 3-5) and how it picks one.
 DEMO_STRUCTURES = (
@@ -123,16 +67,22 @@ class DemoResult:
     text: str
 
 
-def _experiment(config: dict[str, Any], name: str, duration_s: float | None) -> ExperimentConfig:
-    data = dict(config)
+def _shipped(role: str) -> tuple[Path, dict[str, Any]]:
+    """The file and the contents of one of :data:`DEMO_CONFIGS`."""
+    path = find_config(DEMO_CONFIGS[role]).path
+    return path, load_yaml(path)
+
+
+def _experiment(role: str, duration_s: float | None) -> ExperimentConfig:
+    path, data = _shipped(role)
     if duration_s is not None:
         data["duration_s"] = duration_s
-    return experiment_from_reader(ConfigReader(data, source=f"<demo {name}>"), name=name)
+    return experiment_from_reader(ConfigReader(data, source=path), name=path.stem)
 
 
-def _record(plant: SimConfig, config: ExperimentConfig, seed_offset: int) -> Dataset:
+def _record(plant: SimConfig, config: ExperimentConfig, seed_offset: int, file_name: str) -> Dataset:
     """Run one experiment on a fresh simulated chip (its own noise realisation)."""
-    return experiment_dataset(config, plant, seed=plant.seed + seed_offset)
+    return experiment_dataset(config, plant, seed=plant.seed + seed_offset, name=file_name)
 
 
 def run_demo(
@@ -172,9 +122,9 @@ def run_demo(
     # 1. experiments on the chip
     t0 = time.perf_counter()
     say(f"[1/6] experiments on the simulated chip ({plant_config.name})")
-    est = _record(plant_config, _experiment(IDENTIFICATION_EXPERIMENT, "pi_identification", experiment_s), 0)
+    est = _record(plant_config, _experiment("estimation", experiment_s), 0, "estimation.csv")
     val_s = None if experiment_s is None else max(20.0, 0.7 * experiment_s)
-    val = _record(plant_config, _experiment(VALIDATION_EXPERIMENT, "pi_validation", val_s), 1)
+    val = _record(plant_config, _experiment("validation", val_s), 1, "validation.csv")
     write_dataset(est, out / "01_experiment" / "estimation.csv")
     write_dataset(val, out / "01_experiment" / "validation.csv")
     stage("experiment", t0)
@@ -226,14 +176,16 @@ def run_demo(
     # 5. PCR runs with the compiled default controller
     t0 = time.perf_counter()
     say("[5/6] PCR runs on the simulated board")
-    short = dict(SHORT_PCR_PROGRAM)
+    fig10_path, fig10 = _shipped("fig10")
+    short_path, short = _shipped("short_pcr")
     if pcr_cycles is not None:
-        short = {**short, "stages": [dict(s) for s in short["stages"]]}
-        short["stages"][1]["cycles"] = pcr_cycles
+        for part in short["stages"]:
+            if part.get("cycles", 1) > 1:
+                part["cycles"] = pcr_cycles
         short["name"] = f"short PCR ({pcr_cycles} cycles)"
     programs: dict[str, Program] = {
-        "fig10": program_from_dict(FIG10_PROGRAM, source="<demo fig10>"),
-        "short_pcr": program_from_dict(short, source="<demo short PCR>"),
+        "fig10": program_from_dict(fig10, source=str(fig10_path)),
+        "short_pcr": program_from_dict(short, source=str(short_path)),
     }
     runs: dict[str, Any] = {}
     for key, program in programs.items():
@@ -269,6 +221,7 @@ def run_demo(
     truth = plant_config.model if plant_config.kind == "hammerstein" else None
     summary = {
         "plant": plant_config.name,
+        "configs": {role: str(find_config(name).path) for role, name in DEMO_CONFIGS.items()},
         "identified": {
             "structure": model.structure.as_dict(),
             "params": dict(model.params),

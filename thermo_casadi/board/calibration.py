@@ -179,7 +179,7 @@ def calibration_from_reader(reader: ConfigReader, base: Calibration | None = Non
 
 def load_calibration(path: str | Path) -> Calibration:
     """Read a calibration YAML file (keys as in :class:`Calibration`)."""
-    return calibration_from_reader(ConfigReader.from_file(path))
+    return calibration_from_reader(ConfigReader.from_file(path, "calibration"))
 
 
 def save_calibration(calibration: Calibration, path: str | Path) -> Path:

@@ -89,7 +89,7 @@ def faults_from_reader(reader: ConfigReader) -> Faults:
 
 def load_faults(path: str | Path) -> Faults:
     """Read a faults YAML file: either the mapping itself or a file with a top-level ``faults:`` key."""
-    reader = ConfigReader.from_file(path)
+    reader = ConfigReader.from_file(path, "faults")
     if set(reader.data) == {"faults"}:
         reader = reader.section("faults")
     return faults_from_reader(reader)

@@ -251,4 +251,4 @@ def load_sim_config(path: str | Path | None) -> SimConfig:
     if path is None:
         return default_sim_config()
     path = Path(path)
-    return sim_config_from_reader(ConfigReader.from_file(path), name=path.stem)
+    return sim_config_from_reader(ConfigReader.from_file(path, "plants"), name=path.stem)

@@ -18,6 +18,7 @@ from . import (
     board_cmd,
     codegen_cmd,
     compare_cmd,
+    configs_cmd,
     demo_cmd,
     experiment_cmd,
     gui_cmd,
@@ -41,6 +42,7 @@ COMMAND_MODULES = [
     gui_cmd,
     demo_cmd,
     limits_cmd,
+    configs_cmd,
 ]
 
 

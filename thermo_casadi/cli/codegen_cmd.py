@@ -73,7 +73,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Generate, compile, load and self-check; write the files and ``codegen.json``."""
-    reader = ConfigReader.from_file(args.config) if args.config else ConfigReader({}, source=None)
+    reader = ConfigReader.from_file(args.config, "codegen") if args.config else ConfigReader({}, source=None)
     reader.check_keys(CODEGEN_KEYS)
     gains_path = args.gains or reader.path("gains", None)
     gains_data, gains_model = read_gains_json(gains_path) if gains_path else (PAPER_GAINS, None)

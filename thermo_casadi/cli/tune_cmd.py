@@ -61,7 +61,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _options(args: argparse.Namespace) -> tuple[HammersteinModel, Path | None, TuneOptions, dict[str, Any]]:
-    reader = ConfigReader.from_file(args.config) if args.config else ConfigReader({}, source=None)
+    reader = ConfigReader.from_file(args.config, "tune") if args.config else ConfigReader({}, source=None)
     reader.check_keys(TUNE_KEYS)
     model_path = args.model or reader.path("model", None)
     model = load_model(model_path) if model_path else default_model()

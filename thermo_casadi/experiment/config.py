@@ -237,4 +237,5 @@ def experiment_from_reader(reader: ConfigReader, name: str = "experiment") -> Ex
 def load_experiment(path: str | Path) -> ExperimentConfig:
     """Read an experiment YAML file."""
     path = Path(path)
-    return experiment_from_reader(ConfigReader.from_file(path), name=path.stem)
+    reader = ConfigReader.from_file(path, ("experiments", "identify/experiments"))
+    return experiment_from_reader(reader, name=path.stem)

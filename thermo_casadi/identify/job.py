@@ -36,6 +36,7 @@ from ..dataset import Dataset, read_dataset, write_dataset
 from ..errors import ConfigError
 from ..model import Structure, load_model, structure_from_reader
 from ..model.io import STRUCTURE_KEYS
+from ..packaged import resolve_config
 from .fit import SOLVERS, FitOptions, fit
 from .functions import INITIAL_STATES
 from .report import comparison_table, write_outputs
@@ -172,7 +173,7 @@ def load_job(path: str | Path) -> Job:
         Naming file, key, value and what is allowed (datasets are read too,
         so a missing file or column is reported here).
     """
-    path = Path(path)
+    path = resolve_config(path, "identify")
     reader = ConfigReader.from_file(path)
     reader.check_keys(JOB_KEYS, required=("datasets", "structures"))
     ds = reader.section("datasets")

@@ -60,7 +60,7 @@ def load_model(path: str | Path) -> HammersteinModel:
         Naming the file, key and value of the first problem found.
     """
     path = Path(path)
-    return model_from_reader(ConfigReader.from_file(path), default_name=path.stem)
+    return model_from_reader(ConfigReader.from_file(path, "models"), default_name=path.stem)
 
 
 def save_model(model: HammersteinModel, path: str | Path) -> Path:

@@ -224,7 +224,7 @@ def load_program(path: str | Path) -> Program:
     ConfigError
         Naming the file, key and value of the first problem found.
     """
-    reader = ConfigReader.from_file(path)
+    reader = ConfigReader.from_file(path, "pcr")
     return _program(reader, default_name=Path(path).stem)
 
 
