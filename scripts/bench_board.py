@@ -9,27 +9,46 @@
    against its deadline with our Ticker; baselines in the same run: the same Ticker with
    no I/O at all (what the machine's scheduler allows) and a naive ``time.sleep(dt)`` loop.
 
-Floors (issue 3): round trip median < 1 ms; >= 500 closed-loop samples/s; jitter p99 < 2 ms.
+4. The run loop under load (issue 14): lateness of each sample of ``thermo-casadi run``'s
+   loop (a 55 C hold on the real-time simulated board) with its real-time measures
+   (SCHED_FIFO, mlockall, GC between samples, short GIL switch interval; the simulated
+   board's thread at FIFO too), idle and with every core saturated by busy-loop processes
+   this script starts itself; baseline in the same run: the same loop with every measure
+   off (``RealtimeSettings.off()``, an ordinary board thread), idle and loaded.
 
-    python scripts/bench_board.py [--samples 5000] [--jitter-s 20] [--json out/bench_board.json]
+Floors (issue 3): round trip median < 1 ms; >= 500 closed-loop samples/s; jitter p99 < 2 ms;
+(issue 14): run-loop lateness p99 < 2 ms with every core loaded.
+
+    python scripts/bench_board.py [--samples 5000] [--jitter-s 20] [--loop-s 20] [--json out/bench_board.json]
+    python scripts/bench_board.py --only-load [--loop-s 20]     # section 4 alone
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import select
+import shutil
+import subprocess
+import sys
+import tempfile
 import threading
 import time
 import tty
+from pathlib import Path
 
 import numpy as np
 import serial
 
-from thermo_casadi.board import open_board
+from thermo_casadi.board import open_board, simulated
 from thermo_casadi.board.protocol import Exchange, encode
 from thermo_casadi.experiment.runner import Ticker, _pi_step
+from thermo_casadi.pcr.program import program_from_dict
+from thermo_casadi.pcr.runlog import read_run_log
+from thermo_casadi.runtime import realtime
 from thermo_casadi.serialize import write_json
+from thermo_casadi.session import Session
 
 
 def pct(x: list[float], q: float) -> float:
@@ -118,12 +137,108 @@ def bench_jitter(duration_s: float, naive: bool) -> list[float]:
     return late
 
 
+class CpuLoad:
+    """``n`` busy-loop processes (ordinary priority) for the length of a ``with`` block."""
+
+    def __init__(self, n: int) -> None:
+        self.n = n
+        self.procs: list[subprocess.Popen] = []
+
+    def __enter__(self) -> CpuLoad:
+        spin = [sys.executable, "-c", "while True: pass"]
+        self.procs = [subprocess.Popen(spin) for _ in range(self.n)]
+        time.sleep(1.0)  # let them start spinning
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        for p in self.procs:
+            p.terminate()
+        for p in self.procs:
+            p.wait(5)
+
+
+def bench_run_loop(seconds: float, measures: bool, prepared, workdir: Path) -> dict:
+    """Lateness (ms) of every sample of the run loop holding 55 C on the real-time simulated board."""
+    program = program_from_dict(
+        {
+            "name": "hold",
+            "stages": [{"name": "hold", "steps": [{"name": "55", "temperature_c": 55, "hold_s": 0}]}],
+        }
+    )
+    saved = (realtime.DEFAULT_SETTINGS, simulated.BOARD_THREAD_PRIORITY)
+    if not measures:
+        realtime.DEFAULT_SETTINGS, simulated.BOARD_THREAD_PRIORITY = realtime.RealtimeSettings.off(), 0
+    try:
+        with Session.open("sim", realtime=True) as session:
+            result = session.run(
+                program, prepared, out_dir=workdir, final_hold_s=seconds, report_limits=False
+            )
+    finally:
+        realtime.DEFAULT_SETTINGS, simulated.BOARD_THREAD_PRIORITY = saved
+    late = read_run_log(workdir / "log.csv")["late_ms"][1:]  # sample 0 has no deadline
+    return {
+        "samples": int(late.size),
+        "p50": float(np.percentile(late, 50)),
+        "p99": float(np.percentile(late, 99)),
+        "max": float(late.max()),
+        "over_2ms": int((late > 2.0).sum()),
+        "granted": result.loop.timing.get("realtime"),
+    }
+
+
+def bench_load(seconds: float) -> dict:
+    """Section 4: idle and loaded, with the real-time measures and without, in one run."""
+    tmp = Path(tempfile.mkdtemp(prefix="bench_board_"))
+    try:
+        with Session.open("sim", realtime=True) as session:
+            prepared = session.prepare(workdir=tmp / "codegen")
+        out: dict = {"cores": os.cpu_count(), "seconds": seconds}
+        for load in (False, True):
+            with CpuLoad(os.cpu_count() or 1) if load else contextlib.nullcontext():
+                for measures in (True, False):
+                    key = f"{'loaded' if load else 'idle'}_{'realtime' if measures else 'baseline'}"
+                    out[key] = bench_run_loop(seconds, measures, prepared, tmp / key)
+        return out
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def print_load(res: dict) -> None:
+    granted = res["idle_realtime"]["granted"] or {}
+    print(
+        f"  run loop lateness, {res['seconds']:g} s per case at 55 ms; load = {res['cores']} busy-loop "
+        f"processes (every core); granted: {granted.get('priority')}, memory locked "
+        f"{granted.get('memory_locked')}, GC between samples {granted.get('manual_gc')}"
+    )
+    if granted.get("notice"):
+        print(f"    {granted['notice']}")
+    for key in ("idle_realtime", "idle_baseline", "loaded_realtime", "loaded_baseline"):
+        r = res[key]
+        print(
+            f"    {key:16s} p50 {r['p50']:7.3f} ms   p99 {r['p99']:7.3f} ms   max {r['max']:7.3f} ms   "
+            f"> 2 ms: {r['over_2ms']} of {r['samples']}"
+        )
+    for load in ("idle", "loaded"):
+        rt, base = res[f"{load}_realtime"], res[f"{load}_baseline"]
+        print(f"    {load}: baseline / real-time p99 = {base['p99'] / max(rt['p99'], 1e-9):.1f} x")
+    ok = res["loaded_realtime"]["p99"] < 2.0
+    print(f"  floor (issue 14) loaded p99 < 2 ms: {'yes' if ok else 'NO'}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--samples", type=int, default=5000)
     parser.add_argument("--jitter-s", type=float, default=20.0)
+    parser.add_argument("--loop-s", type=float, default=20.0, help="seconds per run-loop case (section 4)")
+    parser.add_argument("--only-load", action="store_true", help="run section 4 only")
     parser.add_argument("--json", help="also write the figures here")
     args = parser.parse_args()
+    if args.only_load:
+        res = bench_load(args.loop_s)
+        print_load(res)
+        if args.json:
+            write_json(args.json, {"run_loop_lateness_ms": res})
+        return
 
     rt = bench_round_trip(args.samples)
     floor = bench_echo_floor(args.samples)
@@ -163,6 +278,8 @@ def main() -> None:
         "jitter_p99_ok": j99 < 2.0,
     }
     print("  floors met: " + ", ".join(f"{k} {'yes' if v else 'NO'}" for k, v in verdict.items()))
+    load = bench_load(args.loop_s)
+    print_load(load)
     if args.json:
         write_json(
             args.json,
@@ -174,6 +291,7 @@ def main() -> None:
                 "jitter_ms": {"median": j50, "p99": j99, "max": jmax, "ticks_late_2ms": n_late},
                 "empty_ticker_ms": {"median": e50, "p99": e99, "max": emax, "ticks_late_2ms": e_late},
                 "naive_drift_ms": jit_naive[-1] * 1e3,
+                "run_loop_lateness_ms": load,
                 **verdict,
             },
         )

@@ -59,6 +59,10 @@ SIM_BOARD_ID = 0x5151
 REALTIME_STEP_S = 0.001
 #: How often the board thread wakes without traffic (watchdog, cutoff, timed faults).
 POLL_S = 0.002
+#: SCHED_FIFO priority of a real-time simulated board's thread: it stands for the board's own
+#: microcontroller, so the machine's load must not stall it either (just below the loop's 50;
+#: 0: an ordinary thread, the benchmarks' baseline).
+BOARD_THREAD_PRIORITY = 49
 WATCHDOG_MIN_MS = 10
 #: The over-temperature latch clears only this far below the cutoff.
 OVERTEMP_HYSTERESIS_C = 10.0
@@ -375,6 +379,11 @@ class SimulatedBoard:
     def _serve(self) -> None:
         parser = FrameParser()
         fw = self.firmware
+        if fw.clock == "realtime" and BOARD_THREAD_PRIORITY:
+            # it holds the GIL while it simulates: descheduled by a busy machine, it would also hold
+            # up the real-time loop; where not permitted the loop's notice says so
+            with contextlib.suppress(AttributeError, OSError):
+                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(BOARD_THREAD_PRIORITY))
         try:
             while not self._stop.is_set():
                 ready, _, _ = select.select([self._master, self._wake_r], [], [], POLL_S)

@@ -9,6 +9,7 @@ included — for the part that ran.
 
 from __future__ import annotations
 
+import contextlib
 import datetime as _dt
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
@@ -28,6 +29,7 @@ from ..runtime.loop import (
     LoopResult,
     Sample,
 )
+from ..runtime.realtime import RealtimeSection
 from ..runtime.safety import SafetyLimits, SafetyMonitor
 from ..serialize import write_json, write_yaml
 from .metrics import run_metrics
@@ -156,7 +158,10 @@ def run_program(
             **dict(metadata or {}),
         },
     )
-    clock = clock or (MonotonicClock() if settings.realtime else SimulatedClock())
+    # real time: the loop thread gets what the machine allows (priority, locked memory, GC between samples)
+    section = RealtimeSection() if settings.realtime and clock is None else None
+    if clock is None:
+        clock = MonotonicClock(idle=section.collect) if section else SimulatedClock()
     loop = ControlLoop(
         board,
         controller,
@@ -171,7 +176,12 @@ def run_program(
         loop_hook(loop)
     log = CsvLog(out / "log.csv", LOG_COLUMNS)
     try:
-        result = loop.run(seq, log, events, on_sample=on_sample)
+        with section or contextlib.nullcontext():
+            if section is not None:
+                events.log("realtime", 0.0, **section.report)
+            result = loop.run(seq, log, events, on_sample=on_sample)
+        if section is not None:
+            result.timing["realtime"] = section.report
     finally:
         log.close()
         events.close()

@@ -8,6 +8,7 @@ their deadlines on the monotonic clock.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from typing import Protocol
 
 
@@ -29,17 +30,34 @@ class MonotonicClock:
     ``time.sleep`` alone overshoots by up to a scheduler tick; sleeping until
     ``spin_s`` before the deadline and then spinning keeps the jitter of a
     55 ms loop well under a millisecond at the cost of a little CPU.
+
+    Parameters
+    ----------
+    spin_s
+        Spin (instead of sleeping) for this long before each deadline.
+    idle
+        Housekeeping run at the start of a wait when at least ``idle_margin_s``
+        are left (the real-time section's garbage collection), so it never
+        falls inside a sample.
+    idle_margin_s
+        Slack needed before ``idle`` runs.
     """
 
-    def __init__(self, spin_s: float = 0.0015) -> None:
+    def __init__(
+        self, spin_s: float = 0.0015, idle: Callable[[], None] | None = None, idle_margin_s: float = 0.01
+    ) -> None:
         self.spin_s = spin_s
+        self.idle = idle
+        self.idle_margin_s = idle_margin_s
 
     def now(self) -> float:
         """Seconds on the monotonic clock."""
         return time.monotonic()
 
     def sleep_until(self, t: float) -> None:
-        """Sleep, then spin for the last ``spin_s`` seconds."""
+        """Housekeeping if there is time, sleep, then spin for the last ``spin_s`` seconds."""
+        if self.idle is not None and t - time.monotonic() > self.idle_margin_s:
+            self.idle()
         remaining = t - time.monotonic()
         if remaining > self.spin_s:
             time.sleep(remaining - self.spin_s)

@@ -280,7 +280,11 @@ class ControlLoop:
                         lateness.append(late)
                         if late > 0.5 * self.dt_s:
                             overruns += 1
-                            events.log("overrun", t_s, late_ms=late * 1e3)
+                            # late start: this sample runs now, and the grid restarts from it, so the
+                            # next one is a period later instead of bunched after it (a controller
+                            # tuned for dt would see two samples ~0 s apart); t_s goes on counting samples
+                            t0 += late
+                            events.log("overrun", t_s, late_ms=late * 1e3, grid_shift_ms=late * 1e3)
                     else:
                         self.clock.sleep_until(deadline)
                     reading = self.board.exchange(v)
