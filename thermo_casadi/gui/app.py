@@ -201,8 +201,9 @@ class App:
             self.status_var.set(f"running, recording to {run_dir}")
 
     def on_stop(self) -> None:
-        """Stop (heater off) and write the run folder."""
-        self._guard(self.live.stop)
+        """Stop (heater off at the next sample); the run folder is written in the background."""
+        self._guard(self.live.stop, 0.0)
+        self.status_var.set("stopping: heater off, writing the run folder")
 
     def on_emergency(self) -> None:
         """Heater off at the next sample."""

@@ -287,8 +287,22 @@ class LiveRun:
         if loop is not None and loop.fan_override != self._fan:
             loop.fan_override = self._fan
 
-    def stop(self, timeout_s: float = 5.0) -> RunResult | None:
-        """Stop at the next sample, heater off; wait for the run folder to be written."""
+    def stop(self, timeout_s: float | None = None) -> RunResult | None:
+        """Stop at the next sample, heater off; wait for the run folder to be written.
+
+        Parameters
+        ----------
+        timeout_s
+            Longest wait for the folder (metrics, report) in s; ``None``: until
+            written (seconds on a slow machine), ``0``: do not wait (the
+            window's Stop button). The heater is off after the next sample
+            either way.
+
+        Returns
+        -------
+        RunResult or None
+            The finished run, or ``None`` while it is still being written.
+        """
         if self.session is not None:
             self.session.stop()
         if self._thread is not None:
