@@ -15,6 +15,7 @@ as not found.
 
 from __future__ import annotations
 
+import difflib
 import shutil
 from dataclasses import dataclass
 from pathlib import Path
@@ -147,9 +148,8 @@ def find_config(name: str, kinds: str | tuple[str, ...] | None = None) -> Shippe
         return hits[0]
     where = f"{'/'.join(kinds)} " if kinds else ""
     if not hits:
-        from .config import did_you_mean
-
-        hint = did_you_mean(wanted.rsplit("/", 1)[-1], [c.name for c in pool])
+        close = difflib.get_close_matches(wanted.rsplit("/", 1)[-1], [c.name for c in pool], n=1, cutoff=0.6)
+        hint = f" (did you mean '{close[0]}'?)" if close else ""
         raise ConfigError(
             f"{name!r}: no such file, and no shipped {where}config of that name{hint}; "
             "list them with 'thermo-casadi configs list'"

@@ -4,7 +4,7 @@
 name: pi_validation
 description: PI on v^2 with set-point steps 60 -> 90 -> 50 -> 75 C and another PRBS dither
 duration_s: 80
-sample_time_s: 0.055
+dt_s: 0.055
 fan: always_on
 max_temperature_c: 110
 pi:

@@ -135,7 +135,7 @@ def _bisect(
             break
         if n >= n_max:
             raise ThermoCasadiError(
-                f"{what}: not reachable within {n_max} samples; raise --max-time or --vmax"
+                f"{what}: not reachable within {n_max} samples; raise --max-time or --v-max"
             )
         lo, n = n, min(n_max, max(1, 2 * n))
     while hi - lo > 1:
