@@ -1,62 +1,53 @@
-"""Benchmark: identify the model-4 structure (n=2, m=2, u=v^2) on paper-like closed-loop data.
+"""Benchmark: our Levenberg-Marquardt against scipy's on the *same* prediction-error problem.
 
-Ours: ``thermo_casadi.identify.fit`` (Levenberg-Marquardt on the CasADi
-residual with its exact Jacobian). Baseline: ``scipy.optimize.least_squares``
-(MINPACK Levenberg-Marquardt) with a finite-difference Jacobian on a numpy
-simulation of the same model (exact ZOH via ``scipy.linalg.expm``, one
-matrix-vector product per sample). Both start from the same point -- paper
-model 4's parameters 30 % off, alternately up and down -- and must reach the
-same optimum. Prints both wall times (best of a few runs: the machine is
-shared) and the ratio, the one-off build time separately, our time with the
-automatic start, and how our time grows with the record length.
+Both solvers get ``PredictionErrorProblem.residual`` and its exact CasADi
+Jacobian ``residual_jacobian`` (model-4 structure, n=2, m=2, u=v^2, steady
+initial state, ambient estimated), the same start (paper model 4 with every
+parameter 30 % off, alternately up and down) and comparable tolerances, and
+must reach the same optimum. So the comparison measures the solvers --
+Jacobian evaluations and step logic -- not how the Jacobian is obtained.
+Baselines: scipy ``least_squares(method="lm")`` (MINPACK) and
+``method="trf"``. Times are the best of ``--repeat`` runs (the machine is
+shared); the ratio scipy / ours is printed per size.
 
-    python scripts/bench_identify.py [--samples 10000] [--sizes 2500 5000 10000 40000]
+Then the one-command structure search (``thermo_casadi.identify.search``) on a
+1,000-sample delayed, jittery, mid-transient record: wall and CPU time.
 
-Needs the ``bench`` extra (scipy) for the baseline.
+    python scripts/bench_identify.py [--sizes 1000 10000 40000] [--repeat 3] [--no-search]
+
+Needs the ``bench`` extra (scipy) for the baselines.
 """
 
 from __future__ import annotations
 
 import argparse
 import time
-from collections.abc import Callable
 
 import numpy as np
-from scipy.linalg import expm
 from scipy.optimize import least_squares
 
-from thermo_casadi.identify import FitOptions, fit
+from thermo_casadi.identify.data import check_experiments
+from thermo_casadi.identify.fit import linear_inputs
+from thermo_casadi.identify.problem import PredictionErrorProblem
 from thermo_casadi.identify.synthetic import ClosedLoopSettings, closed_loop_dataset
+from thermo_casadi.lm import LMOptions, levenberg_marquardt
 from thermo_casadi.model import paper_model
 
 DT = 0.055
+TOL = {"xtol": 1e-10, "ftol": 1e-12, "gtol": 1e-12}
 
 
-def data(n: int, seed: int):
-    """Paper-like closed-loop record of ``n`` samples (model 4 plant, rough PI, 0.05 C noise)."""
-    return closed_loop_dataset(ClosedLoopSettings(seed=seed, duration_s=n * DT))
+def problem_for(n: int, start: dict) -> PredictionErrorProblem:
+    """The prediction-error problem of paper-like closed-loop data of ``n`` samples."""
+    truth = paper_model(4)
+    d = closed_loop_dataset(ClosedLoopSettings(seed=1, duration_s=n * DT))
+    exps = check_experiments([d], 6, "v2")
+    s = truth.structure
+    phi0 = np.array([start[k] for k in s.param_names] + [float(d.temperature_c[0])])
+    return PredictionErrorProblem(s.linear_core(), linear_inputs(s, exps), "steady", phi0, np.ones(6, bool))
 
 
-def numpy_residual(phi: np.ndarray, v: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """Baseline residual y - yhat: phi = [a1, a2, b1, b2, p1, ambient], steady start."""
-    a1, a2, b1, b2, p1, amb = phi
-    A = np.array([[0.0, -a2], [1.0, -a1]])
-    B = np.array([b2, b1])
-    M = np.zeros((3, 3))
-    M[:2, :2], M[:2, 2] = A, B
-    E = expm(M * DT)
-    Ad, Bd = E[:2, :2], E[:2, 2]
-    u = v * v
-    q = u + p1 * u * u
-    x = np.linalg.solve(-A, B * q[0])
-    yhat = np.empty(v.size)
-    for k in range(v.size):
-        yhat[k] = x[1]
-        x = Ad @ x + Bd * q[k]
-    return y - (yhat + amb)
-
-
-def best_of(fn: Callable[[], object], repeat: int) -> tuple[float, object]:
+def best_of(fn, repeat: int):
     """Smallest wall time of ``repeat`` runs, and the last result."""
     best, out = np.inf, None
     for _ in range(repeat):
@@ -66,95 +57,105 @@ def best_of(fn: Callable[[], object], repeat: int) -> tuple[float, object]:
     return best, out
 
 
+class Counted:
+    """Count residual and Jacobian evaluations of a problem."""
+
+    def __init__(self, problem: PredictionErrorProblem) -> None:
+        self.p, self.nfev, self.njev = problem, 0, 0
+
+    def residual(self, z):
+        self.nfev += 1
+        return self.p.residual(z)
+
+    def jacobian(self, z):
+        self.njev += 1
+        return self.p.residual_jacobian(z)[1]
+
+
+def run_ours(problem: PredictionErrorProblem, z0: np.ndarray, options: LMOptions):
+    """Our LM on the problem: ``(z, jacobians, residual evaluations)``."""
+    z, rep = levenberg_marquardt(problem.residual, problem.residual_jacobian, z0, options=options)
+    return z, rep.jacobians, rep.evaluations
+
+
+def run_scipy(problem: PredictionErrorProblem, z0: np.ndarray, method: str):
+    """scipy ``least_squares`` on the same residual and Jacobian: ``(z, jacobians, residuals)``."""
+    c = Counted(problem)
+    sol = least_squares(c.residual, z0, jac=c.jacobian, method=method, **TOL)
+    return sol.x, c.njev, c.nfev
+
+
+def solver_table(sizes: list[int], repeat: int) -> None:
+    """Print the solver comparison for each record length."""
+    truth = paper_model(4)
+    start = {k: v * (1.3 if i % 2 == 0 else 0.7) for i, (k, v) in enumerate(truth.params.items())}
+    print("same problem, same exact Jacobian, same start (model 4, every parameter 30 % off)")
+    head = ("N", "solver", "s", "jac", "res", "V at the end", "vs MINPACK")
+    print("  {:>6}  {:<24}  {:>7}  {:>4}  {:>4}  {:>15}  {:>10}".format(*head))
+    solvers = {
+        "ours lm (chord steps)": lambda p, z0: run_ours(p, z0, LMOptions(**TOL)),
+        "ours lm (Nielsen only)": lambda p, z0: run_ours(
+            p, z0, LMOptions(**TOL, chord_steps=0, min_shrink=1 / 3)
+        ),
+        "scipy least_squares lm": lambda p, z0: run_scipy(p, z0, "lm"),
+        "scipy least_squares trf": lambda p, z0: run_scipy(p, z0, "trf"),
+    }
+    for n in sizes:
+        problem = problem_for(n, start)
+        z0 = problem.z_start
+        problem.residual_jacobian(z0)  # build and warm up once
+        rows = {name: best_of(lambda f=f, p=problem, z=z0: f(p, z), repeat) for name, f in solvers.items()}
+        ref = problem.phi_of(rows["scipy least_squares lm"][1][0])
+        for name, (t, (z, nj, nf)) in rows.items():
+            diff = float(np.max(np.abs(problem.phi_of(z) / ref - 1)))
+            cost = problem.cost(problem.residual(z))
+            print(f"  {n:6d}  {name:<24}  {t:7.3f}  {nj:4d}  {nf:4d}  {cost:15.9e}  {diff:10.1e}")
+        ours = rows["ours lm (chord steps)"][0]
+        print(
+            f"  {n:6d}  ratio scipy lm / ours {rows['scipy least_squares lm'][0] / ours:.2f}x, "
+            f"scipy trf / ours {rows['scipy least_squares trf'][0] / ours:.2f}x, "
+            f"ours before / now {rows['ours lm (Nielsen only)'][0] / ours:.2f}x"
+        )
+
+
+def search_time() -> None:
+    from thermo_casadi.identify.records import resample, split_record
+    from thermo_casadi.identify.search import Validation, search
+    from thermo_casadi.identify.synthetic import irregular_record
+    from thermo_casadi.model import HammersteinModel, Structure
+
+    rig = HammersteinModel(
+        Structure(n=2, m=1, input="v", zero=False, delay=3),
+        {"a1": 0.25, "a2": 0.01, "b2": 0.004},
+        ambient_c=22.0,
+        dt_s=1.0,
+    )
+    rng = np.random.default_rng(7)
+    v = np.r_[0.0, np.full(80, 90.0), np.repeat(rng.uniform(0, 100, 60), 20)][:1040]
+    rec = irregular_record(
+        rig, v, 1.0 + rng.uniform(-0.015, 0.015, v.size), noise_std_c=0.05, seed=7, skip=40
+    )
+    d, info = resample(rec, "linear")
+    est, _ = split_record(d, 0.5)
+    w0, c0 = time.perf_counter(), time.process_time()
+    res = search([est], [Validation(d, len(est))])
+    wall, cpu = time.perf_counter() - w0, time.process_time() - c0
+    s = res.selected.result.structure
+    print(
+        f"\nstructure search, 1,000-sample record ({info.describe()}), split 0.5: {res.fits} fits, "
+        f"{len(res.rows)} rows, wall {wall:.1f} s, CPU {cpu:.1f} s; selected {s.label()}"
+    )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--samples", type=int, default=10_000)
-    parser.add_argument("--sizes", type=int, nargs="+", default=[2_500, 5_000, 10_000, 40_000])
+    parser.add_argument("--sizes", type=int, nargs="+", default=[1_000, 10_000, 40_000])
     parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--no-search", action="store_true")
     args = parser.parse_args()
-    truth = paper_model(4)
-    structure = truth.structure
-    names = [*structure.param_names, "ambient_c"]
-    start = {k: v * (1.3 if i % 2 == 0 else 0.7) for i, (k, v) in enumerate(truth.params.items())}
-
-    d = data(args.samples, seed=1)
-    start["ambient_c"] = float(d.temperature_c[0])
-    given = FitOptions(start=start)
-    t0 = time.perf_counter()
-    first = fit(structure, d, given)
-    first_s = time.perf_counter() - t0
-    ours_s, ours = best_of(lambda: fit(structure, d, given), args.repeat)
-    auto_s, auto = best_of(lambda: fit(structure, d, FitOptions()), args.repeat)
-
-    x0 = np.array([start[k] for k in names])
-    calls = [0]
-
-    def counted(phi: np.ndarray, v: np.ndarray, y: np.ndarray) -> np.ndarray:
-        calls[0] += 1  # scipy's nfev leaves out the finite-difference evaluations
-        return numpy_residual(phi, v, y)
-
-    base_s, base = best_of(
-        lambda: least_squares(
-            counted, x0, jac="2-point", method="lm", x_scale="jac",
-            xtol=1e-10, ftol=1e-12, gtol=1e-12, args=(d.voltage_v, d.temperature_c),
-        ),
-        max(1, args.repeat - 1),
-    )  # fmt: skip
-    ours_phi = np.array([ours.estimated[k] for k in names])
-    rel = np.max(np.abs(base.x / ours_phi - 1.0))
-    rel_auto = np.max(np.abs(np.array([auto.estimated[k] for k in names]) / ours_phi - 1.0))
-    cost_base = 0.5 * float(base.fun @ base.fun) / base.fun.size
-
-    print(
-        f"model-4 structure, {args.samples} samples of closed-loop data (paper model 4 plant, 0.05 C noise)"
-    )
-    print("common start: paper model 4 with every parameter 30 % off (alternately up and down)")
-    print(
-        f"  ours, first fit (builds CasADi functions): {first_s:7.3f} s  (build {first.solver.build_s:.3f} s)"
-    )
-    print(
-        f"  ours, same structure again (best of {args.repeat}): {ours_s:7.3f} s  (build "
-        f"{ours.solver.build_s:.4f} s; {ours.solver.iterations} iterations, {ours.solver.evaluations} "
-        f"residual evaluations)"
-    )
-    per_run = calls[0] // max(1, args.repeat - 1)
-    print(f"  scipy least_squares, FD Jacobian, numpy: {base_s:7.3f} s  ({per_run} residual evaluations)")
-    print(f"  ratio baseline / ours: {base_s / ours_s:.1f}x")
-    print(
-        f"  same optimum: max relative parameter difference {rel:.1e}; V ours {ours.metrics['v']:.9e}, "
-        f"baseline {cost_base:.9e}"
-    )
-    print(
-        f"  ours with the automatic start instead: {auto_s:.3f} s ({auto.solver.iterations} iterations, "
-        f"same optimum to {rel_auto:.1e})"
-    )
-
-    t0 = time.perf_counter()
-    jit_first = fit(structure, d, FitOptions(start=start, jit=True))
-    jit_first_s = time.perf_counter() - t0
-    jit_s, jit = best_of(lambda: fit(structure, d, FitOptions(start=start, jit=True)), args.repeat)
-    if jit.solver.jit:
-        rel_jit = np.max(np.abs(np.array([jit.estimated[k] for k in names]) / ours_phi - 1.0))
-        print(
-            f"  optional jit (C via the shell compiler): first fit {jit_first_s:.3f} s (compile "
-            f"{jit_first.solver.build_s:.3f} s), again {jit_s:.3f} s, ratio {base_s / jit_s:.1f}x, "
-            f"same optimum to {rel_jit:.1e}"
-        )
-    else:
-        print(f"  optional jit: unavailable here ({'; '.join(jit.warnings)})")
-
-    print("\nscaling with record length (ours, LM, automatic start; 'first' builds, 'again' re-uses):")
-    print(f"  {'N':>7}  {'first s':>8}  {'build s':>8}  {'again s':>8}  {'us/sample':>9}  {'iterations':>10}")
-    for n in args.sizes:
-        dn = data(n, seed=3)
-        t0 = time.perf_counter()
-        r1 = fit(structure, dn, FitOptions())
-        t1 = time.perf_counter() - t0
-        t2, r2 = best_of(lambda dn=dn: fit(structure, dn, FitOptions()), args.repeat)
-        print(
-            f"  {n:7d}  {t1:8.3f}  {r1.solver.build_s:8.3f}  {t2:8.3f}  {1e6 * t2 / n:9.2f}  "
-            f"{r2.solver.iterations:10d}"
-        )
+    solver_table(args.sizes, args.repeat)
+    if not args.no_search:
+        search_time()
 
 
 if __name__ == "__main__":

@@ -50,6 +50,12 @@ class LMOptions:
         Initial damping ``mu = tau * max(diag(J^T J))``.
     damped
         ``False`` runs Gauss-Newton (``mu = 0``, step halving if the cost rises).
+    min_shrink
+        Smallest factor ``mu`` is multiplied by after an accepted step
+        (Nielsen's rule uses 1/3; 0.1 lets a good model reach Gauss-Newton
+        steps in fewer Jacobians).
+    chord_steps
+        Most extra steps per Jacobian on the cached factorisation (see the module docstring).
     """
 
     max_iterations: int = 200
@@ -58,6 +64,8 @@ class LMOptions:
     ftol: float = 1e-12
     tau: float = 1e-3
     damped: bool = True
+    min_shrink: float = 0.1
+    chord_steps: int = 4
 
 
 @dataclass(frozen=True)
@@ -88,6 +96,10 @@ class SolverReport:
         Whether the simulation ran compiled (C) code.
     log
         One entry per iteration: ``{iteration, cost, mu, step, gradient, accepted}``.
+    jacobians
+        Jacobian evaluations (LM / GN; 0 when the solver does not report them).
+    chord_steps
+        Accepted steps on a cached factorisation (no Jacobian of their own).
     """
 
     solver: str
@@ -101,6 +113,8 @@ class SolverReport:
     rebuilds: int = 0
     jit: bool = False
     log: tuple[dict, ...] = field(default=(), repr=False)
+    jacobians: int = 0
+    chord_steps: int = 0
 
     def as_dict(self, with_log: bool = False) -> dict:
         """Plain form for ``result.json``."""
@@ -115,6 +129,8 @@ class SolverReport:
             "squarings": self.squarings,
             "rebuilds": self.rebuilds,
             "jit": self.jit,
+            "jacobians": self.jacobians,
+            "chord_steps": self.chord_steps,
         }
         if with_log:
             out["log"] = list(self.log)
@@ -168,6 +184,7 @@ def levenberg_marquardt(
     mu = opt.tau * float(np.max(np.diag(A))) if opt.damped else 0.0
     nu = 2.0
     evaluations, iteration, accepted_any = 1, 0, True
+    jacobians, chords = 1, 0
     log: list[dict] = []
     termination = "max_iterations"
     while iteration < opt.max_iterations:
@@ -192,13 +209,18 @@ def levenberg_marquardt(
         if accepted:
             rho = (cost - cost_new) / predicted if predicted > 0 else 0.0
             small = cost - cost_new <= opt.ftol * cost
+            gain = cost - cost_new
             z, r, cost = z_new, r_new, cost_new
-            r, J = residual_jacobian(z)
-            evaluations += 1
-            A = J.T @ J / N
-            g = J.T @ r / N
+            if opt.damped and not small and opt.chord_steps:
+                # chord steps: the same damped matrix, the new residual; no new Jacobian
+                z, r, cost, tries, small, n_chord = _chord(
+                    residual, z, r, cost, gain, J, A, mu, lo, hi, N, opt
+                )
+                evaluations += tries
+                chords += n_chord
+                entry["chord_steps"] = n_chord
             if opt.damped:
-                mu *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
+                mu *= max(opt.min_shrink, 1.0 - (2.0 * rho - 1.0) ** 3)
                 nu = 2.0
             entry["accepted"] = True
             entry["cost_after"] = cost
@@ -206,9 +228,14 @@ def levenberg_marquardt(
             iteration += 1
             if verbose:
                 _print(entry)
-            if small:
+            if small:  # converged: the caller evaluates the Jacobian at z if it needs one
                 termination = "cost"
                 break
+            r, J = residual_jacobian(z)
+            evaluations += 1
+            jacobians += 1
+            A = J.T @ J / N
+            g = J.T @ r / N
         else:
             entry["accepted"] = False
             log.append(entry)
@@ -233,6 +260,8 @@ def levenberg_marquardt(
         evaluations=evaluations,
         wall_s=time.perf_counter() - t0,
         log=tuple(log),
+        jacobians=jacobians,
+        chord_steps=chords,
     )
     return z, report
 
@@ -249,6 +278,35 @@ def _solve(A: np.ndarray, g: np.ndarray, mu: float) -> np.ndarray:
         return -np.linalg.solve(L.T, np.linalg.solve(L, g))
     except np.linalg.LinAlgError:
         return -np.linalg.lstsq(M, g, rcond=None)[0]
+
+
+def _chord(residual, z, r, cost, last: float, J, A, mu, lo, hi, N: int, opt: LMOptions):
+    """Up to ``opt.chord_steps`` steps ``(A + mu I) h = -J^T r_new / N`` with the old ``J``.
+
+    Each costs one residual (a Jacobian costs about one per parameter more);
+    they stop as soon as one does not lower the cost or gains more than half
+    of the previous decrease (slow contraction: a fresh Jacobian pays).
+    """
+    tries, n_chord, small = 0, 0, False
+    for _ in range(opt.chord_steps):
+        h = _solve(A, J.T @ r / N, mu)
+        z_new = np.clip(z + h, lo, hi)
+        r_new = residual(z_new)
+        tries += 1
+        with np.errstate(over="ignore", invalid="ignore"):
+            cost_new = 0.5 * float(r_new @ r_new) / N
+        if not (math.isfinite(cost_new) and cost_new < cost):
+            break
+        gain = cost - cost_new
+        z, r, cost = z_new, r_new, cost_new
+        n_chord += 1
+        if gain <= opt.ftol * cost:
+            small = True
+            break
+        if gain > 0.5 * last:
+            break
+        last = gain
+    return z, r, cost, tries, small, n_chord
 
 
 def _trial(residual: ResidualFn, z, h, lo, hi, N: int, damped: bool, cost0: float):

@@ -11,6 +11,9 @@ from ..errors import ConfigError
 from ..identify.fit import SOLVERS
 from ..identify.functions import INITIAL_STATES
 from ..identify.job import Job, ModelSpec, Selection, load_job, parse_ambient, run_job
+from ..identify.records import read_record, starts_at_rest
+from ..identify.search import PARSIMONY, SearchSpace
+from ..identify.search_run import RESAMPLE_CHOICES, prepare_records, run_search
 from ..model import structure_from_reader
 
 
@@ -21,25 +24,116 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="identify Hammerstein models from datasets (prediction-error method)",
         description="Fit one or more Hammerstein structures to logged data by the output-error "
         "prediction-error method (Levenberg-Marquardt or IPOPT), print a Table-1-style comparison "
-        "and write result.json, model YAMLs and plots. Give a job YAML, or --data and --structure.",
+        "and write result.json, model YAMLs and plots. Give a job YAML, or --data and --structure; "
+        "--data alone searches the structures (n 1..3, input v / v^2, zero or not, m 1..2, the input "
+        "dead time) and selects on validation fit.",
     )
-    p.add_argument("job", nargs="?", type=Path, help="identification job YAML (see docs/identification.md)")
-    p.add_argument("--data", nargs="+", type=Path, metavar="CSV", help="estimation dataset(s), without a job")
     p.add_argument(
-        "--validation", nargs="+", type=Path, metavar="CSV", default=[], help="held-out dataset(s)"
+        "job",
+        nargs="?",
+        type=Path,
+        help="identification job YAML (see docs/identification.md)",
+    )
+    p.add_argument(
+        "--data",
+        nargs="+",
+        type=Path,
+        metavar="CSV",
+        help="estimation dataset(s), without a job",
+    )
+    p.add_argument(
+        "--validation",
+        nargs="+",
+        type=Path,
+        metavar="CSV",
+        default=[],
+        help="held-out dataset(s)",
     )
     p.add_argument(
         "--structure",
         action="append",
         metavar="SPEC",
-        help="structure to fit, e.g. n=2,m=2,input=v2[,zero=true][,name=m4]; repeat for several "
-        "(default: n=2,m=2,input=v2)",
+        help="structure to fit, e.g. n=2,m=2,input=v2[,zero=true][,delay=3][,name=m4]; repeat for "
+        "several (without it: the automatic structure search)",
+    )
+    p.add_argument(
+        "--split",
+        type=float,
+        metavar="FRACTION",
+        help="search: estimate on the first FRACTION of each record, validate on the rest "
+        "(default 0.5 when no --validation is given)",
+    )
+    p.add_argument(
+        "--max-delay",
+        type=int,
+        metavar="SAMPLES",
+        help="search: largest input dead time tried (default: from the step response, at least 10)",
+    )
+    p.add_argument(
+        "--resample",
+        choices=RESAMPLE_CHOICES,
+        default="auto",
+        help="uneven sampling: linear (output interpolated, input averaged per step), zoh (both held), "
+        "none (refuse), auto (default: linear when a step deviates by more than 1 %%)",
+    )
+    p.add_argument(
+        "--split-at-gaps",
+        action="store_true",
+        help="cut records at gaps of more than 3 steps",
+    )
+    p.add_argument(
+        "--time-column",
+        metavar="NAME",
+        help="time column (s) of a foreign CSV (default t_s)",
+    )
+    p.add_argument("--input-column", metavar="NAME", help="heater input column (default voltage_v)")
+    p.add_argument(
+        "--output-column",
+        metavar="NAME",
+        help="measured output column (default temperature_c)",
+    )
+    p.add_argument(
+        "--dt",
+        type=float,
+        metavar="S",
+        help="sample time when the CSV has no time column",
+    )
+    p.add_argument(
+        "--input-unit",
+        metavar="UNIT",
+        help="input unit in messages and plots (default V)",
+    )
+    p.add_argument(
+        "--output-unit",
+        metavar="UNIT",
+        help="output unit in messages and plots (default C)",
+    )
+    p.add_argument("--no-plots", action="store_true", help="write no PNGs")
+    p.add_argument(
+        "--top",
+        type=int,
+        default=20,
+        metavar="ROWS",
+        help="search: table rows printed (20)",
     )
     p.add_argument("--solver", choices=SOLVERS, help="lm (default), gn or ipopt")
-    p.add_argument("--initial-state", choices=INITIAL_STATES, help="zero, steady (default) or estimate")
-    p.add_argument("--ambient", metavar="C|estimate", help="fixed baseline in C, or 'estimate' (default)")
+    p.add_argument(
+        "--initial-state",
+        choices=(*INITIAL_STATES, "auto"),
+        help="zero, steady, estimate, or auto (default: steady when the record starts at rest, "
+        "else estimate)",
+    )
+    p.add_argument(
+        "--ambient",
+        metavar="C|estimate",
+        help="fixed baseline in C, or 'estimate' (default)",
+    )
     p.add_argument("--out", type=Path, help="output folder (default: out/identify/<job name>)")
-    p.add_argument("--jit", action="store_true", help="compile the simulation to C (pays only for many fits)")
+    p.add_argument(
+        "--jit",
+        action="store_true",
+        help="compile the simulation to C (pays only for many fits)",
+    )
     p.add_argument("--verbose", action="store_true", help="print each solver's iteration log")
     p.set_defaults(func=_run)
 
@@ -79,20 +173,156 @@ def _scalar(text: str) -> object:
         return text
 
 
+def _read(paths, args: argparse.Namespace) -> list:
+    units = {"input": args.input_unit, "output": args.output_unit}
+    return [
+        read_record(p, args.time_column, args.input_column, args.output_column, args.dt, units) for p in paths
+    ]
+
+
+def _prepared(args: argparse.Namespace) -> tuple[list, list]:
+    """The --data and --validation records, read, split at gaps and resampled as asked."""
+    est = prepare_records(_read(args.data, args), args.resample, args.split_at_gaps)
+    val = prepare_records(_read(args.validation, args), args.resample, args.split_at_gaps)
+    for note in est.notes + val.notes:
+        print(f"sampling: {note}")
+    return list(est.records), list(val.records)
+
+
+def _initial_state(args: argparse.Namespace, records) -> str:
+    mode = args.initial_state or "auto"
+    if mode != "auto":
+        return mode
+    return "steady" if all(starts_at_rest(d.temperature_c) for d in records) else "estimate"
+
+
 def _job_from_args(args: argparse.Namespace) -> Job:
     from ..identify.fit import FitOptions
 
     if not args.data:
         raise ConfigError("give a job YAML file or --data CSV [CSV ...] (see thermo-casadi identify --help)")
-    specs = tuple(parse_structure(s, i) for i, s in enumerate(args.structure or ["n=2,m=2,input=v2"]))
+    specs = tuple(parse_structure(s, i) for i, s in enumerate(args.structure))
+    estimation, validation = _prepared(args)
+    mode = _initial_state(args, estimation)
+    if mode == "estimate" and not args.initial_state:
+        print("initial state: auto -> estimate (the record does not start at rest)")
     return Job(
         name=args.data[0].stem,
-        estimation=tuple(read_dataset(p) for p in args.data),
-        validation=tuple(read_dataset(p) for p in args.validation),
+        estimation=tuple(estimation),
+        validation=tuple(validation),
         models=specs,
-        options=FitOptions(),
+        options=FitOptions(initial_state=mode),
         selection=Selection(),
+        plots=not args.no_plots,
     )
+
+
+def _options(args: argparse.Namespace, base):
+    changes = {}
+    if args.solver:
+        changes["solver"] = args.solver
+    if args.jit:
+        changes["jit"] = True
+    if args.ambient is not None:
+        value = args.ambient if args.ambient == "estimate" else _float(args.ambient)
+        changes["ambient_c"] = parse_ambient(value, "--ambient")
+    return base.replace(**changes) if changes else base
+
+
+def _search(args: argparse.Namespace) -> int:
+    from ..identify.fit import FitOptions
+
+    if args.split is not None and args.validation:
+        raise ConfigError("give --validation or --split, not both")
+    if args.max_delay is not None and args.max_delay < 0:
+        raise ConfigError(f"--max-delay {args.max_delay}: expected a number of samples >= 0")
+    estimation, validation = _prepared(args)
+    name = args.data[0].stem
+    out = args.out if args.out is not None else Path("out") / "identify" / name
+    extra = {
+        "datasets": {
+            "estimation": [str(p) for p in args.data],
+            "validation": [str(p) for p in args.validation],
+        }
+    }
+    result, written = run_search(
+        estimation,
+        validation,
+        args.split,
+        SearchSpace(max_delay=args.max_delay),
+        _options(args, FitOptions()),
+        args.initial_state or "auto",
+        out,
+        plots=not args.no_plots,
+        extra=extra,
+        verbose=args.verbose,
+    )
+    held = (
+        "the given validation record(s)"
+        if validation
+        else f"the last {1 - (args.split or 0.5):.0%} of the record"
+    )
+    return _print_search(name, result, written, held, args.top)
+
+
+def _search_job(job: Job, args: argparse.Namespace) -> int:
+    out = args.out if args.out is not None else Path("out") / "identify" / job.name
+    result, written = run_search(
+        job.estimation,
+        job.validation,
+        job.split,
+        job.search,
+        _options(args, job.options),
+        args.initial_state or job.initial_state or job.options.initial_state,
+        out,
+        plots=job.plots and not args.no_plots,
+        extra={"job": {"name": job.name, "file": job.source}},
+        verbose=args.verbose,
+    )
+    held = "the job's validation datasets" if job.validation else "the held-out part of each record"
+    return _print_search(job.name, result, written, held, args.top)
+
+
+def _print_search(name: str, result, written, held: str, top: int) -> int:
+    print(
+        f"identify: {name}: structure search, delays 0..{result.max_delay} samples ({result.delay_source}), "
+        f"initial state {result.initial_state}, validated on {held}"
+    )
+    print(result.table(top))
+    if top and len(result.rows) > top:
+        print(f"... {len(result.rows) - top} more rows in {written['table']}")
+    print(
+        f"search time: {result.wall_s:.1f} s wall, {result.cpu_s:.1f} s CPU for {result.fits} fits "
+        f"(one process; the CPU time is what one free core needs)"
+    )
+    return _report_selected(result, written)
+
+
+def _report_selected(result, written) -> int:
+    chosen = result.selected
+    if chosen is None:
+        print(
+            "selected: none -- every structure was flagged "
+            "(unstable, at_bound, unidentifiable or not converged)"
+        )
+        print(f"wrote {written['result']}")
+        return 1
+    r = chosen.result
+    print(
+        f"selected: {chosen.name} ({r.structure.label()}): validation fit {chosen.validation_fit:.2f} %, "
+        f"dead time {r.structure.delay} samples = {r.structure.delay * r.model.dt_s:g} s (rule: fewest "
+        f"parameters among the models within {100 * (PARSIMONY - 1):g} % of the best validation error)"
+    )
+    bad = set(r.std_not_meaningful)
+    for k, v in r.params.items():
+        mark = "  (std not meaningful)" if k in bad else ""
+        print(f"  {k:10s} {v:12.6g} +- {r.std.get(k, float('nan')):.3g}{mark}")
+    print(f"  ambient    {r.model.ambient_c:12.6g} {r.units['output']}   dt {r.model.dt_s:g} s")
+    for w in r.warnings:
+        print(f"warning: {chosen.name}: {w}")
+    plots = f", {len(written['plots'])} plot(s)" if written["plots"] else ""
+    print(f"wrote {written['result']}, {written['model']}{plots}")
+    return 0
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -102,20 +332,24 @@ def _run(args: argparse.Namespace) -> int:
         job = load_job(args.job)
         if args.validation:
             job = _replace(job, validation=tuple(read_dataset(p) for p in args.validation))
+        if args.no_plots:
+            job = _replace(job, plots=False)
+        if job.search is not None:
+            return _search_job(job, args)
+        if args.initial_state:
+            job = _replace(
+                job,
+                options=job.options.replace(initial_state=_initial_state(args, job.estimation)),
+            )
+    elif not args.structure:
+        if not args.data:
+            raise ConfigError(
+                "give a job YAML file or --data CSV [CSV ...] (see thermo-casadi identify --help)"
+            )
+        return _search(args)
     else:
         job = _job_from_args(args)
-    changes = {}
-    if args.solver:
-        changes["solver"] = args.solver
-    if args.jit:
-        changes["jit"] = True
-    if args.initial_state:
-        changes["initial_state"] = args.initial_state
-    if args.ambient is not None:
-        value = args.ambient if args.ambient == "estimate" else _float(args.ambient)
-        changes["ambient_c"] = parse_ambient(value, "--ambient")
-    if changes:
-        job = _replace(job, options=job.options.replace(**changes))
+    job = _replace(job, options=_options(args, job.options))
     result = run_job(job, args.out, verbose=args.verbose)
     print(
         f"identify: {job.name}: {len(result.results)} model(s), "

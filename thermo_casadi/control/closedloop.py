@@ -79,15 +79,17 @@ def _loop_function(
     ambient = ca.SX.sym("ambient")
     y = xp[n - 1] + ambient
     v, s_next, diag = law(r, y, s, P)
-    # with a delay the heater gets the voltage computed one sample earlier
-    v_pending = ca.SX.sym("v_pending")
-    v_heater = v_pending if delay_samples else v
+    # the loop's delay and the plant's dead time: the linear part gets the voltage of D samples ago
+    D = delay_samples + plant.structure.delay
+    v_pending = ca.SX.sym("v_pending", max(D, 1))  # oldest first
+    v_heater = v_pending[0] if D else v
+    pending_next = ca.vertcat(*(v_pending[i] for i in range(1, D)), v) if D else v_pending
     q = plant.structure.q_of_u(plant.structure.u_of_v(v_heater), theta)
     x_next = ca.mtimes(Ad, xp) + Bd * q
     step = ca.Function(
         "loop_step",
         [xp, s, v_pending, r, P, theta, Ad, Bd, ambient],
-        [x_next, s_next, v, y, v_heater, q, diag],
+        [x_next, s_next, pending_next, y, v_heater, q, diag],
     )
     run = step.mapaccum("loop", n_samples, 3)
     if len(controller._cache) >= _MAX_CACHED:  # PCR programs of many lengths: keep memory bounded
@@ -149,7 +151,8 @@ def simulate_closed_loop(
         0: the voltage computed at sample ``k`` heats over ``[t_k, t_k+1)``;
         1: over ``[t_k+1, t_k+2)``, as in the board loop (one exchange per
         sample applies the previous sample's voltage). The heater starts with
-        the steady-state voltage of the initial temperature.
+        the steady-state voltage of the initial temperature. A plant with a
+        dead time (``structure.delay``) delays the voltage by that many more samples.
 
     Returns
     -------
@@ -178,7 +181,10 @@ def simulate_closed_loop(
     q0 = (y0 - plant.ambient_c) / plant.dc_gain()
     v0 = _voltage_for_q(plant, q0)
     run = _loop_function(controller, plant, r.size, delay_samples)
-    X, S, _, Y, V, Q, D = run(x_init, s_init, v0, r.reshape(1, -1), p, plant.theta, Ad, Bd, plant.ambient_c)
+    pending = np.full(max(delay_samples + plant.structure.delay, 1), v0)
+    X, S, _, Y, V, Q, D = run(
+        x_init, s_init, pending, r.reshape(1, -1), p, plant.theta, Ad, Bd, plant.ambient_c
+    )
     D = np.array(D)
     return ClosedLoopResult(
         t_s=np.arange(r.size) * plant.dt_s,

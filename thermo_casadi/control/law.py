@@ -141,7 +141,9 @@ class ControllerOptions:
         paper's assumption); 1: it acts from the next sample, as in our loop,
         where one "set DAC then read ADC" exchange per sample applies the
         voltage computed at the previous sample. With 1 the model copy
-        predicts one sample ahead, so the delay costs no overshoot.
+        predicts one sample ahead, so the delay costs no overshoot. A model
+        with a dead time (``structure.delay``) adds its samples to this: the
+        copy then runs as a Smith predictor through the whole delay.
     parameters
         ``"passed"``: gains and model numbers are the ``params`` input (change them
         without recompiling); ``"baked"``: constants in the function, ``params`` is empty.
@@ -238,7 +240,8 @@ class Controller:
     @property
     def state_names(self) -> tuple[str, ...]:
         """Layout of the state vector."""
-        return state_names_for(self.options.kind, self.model.structure.n, self.options.delay_samples)
+        delay = self.options.delay_samples + self.model.structure.delay
+        return state_names_for(self.options.kind, self.model.structure.n, delay)
 
     @property
     def diagnostic_names(self) -> tuple[str, ...]:
@@ -266,10 +269,15 @@ class Controller:
 
 
 def state_names_for(kind: str, n: int, delay_samples: int = 0) -> tuple[str, ...]:
-    """State layout of a controller ``kind`` on a model of order ``n``."""
+    """State layout of a controller ``kind`` on a model of order ``n``.
+
+    ``delay_samples`` is the whole delay the model copy carries: the loop's
+    plus the model's dead time; one ``q_pending`` state per sample (oldest first).
+    """
     if kind == "model_following":
         names = STATE_NAMES + REFERENCE_STATE_NAMES + tuple(f"xm{i + 1}" for i in range(n))
-        return names + (("q_pending",) if delay_samples else ())
+        pending = ("q_pending", *(f"q_pending{i}" for i in range(2, delay_samples + 1)))
+        return names + (pending if delay_samples else ())
     return STATE_NAMES
 
 
@@ -318,28 +326,35 @@ def _reference_step(tau, dt: float, ref, target):
 
 
 def _model_copy(model: HammersteinModel, delay: int, z, r, ambient, tau, q_max) -> tuple:
-    """Reference filter and model copy of ``model_following``.
+    """Reference filter and model copy of ``model_following`` (a Smith predictor when ``delay > 0``).
 
-    ``z`` is the whole state ``[integral, reference (2), xm (n), (q_pending)]``.
-    Returns ``(q_ff, y_model_c, copy_next)``: the feedforward that puts the
-    model copy's output on the reference at the first sample it can affect
-    (clipped to ``[0, q_max]``), the copy's current output in C, and the next
-    reference and copy states (everything but the integral).
+    ``z`` is the whole state ``[integral, reference (2), xm (n), q_pending (delay)]``;
+    ``delay`` counts every sample between the law's output and the moment it
+    reaches the model's linear part: the loop's ``delay_samples`` plus the
+    model's dead time. Returns ``(q_ff, y_model_c, copy_next)``: the
+    feedforward that puts the model copy's output on the reference at the
+    first sample it can affect (clipped to ``[0, q_max]``), the copy's
+    current output in C (the *delayed* model output, compared with the
+    measurement), and the next reference and copy states (everything but the
+    integral).
     """
     Ad, Bd = (ca.DM(a) for a in model.discretise())
     n = model.structure.n
     ref, xm = z[1:3], z[3 : 3 + n]
+    pending = [z[3 + n + i] for i in range(delay)]  # oldest first
     ref_next = _reference_step(tau, model.dt_s, ref, r - ambient)
-    if delay:
-        x_start = ca.mtimes(Ad, xm) + Bd * z[3 + n]  # the copy when the new input starts to act
-        aim = _reference_step(tau, model.dt_s, ref_next, r - ambient)
-    else:
-        x_start, aim = xm, ref_next
+    x_start, aim = xm, ref_next
+    for q_old in pending:  # the copy when the new input starts to act, and the reference then
+        x_start = ca.mtimes(Ad, x_start) + Bd * q_old
+        aim = _reference_step(tau, model.dt_s, aim, r - ambient)
     free = ca.mtimes(Ad, x_start)  # where the copy goes with q = 0
     q_ff = (aim[0] - free[n - 1]) / float(Bd[n - 1])  # C Bd = b1 dt + ... > 0 for a zero
     q_ff = ca.fmin(ca.fmax(q_ff, 0), q_max)
-    # with a delay, the copy steps to x_start and remembers q_ff for the next sample
-    copy_next = ca.vertcat(ref_next, x_start, q_ff) if delay else ca.vertcat(ref_next, free + Bd * q_ff)
+    if delay:  # the copy steps with the oldest command in flight; q_ff joins the queue
+        x_next = ca.mtimes(Ad, xm) + Bd * pending[0]
+        copy_next = ca.vertcat(ref_next, x_next, *pending[1:], q_ff)
+    else:
+        copy_next = ca.vertcat(ref_next, free + Bd * q_ff)
     return q_ff, xm[n - 1] + ambient, copy_next
 
 
@@ -357,7 +372,7 @@ def _law(model: HammersteinModel, options: ControllerOptions, r, y, z, P) -> tup
     if following:
         # the PI only closes the gap between the model copy and the chip
         q_ff, y_model, copy_next = _model_copy(
-            model, options.delay_samples, z, r, ambient, P[6 + structure.m - 1], upper
+            model, options.delay_samples + structure.delay, z, r, ambient, P[6 + structure.m - 1], upper
         )
         e_pi = y_model - y
     else:
@@ -407,7 +422,7 @@ def _init(model: HammersteinModel, options: ControllerOptions, r, y, P):
         # reference and model copy at rest at the measured temperature; PI idle
         Ad, Bd = model.discretise()
         x_unit = np.linalg.solve(np.eye(structure.n) - Ad, Bd.ravel())  # steady state per unit q
-        pending = [q_ss] if options.delay_samples else []
+        pending = [q_ss] * (options.delay_samples + structure.delay)
         return ca.vertcat(0, y - ambient, 0, ca.DM(x_unit) * q_ss, *pending)
     if options.kind == "linearizing":
         target = q_ss
@@ -482,7 +497,9 @@ def build_controller(
         values["reference_tau_s"] = float(options.reference_tau_s)
     P = ca.SX.sym("params", len(values))
     r, y = ca.SX.sym("setpoint"), ca.SX.sym("measurement")
-    z = ca.SX.sym("state", len(state_names_for(options.kind, structure.n, options.delay_samples)))
+    z = ca.SX.sym(
+        "state", len(state_names_for(options.kind, structure.n, options.delay_samples + structure.delay))
+    )
     v, z_next, diag = _law(model, options, r, y, z, P)
     z0 = _init(model, options, r, y, P)
     P_in = P

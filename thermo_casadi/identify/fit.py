@@ -227,7 +227,8 @@ def fit(
     warnings = identifiability_warnings(problem.free_names, corr, report)
     flags, ident, more = _diagnose(problem, phi, phi0, J_phi, metrics["sigma2"], model, report, opt)
     warnings += more
-    warnings += initial_state_warnings(traces + val_traces, opt.initial_state, metrics["rmse_c"])
+    unit = units_of(datasets[0])["output"]
+    warnings += initial_state_warnings(traces + val_traces, opt.initial_state, metrics["rmse_c"], unit)
     grown = [
         k
         for k, v0, v in zip(structure.param_names, phi0, phi, strict=False)
@@ -364,12 +365,25 @@ def identifiability_warnings(names: Sequence[str], corr: np.ndarray, report) -> 
     return out
 
 
-def initial_state_warnings(traces: Sequence[Trace], initial_state: str, rmse_c: float) -> list[str]:
+def initial_state_warnings(
+    traces: Sequence[Trace], initial_state: str, rmse_c: float, unit: str = "C"
+) -> list[str]:
     """Warn when the first sample does not fit the assumed initial state.
 
     A record that starts at ambient with the heater already on at ``t_0`` is
     *not* in the steady state of its first voltage; ``steady`` then makes the
     first seconds wrong and inflates the ISE of every model alike.
+
+    Parameters
+    ----------
+    traces
+        Measured and predicted output per experiment.
+    initial_state
+        The mode the fit used (named in the message).
+    rmse_c
+        The fit's RMSE (the first sample must miss by clearly more).
+    unit
+        Output unit for the message (the record's ``output_unit``).
     """
     out = []
     for tr in traces:
@@ -377,9 +391,10 @@ def initial_state_warnings(traces: Sequence[Trace], initial_state: str, rmse_c: 
         first = abs(float(tr.residual_c[0]))
         if first > max(2.0, 10.0 * rmse_c):
             out.append(
-                f"{tr.role} {tr.name}: the first sample misses by {first:.2f} C (RMSE {rmse_c:.3f} C): "
-                f"the initial state '{initial_state}' may not fit this record ('zero' if it starts at "
-                f"ambient with the heater off before t_0, else 'estimate'), or the baseline is off"
+                f"{tr.role} {tr.name}: the first sample misses by {first:.2f} {unit} (RMSE {rmse_c:.3g} "
+                f"{unit}): the initial state '{initial_state}' may not fit this record ('zero' if it starts "
+                f"at ambient with the heater off before t_0, else 'estimate' -- or '--initial-state auto', "
+                f"which picks it), or the baseline is off"
             )
     return out
 

@@ -16,6 +16,10 @@ A job file (paths relative to it)::
                      jit: false}
     selection: {rule: simplest, within_percent: 5, metric: auto}
     plots: true
+    resample: auto                      # auto | none | linear | zoh (uneven sampling)
+    split_at_gaps: false                # cut records at gaps of more than 3 steps
+    search: {max_delay: auto, split: 0.5, orders: [1, 2, 3], inputs: [v, v2], zero: [false, true], m: [1, 2]}
+                                        # instead of 'structures': the automatic structure search
 
 Every key is checked by :class:`~thermo_casadi.config.ConfigReader`: unknown
 keys are errors with a "did you mean" hint, and values are reported with file,
@@ -33,13 +37,16 @@ from typing import Any
 
 from ..config import ConfigReader, check_number
 from ..dataset import Dataset, read_dataset, write_dataset
-from ..errors import ConfigError
+from ..errors import ConfigError, IdentificationError
 from ..model import Structure, load_model, structure_from_reader
 from ..model.io import STRUCTURE_KEYS
 from .fit import SOLVERS, FitOptions, fit
 from .functions import INITIAL_STATES
+from .records import starts_at_rest
 from .report import comparison_table, write_outputs
 from .result import IdentificationResult
+from .search import SearchSpace
+from .search_run import RESAMPLE_CHOICES, prepare_records, run_search
 from .synthetic import ClosedLoopSettings, closed_loop_dataset
 
 JOB_KEYS = (
@@ -52,7 +59,11 @@ JOB_KEYS = (
     "solver_options",
     "selection",
     "plots",
+    "resample",
+    "split_at_gaps",
+    "search",
 )
+SEARCH_KEYS = ("orders", "inputs", "zero", "m", "max_delay", "split")
 DATASET_KEYS = ("estimation", "validation")
 MODEL_SPEC_KEYS = ("name", *STRUCTURE_KEYS, "fixed", "bounds", "start")
 SOLVER_OPTION_KEYS = ("max_iterations", "gtol", "xtol", "ftol", "ipopt_tol", "jit")
@@ -128,6 +139,12 @@ class Job:
         The job file, if any.
     generated
         Synthetic datasets to write next to the results: ``(file name, dataset)``.
+    search
+        The structure search to run instead of ``models`` (``None``: fit ``models``).
+    split
+        Search without validation datasets: the estimation fraction of each record.
+    initial_state
+        ``auto`` when the job asked for it (the search resolves it per record).
     """
 
     name: str
@@ -139,6 +156,9 @@ class Job:
     plots: bool = True
     source: Path | None = None
     generated: tuple[tuple[str, Dataset], ...] = ()
+    search: SearchSpace | None = None
+    split: float | None = None
+    initial_state: str = ""
 
 
 @dataclass(frozen=True)
@@ -174,7 +194,9 @@ def load_job(path: str | Path) -> Job:
     """
     path = Path(path)
     reader = ConfigReader.from_file(path)
-    reader.check_keys(JOB_KEYS, required=("datasets", "structures"))
+    reader.check_keys(JOB_KEYS, required=("datasets",))
+    if not reader.has("structures") and not reader.has("search"):
+        raise ConfigError(f"{path}: give 'structures' (a list to fit) or 'search' (the automatic search)")
     ds = reader.section("datasets")
     ds.check_keys(DATASET_KEYS, required=("estimation",))
     generated: list[tuple[str, Dataset]] = []
@@ -182,7 +204,16 @@ def load_job(path: str | Path) -> Job:
     validation = _datasets(ds, "validation", generated) if ds.has("validation") else ()
     if not estimation:
         raise ConfigError(f"{ds.where('estimation')}: empty list; give at least one dataset")
-    models = _models(reader)
+    method = reader.choice("resample", RESAMPLE_CHOICES, "auto")
+    gaps = reader.boolean("split_at_gaps", False)
+    estimation = prepare_records(estimation, method, gaps).records
+    validation = prepare_records(validation, method, gaps).records if validation else ()
+    models = _models(reader) if reader.has("structures") else ()
+    space, split = _search(reader) if reader.has("search") else (None, None)
+    auto = reader.raw("initial_state", "steady") == "auto"
+    if auto:
+        mode = "steady" if all(starts_at_rest(d.temperature_c) for d in estimation) else "estimate"
+        reader = ConfigReader({**reader.data, "initial_state": mode}, reader.source, reader.prefix)
     options = job_options(reader)
     sel = reader.section("selection", {})
     sel.check_keys(SELECTION_KEYS)
@@ -201,6 +232,9 @@ def load_job(path: str | Path) -> Job:
         plots=reader.boolean("plots", True),
         source=path,
         generated=tuple(generated),
+        search=space,
+        split=split,
+        initial_state="auto" if auto else "",
     )
 
 
@@ -258,6 +292,8 @@ def run_job(job: Job, out_dir: str | Path | None = None, verbose: bool = False) 
         Print each solver's iteration log.
     """
     out = Path(out_dir) if out_dir is not None else Path("out") / "identify" / job.name
+    if job.search is not None:
+        return _run_search_job(job, out, verbose)
     t0 = time.perf_counter()
     results = []
     for spec in job.models:
@@ -281,7 +317,55 @@ def run_job(job: Job, out_dir: str | Path | None = None, verbose: bool = False) 
     return JobResult(tuple(results), selected, comparison_table(results, selected), written)
 
 
+def _run_search_job(job: Job, out: Path, verbose: bool) -> JobResult:
+    mode = job.initial_state or job.options.initial_state
+    extra = {"job": {"name": job.name, "file": job.source}}
+    result, written = run_search(
+        job.estimation,
+        job.validation,
+        job.split,
+        job.search,
+        job.options,
+        mode,
+        out,
+        job.plots,
+        extra,
+        verbose,
+    )
+    chosen = result.selected.name if result.selected else ""
+    return JobResult(tuple(r.result for r in result.rows), chosen, result.table(), written)
+
+
 # -- parsing helpers -------------------------------------------------------------------
+def _search(reader: ConfigReader) -> tuple[SearchSpace, float | None]:
+    sec = reader.section("search", {})
+    sec.check_keys(SEARCH_KEYS)
+    default = SearchSpace()
+
+    def listed(key: str, default_value: tuple) -> tuple:
+        value = sec.raw(key, list(default_value))
+        if not isinstance(value, list) or not value:
+            raise sec.error(key, value, "a non-empty list")
+        return tuple(value)
+
+    raw_delay = sec.raw("max_delay", "auto")
+    max_delay = None if raw_delay == "auto" else sec.integer("max_delay", minimum=0)
+    split = sec.number("split", minimum=0.1) if sec.has("split") else None
+    if split is not None and split > 0.9:
+        raise sec.error("split", split, "a fraction between 0.1 and 0.9")
+    try:
+        space = SearchSpace(
+            orders=listed("orders", default.orders),
+            inputs=listed("inputs", default.inputs),
+            zeros=listed("zero", default.zeros),
+            m=listed("m", default.m),
+            max_delay=max_delay,
+        )
+    except IdentificationError as exc:
+        raise ConfigError(f"{sec.where()}: {exc}") from None
+    return space, split
+
+
 def _datasets(reader: ConfigReader, key: str, generated: list) -> tuple[Dataset, ...]:
     items = reader.raw(key)
     if not isinstance(items, list):

@@ -18,9 +18,11 @@ from .result import IdentificationResult
 def comparison_table(results: Sequence[IdentificationResult], selected: str | None = None) -> str:
     """A plain-text table like the paper's Table 1, one row per model.
 
-    Columns: structure, every parameter that any model has, ISE on the
-    estimation data, validation ISE (if any), fit %, AIC, solver iterations
-    and fit time. The selected model is marked with ``*``.
+    Columns: structure, every parameter that any model has (``?`` after a
+    value: its standard error is not meaningful, see ``status``), ISE on the
+    estimation data, validation ISE and fit % (if any), estimation fit %, AIC,
+    status (``converged`` or the most serious flag), solver iterations and
+    fit time. The selected model is marked with ``*``.
     """
     names: list[str] = []
     for r in results:
@@ -35,22 +37,26 @@ def comparison_table(results: Sequence[IdentificationResult], selected: str | No
         "structure",
         *names,
         "ISE",
-        *(["val ISE"] if has_val else []),
+        *(["val ISE", "val fit %"] if has_val else []),
         "fit %",
         "AIC",
+        "status",
         "it",
         "s",
     ]
     rows = []
     for r in results:
         row = ["*" if r.name == selected else "", r.name, r.structure.label()]
-        row += [_num(r.params[k]) if k in r.params else "" for k in names]
+        unsure = set(r.std_not_meaningful)
+        row += [_num(r.params[k]) + ("?" if k in unsure else "") if k in r.params else "" for k in names]
         row.append(_ise(r.ise))
         if has_val:
             row.append(_ise(r.validation_ise) if r.validation else "")
+            row.append(_pct(r.validation_fit_percent) if r.validation else "")
         row += [
-            f"{r.metrics['fit_percent']:.2f}" if abs(r.metrics["fit_percent"]) < 1e4 else "-",
+            _pct(r.metrics["fit_percent"]),
             f"{r.metrics['aic']:.0f}",
+            r.status,
             str(r.solver.iterations),
             f"{r.wall_s:.2f}",
         ]
@@ -65,6 +71,10 @@ def comparison_table(results: Sequence[IdentificationResult], selected: str | No
     ]
     lines.insert(1, "  ".join("-" * w for w in widths))
     return "\n".join(lines)
+
+
+def _pct(x: float | None) -> str:
+    return f"{x:.2f}" if x is not None and math.isfinite(x) and abs(x) < 1e4 else "-"
 
 
 def _ise(x: float) -> str:
@@ -89,17 +99,17 @@ def plot_fit(result: IdentificationResult, path: str | Path) -> Path:
         ax.plot(tr.t_s, tr.measured_c, color="0.25", lw=1.0, label="measured")
         ax.plot(tr.t_s, tr.predicted_c, color="tab:red", lw=1.0, ls="--", label="model (simulated)")
         ise = float(np.sum(tr.residual_c**2) * (tr.t_s[1] - tr.t_s[0]))
-        ax.set_title(f"{tr.role}: {tr.name} -- ISE {ise:.2f} C$^2$s")
-        ax.set_ylabel("temperature (C)")
+        ax.set_title(f"{tr.role}: {tr.name} -- ISE {ise:.3g} {result.units['output']}$^2$s")
+        ax.set_ylabel(f"output ({result.units['output']})")
         ax.legend(loc="upper right", fontsize=8)
         axr.plot(tr.t_s, tr.residual_c, color="tab:blue", lw=0.8)
         axr.axhline(0.0, color="0.4", lw=0.8)
-        axr.set_ylabel("measured - model (C)")
+        axr.set_ylabel(f"measured - model ({result.units['output']})")
         axr.set_xlabel("time (s)")
         axr.sharex(ax)
     fig.suptitle(
         f"{result.name}: {result.structure.label()}  (fit {result.metrics['fit_percent']:.2f} %, "
-        f"RMSE {result.metrics['rmse_c']:.3f} C)"
+        f"RMSE {result.metrics['rmse_c']:.3g} {result.units['output']})"
     )
     return save_figure(fig, path)
 

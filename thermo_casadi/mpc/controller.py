@@ -113,7 +113,10 @@ class MpcController:
         self._lam_x = np.zeros(N + 1)
         self._lam_a = np.zeros(2 * N)
         self.q_prev = 0.0
-        self.q_pending = 0.0
+        #: the model's dead time: commands travel this many samples more before they act
+        self.delay = model.structure.delay
+        #: commands computed but not yet acting on the linear part, oldest first
+        self.pending = [0.0] * (1 + self.delay)
         self._r1: float | None = None
         self.solve_times: list[float] = []
         self.failures = 0
@@ -128,14 +131,17 @@ class MpcController:
         self._preview = preview
 
     def _references(self, setpoint_c: float) -> tuple[float, np.ndarray]:
-        """``(target now, targets of samples k+2 .. k+N+1)``; also sets ``_r1`` (sample k+1)."""
-        N = self.settings.horizon
+        """``(target now, targets of samples k+2+d .. k+N+1+d)``; also sets ``_r1`` (sample k+1+d).
+
+        ``d`` is the model's dead time: the plan starts where the new command can act.
+        """
+        N, d = self.settings.horizon, self.delay
         self._r1 = None
         if self._preview is not None:
-            ahead = [float(x) for x in self._preview(N + 2)]
-            if len(ahead) == N + 2 and abs(ahead[0] - setpoint_c) <= 1e-9:
-                self._r1 = ahead[1]
-                return ahead[0], np.asarray(ahead[2:])
+            ahead = [float(x) for x in self._preview(N + 2 + d)]
+            if len(ahead) == N + 2 + d and abs(ahead[0] - setpoint_c) <= 1e-9:
+                self._r1 = ahead[1 + d]
+                return ahead[0], np.asarray(ahead[2 + d :])
             # a ramping set point or a stale preview: trust the set point
         return float(setpoint_c), np.full(N, float(setpoint_c))
 
@@ -168,10 +174,13 @@ class MpcController:
     def reset(self, temperature_c: float, setpoint_c: float) -> None:
         """Bumpless start: the filter assumes the chip is at rest at ``temperature_c``.
 
-        The loop's first exchange applies 0 V, so the heater command in flight is 0.
+        The loop's first exchange applies 0 V, so the heater command in flight is 0;
+        with a dead time, the commands still travelling are taken as the ones that
+        held ``temperature_c``.
         """
         self.filter.reset(temperature_c)
-        self.q_pending = 0.0
+        q_rest = max(0.0, (temperature_c - self.model.ambient_c) / self.model.dc_gain())
+        self.pending = [q_rest] * self.delay + [0.0]
         self.q_prev = 0.0
         self._z[:] = max(0.0, (temperature_c - self.model.ambient_c) / self.model.dc_gain())
         self._z[-1] = 0.0
@@ -186,19 +195,23 @@ class MpcController:
         ``[t_k, t_k+1]``; the command computed now acts over ``[t_k+1, t_k+2]``.
         So the filter's estimate is carried one sample ahead with the command
         in flight, and the QP plans from ``x_k+1`` against the targets of
-        samples ``k+2 ..``.
+        samples ``k+2 ..``. With a model dead time of ``d`` samples the
+        estimate is carried ``1 + d`` samples ahead through every command
+        still travelling (a Smith predictor) and the targets move ``d`` on.
         """
         x_k, delta = self.filter.update(float(temperature_c))
         gain = self.settings.disturbance == "gain"
         # the QP plans in the q the plant feels: q_eff = (1 + theta) q, or q + d
         scale, d = (1.0 + delta, 0.0) if gain else (1.0, delta)
-        x = self.filter.Ad @ x_k + self.filter.Bd * (scale * self.q_pending + d)
+        x = x_k
+        for q_old in self.pending:  # through every command not yet acting, oldest first
+            x = self.filter.Ad @ x + self.filter.Bd * (scale * q_old + d)
         r_now, r = self._references(setpoint_c)
         y_next = float(self.filter.C[: self.filter.n] @ x) + self.model.ambient_c
         r0 = r_now if self._r1 is None else self._r1
         lo, hi = self._bands(r0, r, y_next)
         w = np.ones(r.size)
-        params = self.qp.layout.pack(x, d, scale * self.q_pending, scale * self.qp.q_max, r, w, lo, hi)
+        params = self.qp.layout.pack(x, d, scale * self.pending[-1], scale * self.qp.q_max, r, w, lo, hi)
         # warm start: last plan shifted by one sample
         x0 = np.concatenate([self._z[1:-1], self._z[-2:-1], [0.0]])
         t0 = time.perf_counter()
@@ -218,8 +231,9 @@ class MpcController:
         q = min(max(float(z[0]) / scale, 0.0), self.qp.q_max)
         v = v_of_q(self.model, q, self.settings.v_max)
         q_new = float(self.model.q_of_v(v))
-        self.filter.predict(self.q_pending)  # the command in flight acts over [k, k+1]
-        self.q_prev, self.q_pending = self.q_pending, q_new
+        self.filter.predict(self.pending[0])  # the oldest command acts over [k, k+1]
+        self.q_prev = self.pending[-1]
+        self.pending = [*self.pending[1:], q_new]
         self.last_prediction = self.qp.predict(x, d, z[:-1])
         tol = 1e-6 * max(1.0, self.qp.q_max)
         saturated = 1 if q >= self.qp.q_max - tol else (-1 if q <= tol else 0)
