@@ -90,6 +90,9 @@ def test_linear_resampling_of_a_jittered_record_keeps_the_estimates() -> None:
     again = fit(PLATE.structure, regular)
     for k in PLATE.params:
         assert abs(again.params[k] - even.params[k]) < even.std[k]
+    held, _ = resample(jittered, "zoh")  # keeps the input's levels
+    assert set(np.unique(held.voltage_v)) <= set(np.unique(v))
+    assert not set(np.unique(regular.voltage_v)) <= set(np.unique(v))
 
 
 def test_a_gap_is_refused_with_its_size_and_split_at_gaps_cuts_there() -> None:

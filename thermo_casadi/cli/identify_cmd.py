@@ -12,7 +12,7 @@ from ..identify.fit import SOLVERS
 from ..identify.functions import INITIAL_STATES
 from ..identify.job import Job, ModelSpec, Selection, load_job, parse_ambient, run_job
 from ..identify.records import read_record, starts_at_rest
-from ..identify.search import PARSIMONY, SearchSpace
+from ..identify.search import PARSIMONY, SearchSpace, look_alikes
 from ..identify.search_run import RESAMPLE_CHOICES, prepare_records, run_search
 from ..model import structure_from_reader
 
@@ -320,6 +320,8 @@ def _report_selected(result, written) -> int:
     print(f"  ambient    {r.model.ambient_c:12.6g} {r.units['output']}   dt {r.model.dt_s:g} s")
     for w in r.warnings:
         print(f"warning: {chosen.name}: {w}")
+    for note in look_alikes(result):
+        print(f"note: {note}")
     plots = f", {len(written['plots'])} plot(s)" if written["plots"] else ""
     print(f"wrote {written['result']}, {written['model']}{plots}")
     return 0

@@ -108,11 +108,14 @@ def resample(
     dataset
         The record (time increasing).
     method
-        ``"linear"``: the output is interpolated linearly between its
-        samples and the input, held from one sample to the next as a heater
-        command is, is averaged over each grid step (the same heat in every
-        step); ``"zoh"``: both are held (the last sample at or before each
-        grid time); ``"none"``: the record is returned as it is.
+        The output is interpolated linearly between its samples (a
+        temperature is continuous). The input, held from one sample to the
+        next as a heater command is, becomes: ``"linear"``: its mean over each
+        grid step (the same heat in every step for a linear heater; on the
+        steps where it switches, a level between the two); ``"zoh"``: the
+        command in force over most of each grid step (its levels are kept,
+        each switch moves by up to half a step, without bias: for a two- or
+        few-level input and ``m >= 2``); ``"none"``: the record as it is.
     gap_steps
         Refuse when a step is longer than this many median steps (interpolating
         over missing data invents it): split the record with :func:`split_at_gaps`.
@@ -145,16 +148,13 @@ def resample(
         )
     n = math.floor((t[-1] - t[0]) / info.dt_s + 1e-9) + 1
     grid = t[0] + info.dt_s * np.arange(n)
-    held = np.clip(np.searchsorted(t, grid + 1e-9 * info.dt_s, side="right") - 1, 0, t.size - 1)
-    v = (
-        _interval_mean(t, dataset.voltage_v, grid, info.dt_s)
-        if method == "linear"
-        else dataset.voltage_v[held]
-    )
-    y = np.interp(grid, t, dataset.temperature_c) if method == "linear" else dataset.temperature_c[held]
-    columns = {
-        k: np.interp(grid, t, c) if method == "linear" else c[held] for k, c in dataset.columns.items()
-    }
+    if method == "linear":
+        v = _interval_mean(t, dataset.voltage_v, grid, info.dt_s)
+    else:  # the command in force at mid-step is the one in force over most of it: levels kept
+        mid = np.clip(np.searchsorted(t, grid + 0.5 * info.dt_s, side="right") - 1, 0, t.size - 1)
+        v = dataset.voltage_v[mid]
+    y = np.interp(grid, t, dataset.temperature_c)
+    columns = {k: np.interp(grid, t, c) for k, c in dataset.columns.items()}
     meta = {
         **dict(dataset.meta),
         "dt_s": info.dt_s,

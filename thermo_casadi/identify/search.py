@@ -354,6 +354,31 @@ def select_row(rows: Sequence[Row]) -> Row | None:
     return min(close, key=lambda r: (r.result.structure.n_params, r.result.structure.n, -r.validation_fit))
 
 
+def look_alikes(result: SearchResult, tolerance_percent: float = 0.01) -> list[str]:
+    """Notes on choices the data could not make.
+
+    The selected structure with the other input kind (``v`` / ``v^2``)
+    fitting as well, as on a two-level input where both are a gain apart.
+    """
+    chosen = result.selected
+    if chosen is None:
+        return []
+    s = chosen.result.structure
+    other = Structure(s.n, s.m, "v" if s.input == "v2" else "v2", s.zero, s.delay)  # type: ignore[arg-type]
+    twin = next((r for r in result.rows if r.result.structure == other), None)
+    if twin is None or not math.isfinite(twin.validation_fit):
+        return []
+    gap = abs(twin.validation_fit - chosen.validation_fit)
+    if gap > tolerance_percent:
+        return []
+    return [
+        f"{twin.name} (input {other.input}) fits within {gap:.3g} % of {chosen.name} "
+        f"(input {s.input}): these data cannot tell u = v from u = v^2 (an input with two levels, one "
+        f"of them 0, makes them a gain apart); use more input levels to decide, or choose by the "
+        f"physics (v^2 for a voltage across a resistor, v for a PWM duty or a power command)"
+    ]
+
+
 def search_table(result: SearchResult, top: int | None = None) -> str:
     """Ranked rows: validation fit %, estimation fit %, AIC, delay, parameters, status."""
     head = ["", "#", "name", "structure", "val fit %", "est fit %", "AIC", "delay", "par", "status", "s"]

@@ -19,7 +19,7 @@ from .data import DT_TOLERANCE
 from .fit import FitOptions
 from .records import resample, sampling_of, split_at_gaps, split_record
 from .report import plot_fit, plot_residual_tests
-from .search import SearchResult, SearchSpace, Validation, search
+from .search import SearchResult, SearchSpace, Validation, look_alikes, search
 
 RESAMPLE_CHOICES = ("auto", "none", "linear", "zoh")
 
@@ -150,6 +150,7 @@ def write_search(
             "rows": rows,
         },
         "selected": chosen.name if chosen else None,
+        "notes": look_alikes(result),
         "models": [chosen.result.as_dict()] if chosen else [],
         **extra,
     }
