@@ -22,7 +22,7 @@ ROOT = PACKAGE_DIR.name
 
 #: Bottom to top. A module may import its own layer or any layer below it.
 LAYERS: list[tuple[str, ...]] = [
-    ("errors", "config", "serialize", "deprecation", "interfaces", "lm", "dataset", "plotting"),
+    ("errors", "config", "packaged", "serialize", "deprecation", "interfaces", "lm", "dataset", "plotting"),
     ("model",),
     ("plant", "board", "firmware"),
     ("experiment", "identify", "control", "optimal", "mpc"),
@@ -157,9 +157,7 @@ def test_no_circular_imports_between_units() -> None:
         unit = unit_of(module)
         if unit is None:
             continue
-        units.setdefault(unit, set()).update(
-            t for t in map(unit_of, targets) if t is not None and t != unit
-        )
+        units.setdefault(unit, set()).update(t for t in map(unit_of, targets) if t is not None and t != unit)
     assert _cycles(units) == []
 
 

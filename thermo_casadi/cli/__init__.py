@@ -18,6 +18,7 @@ from . import (
     board_cmd,
     codegen_cmd,
     compare_cmd,
+    configs_cmd,
     demo_cmd,
     experiment_cmd,
     firmware_cmd,
@@ -42,6 +43,7 @@ COMMAND_MODULES = [
     gui_cmd,
     demo_cmd,
     limits_cmd,
+    configs_cmd,
     firmware_cmd,
 ]
 
