@@ -35,6 +35,7 @@ KINDS: tuple[str, ...] = (
     "calibration",
     "tune",
     "codegen",
+    "boards",
 )
 SUFFIXES = (".yaml", ".yml")
 

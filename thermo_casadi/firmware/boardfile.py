@@ -16,6 +16,7 @@ from typing import Any
 from ..board.calibration import Calibration, calibration_from_reader, load_calibration
 from ..config import ConfigReader
 from ..errors import ConfigError
+from ..packaged import resolve_config
 
 #: Flash of each supported microcontroller (both have 128 bytes of internal RAM).
 MCU_CODE_BYTES = {"at89c2051": 2048, "at89c4051": 4096}
@@ -257,7 +258,7 @@ def load_board_spec(path: str | Path | None) -> BoardSpec:
     """Read a board file; ``None`` gives :func:`default_board_spec`."""
     if path is None:
         return default_board_spec()
-    path = Path(path)
+    path = resolve_config(path, "boards")  # a shipped board file by name works too
     return board_spec_from_reader(ConfigReader.from_file(path), name=path.stem)
 
 
