@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 
 from . import __version__
-from .board.driver import Board, open_board
+from .board.driver import DEFAULT_BAUDRATE, Board, open_board
 from .model import HammersteinModel
 from .pcr.program import Program
 from .pcr.runner import RunResult, RunSettings, run_program
@@ -76,6 +76,7 @@ class Session:
         faults: Any = None,
         realtime: bool | None = None,
         calibration: Any = None,
+        baudrate: int = DEFAULT_BAUDRATE,
     ) -> Session:
         """Open ``device`` (``"sim"``, ``"sim://?..."``, or a serial port / pyserial URL).
 
@@ -90,6 +91,8 @@ class Session:
             URL's clock, else lock-step. Hardware always runs in real time.
         calibration
             Calibration file or object (default: the simulated chip's, or built-in).
+        baudrate
+            Line speed of a real serial port (the AT89C2051 board at 11.0592 MHz runs 57600).
         """
         clock = None if realtime is None else ("realtime" if realtime else "lockstep")
         board = open_board(
@@ -98,6 +101,7 @@ class Session:
             faults=faults,
             clock=clock if _is_sim(device) else None,
             calibration=calibration,
+            baudrate=baudrate,
         )
         assert board.info is not None  # open_board identifies the board
         description: dict[str, Any] = {"device": device, "board": dict(vars(board.info))}

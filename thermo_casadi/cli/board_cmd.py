@@ -12,7 +12,7 @@ from pathlib import Path
 from types import FrameType
 
 from ..board.calibration import Calibration, load_calibration, save_calibration, two_point
-from ..board.driver import open_board
+from ..board.driver import DEFAULT_BAUDRATE, open_board
 from ..board.faults import load_faults
 from ..board.simconfig import load_sim_config
 from ..board.simulated import SimulatedBoard
@@ -36,6 +36,13 @@ def add_device_options(parser: argparse.ArgumentParser) -> None:
     add_clock_option(parser, what="sim only: board clock")
     parser.add_argument(
         "--calibration", type=Path, help="calibration YAML (default: built-in / the sim's chip)"
+    )
+    parser.add_argument(
+        "--baudrate",
+        type=int,
+        default=DEFAULT_BAUDRATE,
+        help=f"line speed of a real port (default {DEFAULT_BAUDRATE}; the AT89C2051 board at "
+        "11.0592 MHz runs 57600, docs/firmware.md)",
     )
 
 
@@ -132,7 +139,12 @@ def _calibrate(args: argparse.Namespace) -> int:
     measured: dict[int, dict[str, float]] = {}
     if to_measure:
         with open_board(
-            args.device, plant=args.plant, faults=args.faults, clock=args.clock, calibration=base
+            args.device,
+            plant=args.plant,
+            faults=args.faults,
+            clock=args.clock,
+            calibration=base,
+            baudrate=args.baudrate,
         ) as b:
             for i in to_measure:
                 t = points[i][0]

@@ -62,6 +62,7 @@ def _experiment(args: argparse.Namespace) -> int:
         clock=args.clock,
         calibration=args.calibration,
         watchdog_s=args.watchdog,
+        baudrate=args.baudrate,
     ) as board:
         dt_hint = board.info.sample_period_s if board.info and board.info.lockstep else config.dt_s
         progress = None if args.quiet else (lambda *a: _progress(*a, dt=dt_hint))

@@ -74,6 +74,7 @@ def run(args: argparse.Namespace) -> int:
         faults=args.faults,
         realtime=args.clock == "realtime",
         calibration=args.calibration,
+        baudrate=args.baudrate,
     ) as session:
         final_hold = args.final_hold if args.final_hold is not None else (None if session.realtime else 10.0)
         interactive = sys.stdin is not None and sys.stdin.isatty()
