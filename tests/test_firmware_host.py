@@ -162,7 +162,7 @@ def test_watchdog_trips_in_lockstep_when_the_host_is_silent() -> None:
     with open_board("fw", plant=QUIET) as board:
         board.configure_watchdog(0.05)
         assert board.exchange(2.0).heater_on
-        time.sleep(0.3)  # more than a sample period of silence runs on the board
+        time.sleep(0.6)  # silence beyond the 0.25 s grace runs on the board
         r = board.read()
         assert r.watchdog_tripped and not r.heater_on
 

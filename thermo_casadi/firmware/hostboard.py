@@ -10,8 +10,8 @@ an engine on a pseudo-terminal like :class:`~thermo_casadi.board.SimulatedBoard`
 Clocks. ``"lockstep"``: after each EXCHANGE the firmware answers (a cached
 retry does not count), the plant advances one sample period and the firmware
 gets as many timer ticks; the AD7715 converts once at the end of each step.
-When the host says nothing for longer than one sample period, that wall
-time runs on the board too (plant and timer), so the watchdog trips on a
+When the host says nothing for longer than :data:`IDLE_GRACE_S`, the wall time
+beyond it runs on the board too (plant and timer), so the watchdog trips on a
 silent host as on hardware. ``"realtime"``: the plant, the timer and the
 AD7715's own output rate follow the wall clock.
 """
@@ -48,6 +48,10 @@ TX_BUFFER = 4096
 #: Real-time clock: the board has been powered this long when the host opens it (the
 #: AD7715's power-on self-calibration takes 9 output periods, 180 ms at 50 Hz).
 BOOT_S = 0.3
+#: Lock-step clock: host silence longer than this runs on the board (plant and timer), so
+#: the watchdog trips on a silent host. Long enough that a loaded machine's scheduling
+#: gaps between a reply and the next request never count (lock-step runs stay reproducible).
+IDLE_GRACE_S = 0.25
 EXCHANGE_REPLY = Cmd.EXCHANGE | REPLY
 
 
@@ -381,7 +385,7 @@ class FirmwareBoard(SimulatedBoard):
         start = last_input = time.monotonic()
         if self.clock == "realtime":
             start -= BOOT_S
-        grace = self.config.dt_s
+        grace = max(self.config.dt_s, IDLE_GRACE_S)
         requests = FrameParser()
         pending = bytearray()
         try:
