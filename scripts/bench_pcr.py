@@ -3,7 +3,7 @@
 Runs configs/pcr/standard_3step.yaml through the pseudo-terminal, the real
 driver and protocol and the compiled default controller, and prints the wall
 time, the simulated (program) time and the speed-up over real time. The
-baseline is real time itself: the same run with --realtime would take the
+baseline is real time itself: the same run with --clock realtime would take the
 simulated time.
 
     python scripts/bench_pcr.py [--program configs/pcr/standard_3step.yaml]

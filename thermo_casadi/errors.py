@@ -44,3 +44,7 @@ class SafetyTrip(ThermoCasadiError):
 
 class CodegenError(ThermoCasadiError):
     """Generating, compiling or loading controller C code failed."""
+
+
+class MissingDependency(ThermoCasadiError, ImportError):
+    """An optional package a feature needs is not installed (the message names the pip extra)."""

@@ -4,20 +4,13 @@ from __future__ import annotations
 
 import argparse
 import signal
-import statistics
 import sys
 import threading
 from dataclasses import asdict
 from pathlib import Path
 from types import FrameType
 
-from ..board.calibration import Calibration, load_calibration, save_calibration, two_point
-from ..board.driver import open_board
-from ..board.faults import load_faults
-from ..board.simconfig import load_sim_config
-from ..board.simulated import SimulatedBoard
 from ..errors import ConfigError
-from ..serialize import write_json
 from .options import add_clock_option
 
 
@@ -73,6 +66,11 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _board_sim(args: argparse.Namespace) -> int:
+    from ..board.faults import load_faults
+    from ..board.simconfig import load_sim_config
+    from ..board.simulated import SimulatedBoard
+    from ..serialize import write_json
+
     config = load_sim_config(args.plant)
     if args.faults is not None:
         config = config.replace(faults=load_faults(args.faults))
@@ -101,6 +99,12 @@ def _board_sim(args: argparse.Namespace) -> int:
 
 
 def _calibrate(args: argparse.Namespace) -> int:
+    import statistics
+
+    from ..board.calibration import Calibration, load_calibration, save_calibration, two_point
+    from ..board.driver import open_board
+    from ..serialize import write_json
+
     base = load_calibration(args.base) if args.base else Calibration()
     if args.samples < 1:
         raise ConfigError(f"--samples = {args.samples}: expected >= 1")

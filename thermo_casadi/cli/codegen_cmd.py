@@ -6,12 +6,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from ..config import ConfigReader
-from ..control.codegen import build_and_load
-from ..control.gainsfile import read_gains_json
-from ..control.law import ANTI_WINDUPS, KINDS, PARAMETER_MODES, ControllerOptions, Gains, build_controller
-from ..control.presets import CONTROLLER_NAMES, preset_options
-from ..model import default_model, load_model
+from .choices import ANTI_WINDUPS, KINDS, PARAMETER_MODES, PI_PRESETS
 from .options import DeprecatedFlag
 
 CODEGEN_KEYS = (
@@ -56,7 +51,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--v-max", type=float, help=f"heater limit in V (default {DEFAULT_V_MAX})")
     p.add_argument(
         "--controller",
-        choices=CONTROLLER_NAMES,
+        choices=PI_PRESETS,
         help="a PI preset: default (model_following with the loop-delay compensation), paper "
         "(linearizing), paper_no_antiwindup, linear_pi (linear_v); the options below override it "
         "(without: model_following, conditional anti-windup, name thermo_pi, or the config's kind)",
@@ -79,6 +74,13 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Generate, compile, load and self-check; write the files and ``codegen.json``."""
+    from ..config import ConfigReader
+    from ..control.codegen import build_and_load
+    from ..control.gainsfile import read_gains_json
+    from ..control.law import ANTI_WINDUPS, KINDS, PARAMETER_MODES, ControllerOptions, Gains, build_controller
+    from ..control.presets import preset_options
+    from ..model import default_model, load_model
+
     reader = ConfigReader.from_file(args.config) if args.config else ConfigReader({}, source=None)
     reader.check_keys(CODEGEN_KEYS)
     gains_path = args.gains or reader.path("gains", None)

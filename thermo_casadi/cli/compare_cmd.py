@@ -8,9 +8,6 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import ConfigError
-from ..pcr.report import plot_comparison
-from ..pcr.runlog import read_run_log
-from ..serialize import write_json
 
 #: (metrics.json run key, column title, format)
 COLUMNS = (
@@ -41,6 +38,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def load_run(folder: Path) -> tuple[dict[str, Any], dict]:
     """``(metrics, log columns)`` of a run folder."""
+    from ..pcr.runlog import read_run_log
+
     metrics_path = folder / "metrics.json"
     if not metrics_path.exists():
         raise ConfigError(f"{folder}: not a run folder (no metrics.json)")
@@ -61,6 +60,9 @@ def format_table(rows: list[tuple[str, dict[str, Any]]]) -> str:
 
 
 def _compare(args: argparse.Namespace) -> int:
+    from ..pcr.report import plot_comparison
+    from ..serialize import write_json
+
     names = args.names or [p.name for p in args.runs]
     if len(names) != len(args.runs):
         raise ConfigError(f"--names: got {len(names)} names for {len(args.runs)} runs")

@@ -5,8 +5,6 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from ..demo import run_demo
-
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add the ``demo`` command."""
@@ -26,6 +24,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the demo; 0 when every run completed."""
+    from ..demo import run_demo
+
     result = run_demo(args.out, args.plant, compare=not args.no_compare)
     print(f"\nartefacts in {result.out_dir}/ (summary.json, summary.txt, 01_experiment .. 06_compare)")
     ok = all(r["status"] == "completed" for r in result.summary["runs"].values())

@@ -5,20 +5,15 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import numpy as np
-
-from .. import __version__
-from ..board.driver import Board, Reading, open_board
-from ..board.simconfig import load_sim_config
-from ..dataset import Dataset, write_dataset
 from ..errors import SafetyTrip
-from ..experiment.config import ExperimentConfig, load_experiment
-from ..experiment.runner import ExperimentResult, run_experiment, summary
-from ..plotting import new_figure, save_figure
-from ..serialize import write_json
 from .board_cmd import add_device_options
+
+if TYPE_CHECKING:  # annotations only: the modules load when the command runs
+    from ..board.driver import Board, Reading
+    from ..experiment.config import ExperimentConfig
+    from ..experiment.runner import ExperimentResult
 
 SAFETY_STOPS = ("over_temperature", "board_over_temperature", "sensor_fault", "board_reset")
 
@@ -41,6 +36,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _progress(k: int, n: int, r: Reading, setpoint: float, v_cmd: float, dt: float) -> None:
+    import numpy as np
+
     sp = "" if np.isnan(setpoint) else f"  set {setpoint:6.2f} C"
     print(
         f"  {k * dt:7.2f} / {n * dt:.2f} s  T {r.temperature_c:7.2f} C  v {r.voltage_v:5.3f} V{sp}"
@@ -51,6 +48,12 @@ def _progress(k: int, n: int, r: Reading, setpoint: float, v_cmd: float, dt: flo
 
 
 def _experiment(args: argparse.Namespace) -> int:
+    from ..board.driver import open_board
+    from ..board.simconfig import load_sim_config
+    from ..experiment.config import load_experiment
+    from ..experiment.runner import run_experiment, summary
+    from ..serialize import write_json
+
     config = load_experiment(args.config)
     out: Path = args.out or Path("out") / "experiments" / config.name
     plant = load_sim_config(args.plant) if args.device == "sim" else None
@@ -97,6 +100,8 @@ def _experiment(args: argparse.Namespace) -> int:
 
 
 def _meta(config: ExperimentConfig, board: Board, result: ExperimentResult, args: Any, plant: Any) -> dict:
+    from .. import __version__
+
     info = board.info
     return {
         "kind": "experiment",
@@ -122,6 +127,8 @@ def _meta(config: ExperimentConfig, board: Board, result: ExperimentResult, args
 
 
 def _write(result: ExperimentResult, meta: dict, config: ExperimentConfig, out: Path) -> Path:
+    from ..dataset import Dataset, write_dataset
+
     c = result.columns
     extra = {k: v for k, v in c.items() if k not in ("t_s", "voltage_v", "temperature_c")}
     if config.pi is None:
@@ -134,6 +141,8 @@ def _write(result: ExperimentResult, meta: dict, config: ExperimentConfig, out: 
 
 
 def _plot(result: ExperimentResult, config: ExperimentConfig, path: Path) -> None:
+    from ..plotting import new_figure, save_figure
+
     c = result.columns
     fig, (ax_t, ax_v) = new_figure(2, 1, width=9, height=6)
     ax_t.plot(c["t_s"], c["temperature_c"], color="tab:blue", lw=1, label="measured temperature")

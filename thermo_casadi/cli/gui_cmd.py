@@ -7,8 +7,6 @@ import os
 from pathlib import Path
 
 from ..errors import ThermoCasadiError
-from ..model import load_model
-from ..pcr.program import load_program
 from .options import add_clock_option
 
 
@@ -40,6 +38,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Open the window; returns when it is closed."""
+    from ..model import load_model
+    from ..pcr.program import load_program
+
     if not os.environ.get("DISPLAY"):
         raise ThermoCasadiError("no display: set DISPLAY (e.g. run under Xvfb: xvfb-run thermo-casadi gui)")
     from ..gui.app import run_app  # Tk only when a window is wanted

@@ -4,14 +4,13 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from ..config import ConfigReader
-from ..dataset import read_dataset
 from ..errors import ConfigError
-from ..identify.fit import SOLVERS
-from ..identify.functions import INITIAL_STATES
-from ..identify.job import Job, ModelSpec, Selection, load_job, parse_ambient, run_job
-from ..model import structure_from_reader
+from .choices import IDENTIFY_SOLVERS, INITIAL_STATES
+
+if TYPE_CHECKING:  # annotations only: the modules load when the command runs
+    from ..identify.job import Job, ModelSpec
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -35,7 +34,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="structure to fit, e.g. n=2,m=2,input=v2[,zero=true][,name=m4]; repeat for several "
         "(default: n=2,m=2,input=v2)",
     )
-    p.add_argument("--solver", choices=SOLVERS, help="lm (default), gn or ipopt")
+    p.add_argument("--solver", choices=IDENTIFY_SOLVERS, help="lm (default), gn or ipopt")
     p.add_argument("--initial-state", choices=INITIAL_STATES, help="zero, steady (default) or estimate")
     p.add_argument("--ambient", metavar="C|estimate", help="fixed baseline in C, or 'estimate' (default)")
     p.add_argument("--out", type=Path, help="output folder (default: out/identify/<job name>)")
@@ -52,6 +51,10 @@ def parse_structure(text: str, index: int = 0) -> ModelSpec:
     ConfigError
         On an unknown key or a bad value (named as ``--structure``).
     """
+    from ..config import ConfigReader
+    from ..identify.job import ModelSpec
+    from ..model import structure_from_reader
+
     values: dict[str, object] = {}
     for part in filter(None, (s.strip() for s in text.split(","))):
         if "=" not in part:
@@ -80,7 +83,9 @@ def _scalar(text: str) -> object:
 
 
 def _job_from_args(args: argparse.Namespace) -> Job:
+    from ..dataset import read_dataset
     from ..identify.fit import FitOptions
+    from ..identify.job import Job, Selection
 
     if not args.data:
         raise ConfigError("give a job YAML file or --data CSV [CSV ...] (see thermo-casadi identify --help)")
@@ -96,6 +101,9 @@ def _job_from_args(args: argparse.Namespace) -> Job:
 
 
 def _run(args: argparse.Namespace) -> int:
+    from ..dataset import read_dataset
+    from ..identify.job import load_job, parse_ambient, run_job
+
     if args.job is not None:
         if args.data or args.structure:
             raise ConfigError("give either a job file or --data/--structure, not both")

@@ -6,10 +6,6 @@ import argparse
 import time
 from pathlib import Path
 
-from ..optimal.limits import PCR_TRANSITIONS, LimitOptions, transition_limit
-from ..optimal.report import limits_table, plot_limits
-from ..serialize import write_json
-from .model_cmd import resolve_model
 from .options import DeprecatedFlag
 
 
@@ -42,6 +38,11 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
+    from ..optimal.limits import PCR_TRANSITIONS, LimitOptions, transition_limit
+    from ..optimal.report import limits_table, plot_limits
+    from ..serialize import write_json
+    from .model_cmd import resolve_model
+
     model = resolve_model(args.file)
     options = LimitOptions(
         v_max=args.v_max,

@@ -5,14 +5,12 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import numpy as np
+if TYPE_CHECKING:  # annotations only: the modules load when the command runs
+    from ..model import HammersteinModel
 
-from ..dataset import Dataset, write_dataset
-from ..model import HammersteinModel, default_model, load_model
-from ..plotting import new_figure, save_figure
-from ..serialize import to_plain, write_json
+
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -60,6 +58,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def resolve_model(path: Path | None) -> HammersteinModel:
     """The model in ``path``, or the default (paper model 4) when ``None``."""
+    from ..model import default_model, load_model
+
     return default_model() if path is None else load_model(path)
 
 
@@ -91,6 +91,8 @@ def _fmt(z: complex) -> str:
 
 
 def _jsonable(summary: dict[str, Any]) -> dict[str, Any]:
+    from ..serialize import to_plain
+
     def conv(x: Any) -> Any:
         if isinstance(x, complex):
             return x.real if abs(x.imag) < 1e-12 else [x.real, x.imag]
@@ -141,6 +143,11 @@ def _show(args: argparse.Namespace) -> int:
 
 
 def _step(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from ..dataset import Dataset, write_dataset
+    from ..serialize import write_json
+
     model = resolve_model(args.file)
     v0, v1 = args.volts
     res = model.step_response(v0, v1, args.duration, step_at_s=args.step_at)
@@ -189,6 +196,8 @@ def _step(args: argparse.Namespace) -> int:
 
 
 def _plot_step(model: HammersteinModel, res: Any, path: Path) -> None:
+    from ..plotting import new_figure, save_figure
+
     fig, (ax_v, ax_t) = new_figure(2, 1, width=8, height=6)
     ax_v.step(res.t_s, res.voltage_v, where="post", color="tab:red", label="heater voltage v")
     ax_v.set_ylabel("voltage v (V)")

@@ -12,8 +12,8 @@ import argparse
 from collections.abc import Sequence
 from typing import Any
 
-from ..board.clock import CLOCKS, DEFAULT_CLOCK
 from ..deprecation import warn_user_renamed
+from .choices import CLOCKS, DEFAULT_CLOCK
 
 
 class DeprecatedFlag(argparse.Action):
@@ -59,7 +59,7 @@ def add_clock_option(
     parser
         The command's parser.
     default
-        The default clock (:data:`~thermo_casadi.board.clock.DEFAULT_CLOCK` everywhere but the GUI).
+        The default clock (lock-step everywhere but the GUI).
     what
         What the clock applies to, for the help text.
     """

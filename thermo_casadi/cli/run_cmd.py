@@ -7,17 +7,15 @@ import signal
 import sys
 import threading
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from ..model import load_model
-from ..pcr.program import load_program
-from ..pcr.progress import ProgressLine
-from ..pcr.runner import RunResult
-from ..pcr.sequencer import ProgramSequencer
-from ..runtime.loop import FAN_POLICIES
-from ..runtime.prepare import CONTROLLERS
-from ..session import Session
 from .board_cmd import add_device_options
+from .choices import CONTROLLERS, FAN_POLICIES
 from .options import DeprecatedFlag
+
+if TYPE_CHECKING:  # annotations only: the modules load when the command runs
+    from ..pcr.runner import RunResult
+    from ..pcr.sequencer import ProgramSequencer
 
 #: Block cycler used for the comparison the run prints.
 COMMERCIAL_RATE_C_PER_S = 3.0
@@ -59,6 +57,12 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the program; exit 0 if it completed, 3 after a safety trip, 130 on Ctrl-C."""
+    from ..model import load_model
+    from ..pcr.program import load_program
+    from ..pcr.progress import ProgressLine
+    from ..pcr.sequencer import ProgramSequencer
+    from ..session import Session
+
     program = load_program(args.program)
     model = load_model(args.model) if args.model else None
     spec = args.controller if args.law is None else _with_law(args.controller, args.law)

@@ -4,16 +4,14 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from ..config import ConfigReader
-from ..control.margins import loop_margins
-from ..control.pi import DISCRETISATIONS
-from ..control.plots import plot_horizon, plot_tau_tradeoff, plot_tuning
-from ..control.tuning import SOLVERS, SweepPoint, TuneOptions, sweep, tune_itse
 from ..errors import ConfigError
-from ..model import HammersteinModel, default_model, load_model
-from ..serialize import write_json
+from .choices import DISCRETISATIONS, TUNE_SOLVERS
+
+if TYPE_CHECKING:  # annotations only: the modules load when the command runs
+    from ..control.tuning import SweepPoint, TuneOptions
+    from ..model import HammersteinModel
 
 TUNE_KEYS = (
     "model",
@@ -44,7 +42,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--dt", type=float, help="sample time in s (default: the model's, 0.055)")
     p.add_argument("--horizon", type=float, help="ITSE horizon in s (default 1.25: reproduces the paper)")
     p.add_argument("--discretisation", choices=DISCRETISATIONS, help="integral updated before/after output")
-    p.add_argument("--solver", choices=SOLVERS, help="lm (default) or ipopt")
+    p.add_argument("--solver", choices=TUNE_SOLVERS, help="lm (default) or ipopt")
     p.add_argument("--start", nargs=2, type=float, metavar=("KC", "TI"), help="initial guess (0.1 0.5)")
     p.add_argument(
         "--sweep-tau", nargs="+", type=float, metavar="TAU", help="also tune these taus: tradeoff.json/png"
@@ -61,6 +59,11 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _options(args: argparse.Namespace) -> tuple[HammersteinModel, Path | None, TuneOptions, dict[str, Any]]:
+    from ..config import ConfigReader
+    from ..control.pi import DISCRETISATIONS
+    from ..control.tuning import SOLVERS, TuneOptions
+    from ..model import default_model, load_model
+
     reader = ConfigReader.from_file(args.config) if args.config else ConfigReader({}, source=None)
     reader.check_keys(TUNE_KEYS)
     model_path = args.model or reader.path("model", None)
@@ -119,6 +122,11 @@ def _point_json(p: SweepPoint) -> dict[str, Any]:
 
 def run(args: argparse.Namespace) -> int:
     """Tune, write ``gains.json`` and ``gains.png`` (plus the sweeps asked for)."""
+    from ..control.margins import loop_margins
+    from ..control.plots import plot_horizon, plot_tau_tradeoff, plot_tuning
+    from ..control.tuning import sweep, tune_itse
+    from ..serialize import write_json
+
     model, model_path, options, sweeps = _options(args)
     result = tune_itse(model, options)
     out: Path = args.out

@@ -286,6 +286,90 @@ class HammersteinModel:
         return x
 
     # -- YAML form -------------------------------------------------------------
+    # -- interop (python-control, scipy.signal; optional) ---------------------------
+    def to_control(self, *, form: Literal["ss", "tf"] = "ss", discrete: bool = False) -> Any:
+        """The linear part as a python-control system (see :func:`.interop.to_control`).
+
+        Parameters
+        ----------
+        form
+            ``"ss"`` (``StateSpace``) or ``"tf"`` (``TransferFunction``).
+        discrete
+            ZOH-discretised at :attr:`dt_s` (with the delay) instead of continuous.
+
+        Returns
+        -------
+        control.StateSpace or control.TransferFunction
+            Input ``q``, output ``temperature_rise_c``: the input nonlinearity
+            ``q(u(v))`` and ``ambient_c`` are not carried.
+        """
+        from .interop import to_control
+
+        return to_control(self, form=form, discrete=discrete)
+
+    def to_scipy(self, *, discrete: bool = False) -> Any:
+        """The linear part as a ``scipy.signal.StateSpace`` (see :func:`.interop.to_scipy`).
+
+        Parameters
+        ----------
+        discrete
+            ZOH-discretised at :attr:`dt_s` (with the delay) instead of continuous.
+
+        Returns
+        -------
+        scipy.signal.StateSpace
+        """
+        from .interop import to_scipy
+
+        return to_scipy(self, discrete=discrete)
+
+    @classmethod
+    def from_control(
+        cls,
+        sys: Any,
+        *,
+        input: Literal["v2", "v"] = "v2",
+        p: Sequence[float] = (),
+        ambient_c: float = 25.0,
+        dt_s: float = 0.055,
+        name: str | None = None,
+        source: str = "python-control",
+    ) -> HammersteinModel:
+        """A model whose linear part is the continuous SISO python-control system ``sys``.
+
+        Parameters
+        ----------
+        sys
+            A continuous-time, strictly proper SISO ``control.StateSpace`` or
+            ``control.TransferFunction`` from ``q`` to the temperature rise.
+        input
+            The model input: ``v2`` (``u = v^2``) or ``v`` (not carried by ``sys``).
+        p
+            Coefficients ``p1 .. p_{m-1}`` of the input polynomial (not carried by ``sys``).
+        ambient_c, dt_s
+            The output baseline and the sample time.
+        name
+            Model name (default: the system's).
+        source
+            Where the numbers came from.
+
+        Returns
+        -------
+        HammersteinModel
+
+        Raises
+        ------
+        ConfigError
+            A discrete, MIMO or not strictly proper system (see
+            :func:`.interop.linear_part_from_control`).
+        MissingDependency
+            Without python-control.
+        """
+        from .interop import linear_part_from_control
+
+        structure, params, label = linear_part_from_control(sys, input=input, p=p)
+        return cls(structure, params, ambient_c=ambient_c, dt_s=dt_s, name=name or label, source=source)
+
     def to_dict(self) -> dict[str, Any]:
         """The YAML mapping (see ``docs/file-formats.md``)."""
         return {
