@@ -70,7 +70,7 @@ def test_two_level_input_warns_p1_not_identifiable_and_prbs_does_not() -> None:
             assert r.status == "unidentifiable"
             assert "p1" in r.std_not_meaningful
             assert "not identifiable" in text and "p1" in text and "levels" in text
-            assert r.as_dict()["std_not_meaningful"] == list(r.std_not_meaningful)
+            assert r.to_dict()["std_not_meaningful"] == list(r.std_not_meaningful)
         else:
             assert r.status == "converged" and not r.std_not_meaningful
             assert "not identifiable" not in text
@@ -90,6 +90,9 @@ def test_linear_resampling_of_a_jittered_record_keeps_the_estimates() -> None:
     again = fit(PLATE.structure, regular)
     for k in PLATE.params:
         assert abs(again.params[k] - even.params[k]) < even.std[k]
+    held, _ = resample(jittered, "zoh")  # keeps the input's levels
+    assert set(np.unique(held.voltage_v)) <= set(np.unique(v))
+    assert not set(np.unique(regular.voltage_v)) <= set(np.unique(v))
 
 
 def test_a_gap_is_refused_with_its_size_and_split_at_gaps_cuts_there() -> None:

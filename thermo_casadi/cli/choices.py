@@ -28,6 +28,8 @@ TUNE_SOLVERS: tuple[str, ...] = ("lm", "ipopt")
 #: ``identify --solver`` (``identify.fit.SOLVERS``) and ``--initial-state`` (``identify.functions``).
 IDENTIFY_SOLVERS: tuple[str, ...] = ("lm", "gn", "ipopt")
 INITIAL_STATES: tuple[str, ...] = ("zero", "steady", "estimate")
+#: ``identify --resample`` (``identify.search_run.RESAMPLE_CHOICES``).
+RESAMPLE_CHOICES: tuple[str, ...] = ("auto", "none", "linear", "zoh")
 
 #: (name here, module, name there): what the drift test compares.
 SOURCES: tuple[tuple[str, str, str], ...] = (
@@ -43,4 +45,5 @@ SOURCES: tuple[tuple[str, str, str], ...] = (
     ("TUNE_SOLVERS", "thermo_casadi.control.tuning", "SOLVERS"),
     ("IDENTIFY_SOLVERS", "thermo_casadi.identify.fit", "SOLVERS"),
     ("INITIAL_STATES", "thermo_casadi.identify.functions", "INITIAL_STATES"),
+    ("RESAMPLE_CHOICES", "thermo_casadi.identify.search_run", "RESAMPLE_CHOICES"),
 )
