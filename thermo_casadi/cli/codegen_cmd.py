@@ -81,7 +81,7 @@ def run(args: argparse.Namespace) -> int:
     from ..control.presets import preset_options
     from ..model import default_model, load_model
 
-    reader = ConfigReader.from_file(args.config) if args.config else ConfigReader({}, source=None)
+    reader = ConfigReader.from_file(args.config, "codegen") if args.config else ConfigReader({}, source=None)
     reader.check_keys(CODEGEN_KEYS)
     gains_path = args.gains or reader.path("gains", None)
     gains_data, gains_model = read_gains_json(gains_path) if gains_path else (PAPER_GAINS, None)

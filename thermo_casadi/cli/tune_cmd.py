@@ -64,7 +64,7 @@ def _options(args: argparse.Namespace) -> tuple[HammersteinModel, Path | None, T
     from ..control.tuning import SOLVERS, TuneOptions
     from ..model import default_model, load_model
 
-    reader = ConfigReader.from_file(args.config) if args.config else ConfigReader({}, source=None)
+    reader = ConfigReader.from_file(args.config, "tune") if args.config else ConfigReader({}, source=None)
     reader.check_keys(TUNE_KEYS)
     model_path = args.model or reader.path("model", None)
     model = load_model(model_path) if model_path else default_model()
