@@ -62,7 +62,7 @@ def run_mpc(controller: MpcController, plant: HammersteinModel, r: np.ndarray) -
 
 def test_mpc_plans_through_the_dead_time() -> None:
     r = np.r_[np.full(10, 40.0), np.full(120, 50.0)]
-    settings = MpcSettings(v_max=100.0, horizon=40, noise_c=0.05)
+    settings = MpcSettings(v_max_v=100.0, horizon=40, noise_c=0.05)
     y_smith = run_mpc(MpcController(RIG, settings), RIG, r)
     y_blind = run_mpc(MpcController(BLIND, settings), RIG, r)
     assert abs(y_smith[-1] - 50.0) < 0.05

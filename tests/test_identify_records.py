@@ -70,7 +70,7 @@ def test_two_level_input_warns_p1_not_identifiable_and_prbs_does_not() -> None:
             assert r.status == "unidentifiable"
             assert "p1" in r.std_not_meaningful
             assert "not identifiable" in text and "p1" in text and "levels" in text
-            assert r.as_dict()["std_not_meaningful"] == list(r.std_not_meaningful)
+            assert r.to_dict()["std_not_meaningful"] == list(r.std_not_meaningful)
         else:
             assert r.status == "converged" and not r.std_not_meaningful
             assert "not identifiable" not in text

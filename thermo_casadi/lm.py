@@ -5,9 +5,17 @@ The step solves ``(J^T J + mu I) h = -J^T r`` (the problem's parameters are
 column-scaled, so ``mu I`` acts like Marquardt's diagonal scaling). Nielsen's
 rule (Madsen, Nielsen & Tingleff, *Methods for non-linear least squares
 problems*, 2004) grows ``mu`` by ``nu`` (doubling) after a rejected step and
-shrinks it by ``max(1/3, 1 - (2 rho - 1)^3)`` after an accepted one, where
-``rho`` is the actual over the predicted decrease. Bounds are kept by
-projecting each trial point onto the box.
+shrinks it by ``max(min_shrink, 1 - (2 rho - 1)^3)`` after an accepted one,
+where ``rho`` is the actual over the predicted decrease (Nielsen's
+``min_shrink`` is 1/3; ours is 0.1, so a good model reaches Gauss-Newton steps
+in fewer Jacobians). Bounds are kept by projecting each trial point onto the box.
+
+Chord steps: after an accepted step, up to ``chord_steps`` further steps
+solve ``(J^T J + mu I) h = -J^T r_new`` with the *old* Jacobian and the new
+residual. A residual costs a fraction of a Jacobian (at N = 40,000 about 8 ms
+against 0.4 s), so these cheap steps cut the Jacobians per fit (model 4 from
+30 % off: 5 instead of 10; MINPACK takes 7-8; ``scripts/bench_identify.py``).
+When the ``cost`` rule stops the run, no Jacobian is evaluated at the last point.
 
 Stopping rules (the first that holds ends the run; its name is the
 termination reason):

@@ -158,7 +158,9 @@ def parse_structure(text: str, index: int = 0) -> ModelSpec:
     label = (
         str(name)
         if name is not None
-        else f"n{structure.n}m{structure.m}{structure.input}" + ("" if structure.zero else "_nozero")
+        else f"n{structure.n}m{structure.m}{structure.input}"
+        + ("" if structure.zero else "_nozero")
+        + (f"_d{structure.delay}" if structure.delay else "")
     )
     return ModelSpec(label, structure)
 

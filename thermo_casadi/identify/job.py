@@ -73,6 +73,8 @@ SELECTION_METRICS = ("auto", "validation", "estimation")
 SYNTHETIC_KEYS = ("plant", "write", *(f.name for f in fields(ClosedLoopSettings) if f.repr))
 EXPERIMENT_KEYS = ("config", "plant", "noise_std_c", "seed", "write")
 DATASET_SOURCES = ("experiment", "synthetic")
+#: Statuses (see :mod:`.diagnose`) that keep a model from being selected while another one is usable.
+NEVER_SELECTED = ("unstable", "at_bound", "unidentifiable")
 
 
 @dataclass(frozen=True)
@@ -265,12 +267,18 @@ def parse_ambient(value: Any, where: str) -> float | None:
 
 
 def select_model(results: Sequence[IdentificationResult], selection: Selection) -> str:
-    """Name of the model chosen by ``selection`` (see :class:`Selection`)."""
+    """Name of the model chosen by ``selection`` (see :class:`Selection`).
+
+    Models flagged ``unstable``, ``at_bound`` or ``unidentifiable`` are left
+    out (unless every model is flagged).
+    """
     use_val = selection.metric == "validation" or (
         selection.metric == "auto" and all(r.validation for r in results)
     )
     if selection.metric == "validation" and not all(r.validation for r in results):
         raise ConfigError("selection.metric = 'validation' but the job has no validation datasets")
+    # a flagged model (unstable, on a bound, undetermined) is never chosen while another one is usable
+    results = [r for r in results if r.status not in NEVER_SELECTED] or list(results)
     score = {r.name: (r.validation_ise if use_val else r.ise) for r in results}
     best = min(score.values())
     if selection.rule == "lowest":

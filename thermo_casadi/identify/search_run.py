@@ -124,7 +124,7 @@ def write_search(
         {
             "rank": i + 1,
             "name": row.name,
-            "structure": row.result.structure.as_dict(),
+            "structure": row.result.structure.to_dict(),
             "validation_fit_percent": row.validation_fit,
             "estimation_fit_percent": row.result.metrics["fit_percent"],
             "aic": row.result.metrics["aic"],
@@ -151,7 +151,7 @@ def write_search(
         },
         "selected": chosen.name if chosen else None,
         "notes": look_alikes(result),
-        "models": [chosen.result.as_dict()] if chosen else [],
+        "models": [chosen.result.to_dict()] if chosen else [],
         **extra,
     }
     written["result"] = str(write_json(out / "result.json", payload))
