@@ -4,21 +4,13 @@ from __future__ import annotations
 
 import argparse
 import signal
-import statistics
 import sys
 import threading
 from dataclasses import asdict
 from pathlib import Path
 from types import FrameType
 
-from ..board.calibration import Calibration, load_calibration, save_calibration, two_point
-from ..board.driver import DEFAULT_BAUDRATE, open_board
-from ..board.faults import load_faults
-from ..board.simconfig import load_sim_config
-from ..board.simulated import SimulatedBoard
 from ..errors import ConfigError
-from ..firmware.hostboard import FirmwareBoard
-from ..serialize import write_json
 from .options import add_clock_option
 
 
@@ -27,12 +19,11 @@ def add_device_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--device",
         default="sim",
-        help="'sim' (simulated board, default), sim://?plant=FILE&clock=..., or a serial port / pyserial URL",
+        help="'sim' (simulated board, default), 'fw' (the board's C firmware compiled for the host), "
+        "sim:// or fw://?plant=FILE&clock=..., or a serial port / pyserial URL",
     )
-    parser.add_argument("--plant", type=Path, help="sim / fw only: plant file (default: paper model 4)")
-    parser.add_argument(
-        "--faults", type=Path, help="sim / fw only: faults file (replaces the plant's faults:)"
-    )
+    parser.add_argument("--plant", type=Path, help="sim only: plant file (default: paper model 4)")
+    parser.add_argument("--faults", type=Path, help="sim only: faults file (replaces the plant's faults:)")
     add_clock_option(parser, what="sim only: board clock")
     parser.add_argument(
         "--calibration", type=Path, help="calibration YAML (default: built-in / the sim's chip)"
@@ -40,10 +31,14 @@ def add_device_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--baudrate",
         type=int,
-        default=DEFAULT_BAUDRATE,
-        help=f"line speed of a real port (default {DEFAULT_BAUDRATE}; the AT89C2051 board at "
+        help="line speed of a real port (default: the driver's 115200; the AT89C2051 board at "
         "11.0592 MHz runs 57600, docs/firmware.md)",
     )
+
+
+def baudrate_kwargs(args: argparse.Namespace) -> dict[str, int]:
+    """``{"baudrate": N}`` when ``--baudrate`` was given, else ``{}`` (the driver's default)."""
+    return {"baudrate": args.baudrate} if getattr(args, "baudrate", None) else {}
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -89,6 +84,12 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _board_sim(args: argparse.Namespace) -> int:
+    from ..board.faults import load_faults
+    from ..board.simconfig import load_sim_config
+    from ..board.simulated import SimulatedBoard
+    from ..firmware.hostboard import FirmwareBoard
+    from ..serialize import write_json
+
     config = load_sim_config(args.plant)
     if args.faults is not None:
         config = config.replace(faults=load_faults(args.faults))
@@ -121,6 +122,12 @@ def _board_sim(args: argparse.Namespace) -> int:
 
 
 def _calibrate(args: argparse.Namespace) -> int:
+    import statistics
+
+    from ..board.calibration import Calibration, load_calibration, save_calibration, two_point
+    from ..board.driver import open_board
+    from ..serialize import write_json
+
     base = load_calibration(args.base) if args.base else Calibration()
     if args.samples < 1:
         raise ConfigError(f"--samples = {args.samples}: expected >= 1")
@@ -144,7 +151,7 @@ def _calibrate(args: argparse.Namespace) -> int:
             faults=args.faults,
             clock=args.clock,
             calibration=base,
-            baudrate=args.baudrate,
+            **baudrate_kwargs(args),
         ) as b:
             for i in to_measure:
                 t = points[i][0]
