@@ -5,9 +5,6 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from ..firmware.boardfile import load_board_spec
-from ..firmware.build import build_firmware
-
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add ``firmware`` (sub-command ``build``)."""
@@ -33,6 +30,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _build(args: argparse.Namespace) -> int:
+    from ..firmware.boardfile import load_board_spec  # loads when the command runs: a fast start-up
+    from ..firmware.build import build_firmware
+
     spec = load_board_spec(args.board)
     result = build_firmware(spec, args.out)
     print(
