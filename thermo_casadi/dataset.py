@@ -121,6 +121,46 @@ def write_dataset(dataset: Dataset, path: str | Path) -> Path:
     return path
 
 
+def numeric_rows(
+    path: str | Path, header: list[str], rows: list[list[str]], line: str = "line"
+) -> np.ndarray:
+    """The cells of a CSV's data rows as floats, shape ``(len(rows), len(header))``.
+
+    Parameters
+    ----------
+    path
+        The file (for messages).
+    header
+        Column names.
+    rows
+        The data rows (the header row excluded); row ``i`` is reported as line ``i + 2``.
+    line
+        How a row is called in messages (``"line"``, ``"data line"``).
+
+    Returns
+    -------
+    numpy.ndarray
+
+    Raises
+    ------
+    ConfigError
+        A row with another number of fields, or a cell that is not a number
+        (naming file, line, column and cell).
+    """
+    values = np.empty((len(rows), len(header)))
+    for i, row in enumerate(rows, start=2):
+        if len(row) != len(header):
+            raise ConfigError(f"{path}: {line} {i} has {len(row)} fields, the header has {len(header)}")
+        for j, cell in enumerate(row):
+            try:
+                values[i - 2, j] = float(cell)
+            except ValueError:
+                raise ConfigError(
+                    f"{path}: {line} {i}, column {header[j]!r} = {cell!r}: expected a number"
+                ) from None
+    return values
+
+
 def read_dataset(path: str | Path) -> Dataset:
     """Read a dataset CSV (and its sidecar YAML if present).
 
@@ -151,17 +191,7 @@ def read_dataset(path: str | Path) -> Dataset:
             f"{path}: missing column(s) {', '.join(missing)}; the header has "
             f"{', '.join(header) or 'nothing'}; required: {', '.join(REQUIRED_COLUMNS)}"
         )
-    values = np.empty((len(rows) - 1, len(header)))
-    for i, row in enumerate(rows[1:], start=2):
-        if len(row) != len(header):
-            raise ConfigError(f"{path}: line {i} has {len(row)} fields, the header has {len(header)}")
-        for j, cell in enumerate(row):
-            try:
-                values[i - 2, j] = float(cell)
-            except ValueError:
-                raise ConfigError(
-                    f"{path}: line {i}, column {header[j]!r} = {cell!r}: expected a number"
-                ) from None
+    values = numeric_rows(path, header, rows[1:])
     cols = {name: values[:, j] for j, name in enumerate(header)}
     side = sidecar_path(path)
     meta = load_yaml(side) if side.exists() else {}

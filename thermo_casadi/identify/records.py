@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 
 from ..config import load_yaml
-from ..dataset import REQUIRED_COLUMNS, Dataset, read_dataset, sidecar_path
+from ..dataset import REQUIRED_COLUMNS, Dataset, numeric_rows, read_dataset, sidecar_path
 from ..errors import ConfigError, IdentificationError
 
 RESAMPLE_METHODS = ("none", "linear", "zoh")
@@ -299,18 +299,7 @@ def _read_table(path: Path) -> tuple[list[str], np.ndarray]:
     delimiter = max((",", ";", "\t"), key=lines[0].count)
     rows = list(csv.reader(lines, delimiter=delimiter))
     header = [h.strip() for h in rows[0]]
-    values = np.empty((len(rows) - 1, len(header)))
-    for i, row in enumerate(rows[1:], start=2):
-        if len(row) != len(header):
-            raise ConfigError(f"{path}: data line {i} has {len(row)} fields, the header has {len(header)}")
-        for j, cell in enumerate(row):
-            try:
-                values[i - 2, j] = float(cell)
-            except ValueError:
-                raise ConfigError(
-                    f"{path}: data line {i}, column {header[j]!r} = {cell!r}: expected a number"
-                ) from None
-    return header, values
+    return header, numeric_rows(path, header, rows[1:], line="data line")
 
 
 def _interval_mean(t: np.ndarray, v: np.ndarray, grid: np.ndarray, dt: float) -> np.ndarray:
