@@ -49,7 +49,7 @@ def test_step_experiment_end_to_end(tmp_path: Path) -> None:
 def test_pi_experiment_tracks_set_points_and_records_them(tmp_path: Path) -> None:
     cfg = tmp_path / "pi.yaml"
     cfg.write_text(
-        "name: pi\nduration_s: 40\nfan: while_cooling\n"
+        "name: pi\nduration_s: 40\nfan: cooling\n"
         "pi: {kc_v2_per_c: 0.2, ti_s: 0.4, setpoints: [[0, 55], [15, 95], [28, 60]]}\n"
     )
     assert (
@@ -75,7 +75,7 @@ def test_pi_experiment_tracks_set_points_and_records_them(tmp_path: Path) -> Non
     k = round(28 / 0.055)
     assert fan[k + 2] == 1 and fan[k - 1] == 0 and fan[round(10 / 0.055)] == 0  # on while cooling to 60 C
     assert fan[-1] == 0  # off again once within 1 C of the set point
-    assert ds.meta["plant"]["kind"] == "thermal_network" and ds.meta["fan_policy"] == "while_cooling"
+    assert ds.meta["plant"]["kind"] == "thermal_network" and ds.meta["fan_policy"] == "cooling"
     assert sp[0] == 55 and sp[-1] == 60
 
 

@@ -73,6 +73,15 @@ def test_old_yaml_key_sample_time_s_reads_as_dt_s(repo: Path) -> None:
         assert ExperimentConfig(name="x", duration_s=1.0, sample_time_s=0.02).dt_s == 0.02
 
 
+def test_old_fan_policy_while_cooling_reads_as_cooling() -> None:
+    step = {"kind": "step", "v0_v": 0, "v1_v": 1, "at_s": 1}
+    data = {"duration_s": 2.0, "fan": "while_cooling", "input": step}
+    with pytest.warns(UserDeprecation, match="fan: while_cooling is deprecated.*use fan: cooling"):
+        assert experiment_from_reader(ConfigReader(data, source="exp.yaml")).fan == "cooling"
+    with pytest.raises(ConfigError, match="fan = 'whilecooling'"):
+        experiment_from_reader(ConfigReader({**data, "fan": "whilecooling"}, source="exp.yaml"))
+
+
 def test_old_plant_key_sample_time_s_reads_as_dt_s(tmp_path: Path, repo: Path) -> None:
     from thermo_casadi.board.simconfig import load_sim_config
 

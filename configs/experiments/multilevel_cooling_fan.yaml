@@ -3,7 +3,7 @@ name: multilevel_fan_while_cooling
 description: random levels 0 / 1.5 / 2.5 / 3.2 V held 6 s; fan on while the heater is off
 duration_s: 90
 dt_s: 0.055
-fan: while_cooling
+fan: cooling
 input:
   kind: multilevel
   levels_v: [0.0, 1.5, 2.5, 3.2]

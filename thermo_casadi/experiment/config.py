@@ -10,11 +10,13 @@ from typing import Any
 import numpy as np
 
 from ..config import ConfigReader
-from ..deprecation import renamed_kwargs, warn_renamed
+from ..deprecation import renamed_kwargs, warn_renamed, warn_user_renamed
 from ..errors import ConfigError
 from . import signals
 
-FAN_POLICIES = ("always_on", "while_cooling", "off")
+FAN_POLICIES = ("always_on", "cooling", "off")  # the words of run --fan
+#: Old fan-policy values, read under the new name with a warning (``docs/file-formats.md``).
+RENAMED_FAN_POLICIES = {"while_cooling": "cooling"}
 INPUT_KINDS = ("step", "prbs", "multilevel", "schedule")
 TOP_KEYS = ("name", "description", "duration_s", "dt_s", "fan", "max_temperature_c", "input", "pi")
 INPUT_KEYS = {
@@ -57,7 +59,7 @@ class ExperimentConfig:
     dt_s
         Host loop period (a lock-step board's own period wins, see ``docs/board.md``).
     fan
-        ``always_on``, ``while_cooling`` (on while the heater command is 0 V or, under PI,
+        ``always_on``, ``cooling`` (on while the heater command is 0 V or, under PI,
         while the chip is more than 1 C above its set point) or ``off``.
     max_temperature_c
         Software limit: the run stops with the heater off above it.
@@ -241,12 +243,21 @@ def experiment_from_reader(reader: ConfigReader, name: str = "experiment") -> Ex
         description=reader.string("description", ""),
         duration_s=reader.number("duration_s", minimum=0.0, exclusive_minimum=True),
         dt_s=reader.number("dt_s", 0.055, minimum=0.005, maximum=10.0),
-        fan=reader.choice("fan", FAN_POLICIES, "always_on"),
+        fan=_fan(reader),
         max_temperature_c=reader.number("max_temperature_c", 110.0, minimum=30.0, maximum=150.0),
         input=_input(reader.section("input"), 5.0) if reader.has("input") else None,
         pi=_pi(reader.section("pi")) if reader.has("pi") else None,
         source=str(reader.source or ""),
     )
+
+
+def _fan(reader: ConfigReader) -> str:
+    """The fan policy; the old ``while_cooling`` reads as ``cooling`` with a warning."""
+    value = reader.raw("fan", "always_on")
+    if isinstance(value, str) and value in RENAMED_FAN_POLICIES:
+        warn_user_renamed(f"fan: {value}", f"fan: {RENAMED_FAN_POLICIES[value]}", where=reader.where())
+        return RENAMED_FAN_POLICIES[value]
+    return reader.choice("fan", FAN_POLICIES, "always_on")
 
 
 def load_experiment(path: str | Path) -> ExperimentConfig:

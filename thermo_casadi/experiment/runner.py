@@ -142,7 +142,7 @@ def run_experiment(
     try:
         for k in range(n):
             want_fan = config.fan == "always_on" or (
-                config.fan == "while_cooling" and _cooling(v_cmd, last_t, sp_plan[k])
+                config.fan == "cooling" and _cooling(v_cmd, last_t, sp_plan[k])
             )
             if want_fan != fan_on:
                 board.set_fan(want_fan)
@@ -211,7 +211,7 @@ COOLING_BAND_C = 1.0
 
 
 def _cooling(v_cmd: float, temperature_c: float, setpoint_c: float) -> bool:
-    """The fan policy ``while_cooling``: heater off, or (PI) well above the set point."""
+    """The fan policy ``cooling``: heater off, or (PI) well above the set point."""
     return v_cmd <= 0.0 or temperature_c - setpoint_c > COOLING_BAND_C  # NaN set point: False
 
 
