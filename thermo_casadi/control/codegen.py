@@ -57,6 +57,8 @@ DEFAULT_CFLAGS = ("-O2", "-fPIC", "-shared", "-std=c99")
 class CompiledLaw(Protocol):
     """A law's runnable backend: :class:`CtypesLaw` (generated C) or :class:`FunctionLaw` (fallback)."""
 
+    #: ``"compiled"`` (C through ctypes) or ``"casadi"`` (the Function fallback).
+    backend: str
     n_params: int
 
     def __call__(

@@ -252,7 +252,7 @@ def _from_codegen_dir(folder: Path) -> PreparedController:
     with warnings.catch_warnings():
         warnings.simplefilter("always")
         law = load_controller(folder, fallback=controller)
-    backend = "compiled C (ctypes)" if getattr(law, "backend", "") == "compiled" else "casadi.Function"
+    backend = "compiled C (ctypes)" if law.backend == "compiled" else "casadi.Function"
     description = {
         "name": options.name,
         "kind": options.kind,
