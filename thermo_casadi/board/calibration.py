@@ -17,6 +17,9 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
+from typing import Any
+
+import numpy as np
 
 from ..config import ConfigReader
 from ..errors import ConfigError
@@ -115,6 +118,32 @@ class Calibration:
     def celsius_to_code(self, t_c: float) -> int:
         """ADC code the board reads at temperature ``t_c``."""
         return self.ohm_to_code(cvd_resistance(t_c, self.r0_ohm, self.a_per_c, self.b_per_c2))
+
+    # -- many chips at once (the batch simulation) --------------------------------
+    def celsius_to_codes(self, t_c: np.ndarray, film: tuple[Any, Any, Any] | None = None) -> np.ndarray:
+        """:meth:`celsius_to_code` element-wise, with the same arithmetic.
+
+        ``film`` overrides ``(r0_ohm, a_per_c, b_per_c2)`` per element (chips
+        of a batch whose films differ); the electronics are this calibration's.
+        """
+        r0, a, b = film or (self.r0_ohm, self.a_per_c, self.b_per_c2)
+        v_adc = self.amp_gain * (cvd_resistance(t_c, r0, a, b) * self.sense_current_a - self.amp_offset_v)
+        return np.clip(np.round(v_adc / self.adc_vref_v * self.adc_max), 0, self.adc_max).astype(np.int64)
+
+    def codes_to_celsius(self, codes: np.ndarray, film: tuple[Any, Any, Any] | None = None) -> np.ndarray:
+        """:meth:`code_to_celsius` element-wise (NaN at the rails); ``film`` see :meth:`celsius_to_codes`."""
+        r0, a, b = film or (self.r0_ohm, self.a_per_c, self.b_per_c2)
+        codes = np.asarray(codes)
+        t = np.asarray(cvd_temperature(self.code_to_ohm(codes.astype(float)), r0, a, b), dtype=float)
+        return np.where((codes <= 0) | (codes >= self.adc_max), np.nan, t)
+
+    def volts_to_dacs(self, volts: np.ndarray) -> np.ndarray:
+        """:meth:`volts_to_dac` element-wise (NaN and negative -> 0)."""
+        v = np.asarray(volts, dtype=float)
+        ok = np.isfinite(v) & (v > 0.0)
+        with np.errstate(invalid="ignore"):
+            codes = np.minimum(self.dac_limit, np.round(np.where(ok, v, 0.0) / self.volts_per_code))
+        return np.where(ok, codes, 0).astype(np.int64)
 
     # -- DAC side ------------------------------------------------------------
     @property

@@ -21,10 +21,32 @@ from collections.abc import Callable, Sequence
 from dataclasses import replace
 from typing import Any
 
+import numpy as np
+
 from ..runtime.loop import SetpointCommand
 from .program import FlatStep, Program
 
 EventSink = Callable[..., Any]
+#: A ramp is done when the set point is this close to the target.
+RAMP_DONE_TOL_C = 1e-9
+
+
+def ramp_toward(setpoint: Any, target: Any, max_move: Any) -> Any:
+    """The ramped set point one sample on: ``target`` if within ``max_move``, else ``max_move`` closer.
+
+    Numbers or arrays (the batch simulation runs many sequencers at once with this rule).
+    """
+    delta = target - setpoint
+    if np.ndim(delta) == 0:
+        return target if abs(delta) <= max_move else setpoint + max_move * (1 if delta > 0 else -1)
+    return np.where(np.abs(delta) <= max_move, target, setpoint + max_move * np.where(delta > 0, 1.0, -1.0))
+
+
+def hold_may_start(setpoint: Any, target: Any, temperature: Any, band: float) -> Any:
+    """The hold-start rule: the ramp is done *and* the measured temperature is inside ``+-band``."""
+    ramp_done = abs(setpoint - target) < RAMP_DONE_TOL_C
+    inside = abs(temperature - target) <= band
+    return (ramp_done and inside) if np.ndim(ramp_done) == 0 else (ramp_done & inside)
 
 
 class ProgramSequencer:
@@ -233,11 +255,7 @@ class ProgramSequencer:
         if step.ramp_c_per_s is None or self._setpoint is None:
             self._setpoint = target
             return
-        max_move = step.ramp_c_per_s * dt
-        delta = target - self._setpoint
-        self._setpoint = (
-            target if abs(delta) <= max_move else self._setpoint + max_move * (1 if delta > 0 else -1)
-        )
+        self._setpoint = ramp_toward(self._setpoint, target, step.ramp_c_per_s * dt)
 
     def _step_done(self, step: FlatStep, t_s: float, temperature_c: float) -> bool:
         if step.pause is not None:
@@ -247,9 +265,10 @@ class ProgramSequencer:
                 self._on_event("resume", t_s, step=step.index)
                 return True
             return False
-        ramp_done = self._setpoint is not None and abs(self._setpoint - step.temperature_c) < 1e-9
         if self._hold_start is None:
-            if ramp_done and abs(temperature_c - step.temperature_c) <= self.band:
+            if self._setpoint is not None and hold_may_start(
+                self._setpoint, step.temperature_c, temperature_c, self.band
+            ):
                 self._hold_start = t_s
                 self._on_event("hold_start", t_s, step=step.index, temperature_c=temperature_c)
             else:

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -54,13 +55,17 @@ class NetworkParams:
     ambient_c: float = 25.0
     fan_factor: float = 1.0
 
-    def resistance(self, t1_c: float) -> float:
+    def resistance(self, t1_c: Any) -> Any:
         """Film resistance at ``t1_c`` in ohm."""
         return cvd_resistance(t1_c, self.R0_ohm, self.A, self.B)
 
-    def conductances(self, fan_on: bool) -> tuple[float, float, float]:
-        """``(G12, G1a, G2a)`` with the fan state applied."""
-        f = self.fan_factor if fan_on else 1.0
+    def conductances(self, fan_on: Any) -> tuple[Any, Any, Any]:
+        """``(G12, G1a, G2a)`` with the fan state applied (``fan_on`` may be a boolean array)."""
+        f = (
+            np.where(fan_on, self.fan_factor, 1.0)
+            if np.ndim(fan_on)
+            else (self.fan_factor if fan_on else 1.0)
+        )
         return self.G12_w_per_k, self.G1a_w_per_k * f, self.G2a_w_per_k * f
 
     def linear_matrices(self, fan_on: bool) -> tuple[np.ndarray, np.ndarray]:
@@ -120,29 +125,44 @@ class ThermalNetworkPlant:
 
     def step(self, voltage_v: float, dt_s: float, fan_on: bool, steps: int = 1) -> None:
         """Advance ``steps`` times ``dt_s`` with ``voltage_v`` on the heater."""
-        p = self.params
-        g12, g1a, g2a = p.conductances(fan_on)
-        c1, c2, ta, v2 = p.C1_j_per_k, p.C2_j_per_k, p.ambient_c, voltage_v * voltage_v
-        res = p.resistance
-
-        def rhs(t1: float, t2: float) -> tuple[float, float]:
-            flow = g12 * (t1 - t2)
-            return (v2 / res(t1) - flow - g1a * (t1 - ta)) / c1, (flow - g2a * (t2 - ta)) / c2
-
-        n = max(1, math.ceil(dt_s / MAX_SUBSTEP_S - 1e-9)) * steps
-        h = dt_s * steps / n
-        t1, t2 = self.t1, self.t2
-        for _ in range(n):
-            k1 = rhs(t1, t2)
-            k2 = rhs(t1 + 0.5 * h * k1[0], t2 + 0.5 * h * k1[1])
-            k3 = rhs(t1 + 0.5 * h * k2[0], t2 + 0.5 * h * k2[1])
-            k4 = rhs(t1 + h * k3[0], t2 + h * k3[1])
-            t1 += h / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
-            t2 += h / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
-        self.t1, self.t2 = t1, t2
+        self.t1, self.t2 = network_rk4(self.params, self.t1, self.t2, voltage_v, dt_s, fan_on, steps)
 
     def describe(self) -> dict[str, object]:
         """Kind and parameters."""
         from dataclasses import asdict
 
         return {"kind": "thermal_network", "params": asdict(self.params)}
+
+
+def network_rk4(
+    p: NetworkParams, t1: Any, t2: Any, voltage_v: Any, dt_s: float, fan_on: Any, steps: int = 1
+) -> tuple[Any, Any]:
+    """RK4 of the two-node network over ``steps * dt_s`` with sub-steps of at most 5 ms.
+
+    Plain arithmetic, so the fields of ``p``, the temperatures, the voltage
+    and the fan state may be numbers (one chip) or arrays (a batch of chips,
+    :mod:`thermo_casadi.robustness.batch`): both give the same numbers.
+
+    Returns
+    -------
+    tuple
+        The new ``(t1, t2)``.
+    """
+    g12, g1a, g2a = p.conductances(fan_on)
+    c1, c2, ta, v2 = p.C1_j_per_k, p.C2_j_per_k, p.ambient_c, voltage_v * voltage_v
+    res = p.resistance
+
+    def rhs(t1: Any, t2: Any) -> tuple[Any, Any]:
+        flow = g12 * (t1 - t2)
+        return (v2 / res(t1) - flow - g1a * (t1 - ta)) / c1, (flow - g2a * (t2 - ta)) / c2
+
+    n = max(1, math.ceil(dt_s / MAX_SUBSTEP_S - 1e-9)) * steps
+    h = dt_s * steps / n
+    for _ in range(n):
+        k1 = rhs(t1, t2)
+        k2 = rhs(t1 + 0.5 * h * k1[0], t2 + 0.5 * h * k1[1])
+        k3 = rhs(t1 + 0.5 * h * k2[0], t2 + 0.5 * h * k2[1])
+        k4 = rhs(t1 + h * k3[0], t2 + h * k3[1])
+        t1 = t1 + h / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
+        t2 = t2 + h / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
+    return t1, t2

@@ -137,6 +137,18 @@ class Sample:
     reading: Any
 
 
+def fan_wanted(policy: str, setpoint_c: Any, temperature_c: Any) -> Any:
+    """The fan a policy asks for: ``always_on``, ``off``, or ``cooling`` (set point 0.5 C below the chip).
+
+    Numbers or arrays (the batch simulation applies the policy to many chips at once).
+    """
+    if policy == "always_on":
+        return True if np.ndim(temperature_c) == 0 else np.ones(np.shape(temperature_c), dtype=bool)
+    if policy == "off":
+        return False if np.ndim(temperature_c) == 0 else np.zeros(np.shape(temperature_c), dtype=bool)
+    return setpoint_c < temperature_c - 0.5
+
+
 @dataclass(frozen=True)
 class LoopResult:
     """How a run ended, and its timing statistics.
@@ -236,11 +248,7 @@ class ControlLoop:
     def _fan_for(self, command: SetpointCommand, temperature_c: float) -> bool:
         if self.fan_override is not None:
             return self.fan_override
-        if self.fan_policy == "always_on":
-            return True
-        if self.fan_policy == "off":
-            return False
-        return command.setpoint_c < temperature_c - 0.5
+        return fan_wanted(self.fan_policy, command.setpoint_c, temperature_c)
 
     def run(
         self,

@@ -1,0 +1,434 @@
+"""In-process batch simulation: one controller, one program, many chips, no pty and no bytes.
+
+Per sample ``k`` every chip goes through what the lock-step path
+(:class:`~thermo_casadi.runtime.loop.ControlLoop` over the driver, the
+protocol and the simulated board's :class:`~thermo_casadi.board.simulated.Firmware`)
+does for one chip, in the same order:
+
+1. the "set DAC then read ADC" exchange: the voltage computed at ``k - 1``
+   is quantised to the 12-bit DAC by the host calibration, the board's
+   over-temperature latch is checked, the 16-bit ADC converts the true
+   temperature plus the chip's Gaussian noise (its own ``random.Random(seed)``
+   stream, as the board draws it), then the plant advances one sample under
+   the DAC voltage through the supply (quadratic term, limit): the
+   one-sample loop delay;
+2. the host converts the code back with the chip's calibration and checks
+   its interlocks (over temperature with debounce, non-finite reading,
+   impossible rate of change, the board's latch);
+3. the sequencer gives the set point (:class:`.sequencer.BatchSequencer`);
+4. the controller law — the same ``casadi.Function`` that is generated as C
+   for the loop — is evaluated for all chips at once (``Function.map``);
+5. the fan policy of the loop, and one row per chip is kept.
+
+Not simulated (a batch has no line and no faults): line faults, the
+watchdog, and the "cannot control" runaway interlock (it needs a detached
+heater or a dead supply). A chip whose interlock fires stops there with
+status ``tripped``, its log ending at the sample before, as in the loop.
+"""
+
+from __future__ import annotations
+
+import math
+import random
+import tempfile
+import warnings
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from ..board.simconfig import SimConfig
+from ..control.law import Controller
+from ..errors import ConfigError
+from ..identify.functions import JIT_OPTIONS
+from ..pcr.program import Program
+from ..runtime.loop import FAN_POLICIES, fan_wanted
+from ..runtime.safety import SafetyLimits
+from .plants import BatchPlant, HammersteinBatch, NetworkBatch
+from .sequencer import BatchSequencer
+
+TWO_PI = 2.0 * math.pi  # random.TWOPI
+#: Columns of a chip's log, as in ``log.csv`` (the numeric ones).
+BATCH_COLUMNS = (
+    "t_s",
+    "setpoint_c",
+    "target_c",
+    "temperature_c",
+    "voltage_v",
+    "command_v",
+    "q",
+    "integral",
+    "saturated",
+    "adc_code",
+    "dac_code",
+    "fan",
+    "step",
+)
+
+
+@dataclass(frozen=True)
+class BatchResult:
+    """Logs of every chip of a batch.
+
+    Attributes
+    ----------
+    columns
+        Column name -> array ``(K, N)``: ``K`` samples (the longest run), ``N`` chips;
+        rows past a chip's end are NaN.
+    rows
+        Samples logged per chip, shape ``(N,)``.
+    status
+        ``completed`` or ``tripped`` per chip.
+    trip_reason, trip_detail
+        Interlock reason and text per chip (``None`` if it completed).
+    """
+
+    columns: dict[str, np.ndarray]
+    rows: np.ndarray
+    status: list[str]
+    trip_reason: list[str | None]
+    trip_detail: list[str | None] = field(default_factory=list)
+
+    @property
+    def n(self) -> int:
+        """Number of chips."""
+        return int(self.rows.size)
+
+    def log(self, i: int) -> dict[str, np.ndarray]:
+        """Chip ``i``'s log: column -> array of its own length (as ``read_run_log`` gives)."""
+        k = int(self.rows[i])
+        return {name: col[:k, i].copy() for name, col in self.columns.items()}
+
+
+def compiled_law(controller: Controller, n: int) -> ca.Function:
+    """The law mapped over ``n`` chips and JIT-compiled to C as one loop, cached on the controller.
+
+    The generated C evaluates the same expressions as the loop's generated
+    C. Without a working C compiler the mapped ``casadi.Function`` is
+    returned instead, with a ``RuntimeWarning`` (slower, same numbers).
+    """
+    key = ("batch_jit", n)
+    cached = controller._cache.get(key)
+    if cached is not None:
+        return cached
+    f = controller.function
+    ins = [ca.MX.sym(f.name_in(i), f.size1_in(i), n) for i in range(f.n_in())]
+    directory = tempfile.mkdtemp(prefix="thermo_casadi_batch_") + "/"
+    opts = {
+        **JIT_OPTIONS,
+        "jit_options": {**JIT_OPTIONS["jit_options"], "flags": ["-O2"], "directory": directory},
+    }
+    try:
+        mapped = ca.Function(f"{f.name()}_batch", ins, f.map(n)(*ins), f.name_in(), f.name_out(), opts)
+    except RuntimeError as exc:
+        warnings.warn(
+            f"batch: no JIT compiler ({exc}); evaluating the casadi.Function instead",
+            RuntimeWarning,
+            stacklevel=2,
+        )
+        mapped = f.map(n)
+    controller._cache[key] = mapped
+    return mapped
+
+
+def build_batch_plant(configs: Sequence[SimConfig]) -> BatchPlant:
+    """The plants of ``configs`` stepped together (one kind, one structure)."""
+    kinds = {c.kind for c in configs}
+    if len(kinds) != 1:
+        raise ConfigError(f"a batch needs chips of one kind, got {', '.join(sorted(kinds))}")
+    dt = configs[0].sample_time_s
+    if kinds == {"hammerstein"}:
+        return HammersteinBatch([c.model for c in configs], dt)  # type: ignore[misc]
+    return NetworkBatch([c.network for c in configs])  # type: ignore[misc]
+
+
+class GaussStreams:
+    """Per chip, the board's noise: ``random.Random(seed).gauss(0, std)``, one draw per sample, vectorised.
+
+    Python's ``random`` and numpy's legacy ``RandomState`` are the same
+    Mersenne Twister with the same 53-bit doubles, so each chip's generator
+    starts from ``random.Random(seed).getstate()``, and ``gauss``'s
+    Box-Muller pairs (cosine first, then the cached sine) are computed for a
+    block of samples at once. A chip with ``std == 0`` draws nothing (as the
+    board), so its entries are exactly 0.
+
+    Parameters
+    ----------
+    seeds, stds
+        Seed and standard deviation (C) per chip.
+    block
+        Samples drawn per refill (even).
+    """
+
+    def __init__(self, seeds: Sequence[int], stds: Sequence[float], block: int = 256) -> None:
+        self.std = np.asarray(stds, dtype=float)
+        self.noisy = np.flatnonzero(self.std > 0)
+        self.block = block + block % 2
+        self.generators = []
+        for i in self.noisy:
+            state = random.Random(int(seeds[i])).getstate()[1]
+            rs = np.random.RandomState()
+            rs.set_state(("MT19937", np.array(state[:624], dtype=np.uint32), state[624], 0, 0.0))
+            self.generators.append(rs)
+        self._buffer = np.zeros((self.std.size, 0))
+        self._k = 0
+
+    def draw(self) -> np.ndarray:
+        """The next sample's noise per chip, shape ``(N,)``."""
+        if self._k >= self._buffer.shape[1]:
+            self._refill()
+        out = self._buffer[:, self._k]
+        self._k += 1
+        return out
+
+    def _refill(self) -> None:
+        b = self.block
+        out = np.zeros((self.std.size, b))
+        if self.generators:
+            u = np.stack([rs.random_sample(b) for rs in self.generators])
+            angle = u[:, 0::2] * TWO_PI
+            radius = np.sqrt(-2.0 * np.log(1.0 - u[:, 1::2]))
+            z = np.empty_like(u)
+            z[:, 0::2] = np.cos(angle) * radius
+            z[:, 1::2] = np.sin(angle) * radius
+            out[self.noisy] = 0.0 + z * self.std[self.noisy, None]
+        self._buffer, self._k = out, 0
+
+
+class _Board:
+    """The simulated board's firmware for many chips (no faults, no watchdog)."""
+
+    def __init__(self, configs: Sequence[SimConfig]) -> None:
+        self.configs = configs
+        self.plant = build_batch_plant(configs)
+        sensors = [c.sensor for c in configs]
+        self.sensor = sensors[0]
+        electronics = {s.replace(r0_ohm=1.0, a_per_c=0.0, b_per_c2=0.0, name="") for s in sensors}
+        if len(electronics) != 1:
+            raise ConfigError(
+                "a batch needs one board: the chips' sensor electronics differ (only the film may)"
+            )
+        self.film = tuple(
+            np.array([getattr(s, k) for s in sensors]) for k in ("r0_ohm", "a_per_c", "b_per_c2")
+        )
+        self.dt = configs[0].sample_time_s
+        self.noise = GaussStreams([c.seed for c in configs], [c.noise_std_c for c in configs])
+        self.v_max = np.array([c.v_max_v for c in configs], dtype=float)
+        self.quad = np.array([c.supply_quadratic_per_v for c in configs], dtype=float)
+        self.overtemp_code = self.sensor.celsius_to_codes(
+            np.array([c.overtemp_c for c in configs], dtype=float), self.film
+        )
+        n = len(configs)
+        self.dac = np.zeros(n, dtype=np.int64)
+        self.fan = np.zeros(n, dtype=bool)
+        self.latched = np.zeros(n, dtype=bool)
+
+    def _check_temperature(self) -> None:
+        hot = self.sensor.celsius_to_codes(self.plant.temperature_c, self.film) >= self.overtemp_code
+        self.latched |= hot
+        self.dac = np.where(self.latched, 0, self.dac)
+
+    def exchange(self, dac: np.ndarray, running: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """One exchange for every chip: ``(adc_code, applied dac_code, latched)`` before the plant steps."""
+        self.dac = np.where(self.latched, 0, dac)
+        self._check_temperature()
+        latched = self.latched.copy()  # the status byte is made before the plant steps
+        t = self.plant.temperature_c + self.noise.draw()
+        adc = self.sensor.celsius_to_codes(t, self.film)
+        applied = np.where(self.latched, 0, self.dac)
+        v = applied * self.sensor.volts_per_code
+        v = v + self.quad * v * v
+        self.plant.step(np.minimum(np.maximum(v, 0.0), self.v_max), self.dt, self.fan)
+        self._check_temperature()
+        return adc, applied, latched
+
+
+class _MappedLaw:
+    """The law for every chip through CasADi's zero-copy buffers (state kept here, per chip)."""
+
+    def __init__(self, controller: Controller, n: int, params: np.ndarray) -> None:
+        law = controller.function
+        self.buffer, self.evaluate = compiled_law(controller, n).buffer()
+        n_state, n_diag = law.size1_in(2), law.size1_out(2)
+        # casadi matrices are column-major: an (m, n) block is numpy's (n, m) in C order
+        self.r, self.y = np.zeros(n), np.zeros(n)
+        self.state = np.zeros((n, n_state))
+        self.params = np.ascontiguousarray(np.tile(params, (n, 1)))
+        self.v, self.new_state, self.diag = np.zeros(n), np.zeros((n, n_state)), np.zeros((n, n_diag))
+        for i, a in enumerate((self.r, self.y, self.state, self.params)):
+            self.buffer.set_arg(i, memoryview(a))
+        for i, a in enumerate((self.v, self.new_state, self.diag)):
+            self.buffer.set_res(i, memoryview(a))
+
+    def step(self, setpoint: np.ndarray, measurement: np.ndarray, running: np.ndarray) -> tuple:
+        """``(v, diagnostics)`` for every chip; the state moves on for the running ones."""
+        self.r[:] = setpoint
+        self.y[:] = measurement
+        self.evaluate()
+        self.state[running] = self.new_state[running]
+        return self.v, self.diag
+
+
+class _Interlocks:
+    """The host interlocks of :class:`~thermo_casadi.runtime.safety.SafetyMonitor` that a batch can trip."""
+
+    def __init__(self, limits: SafetyLimits, dt_s: float, n: int) -> None:
+        self.limits = limits
+        self.dt = dt_s
+        self.over = np.zeros(n, dtype=np.int64)
+        self.last = np.full(n, np.nan)
+
+    def check(self, temperature: np.ndarray, latched: np.ndarray) -> tuple[np.ndarray, list[tuple[str, str]]]:
+        """Chips that trip now, and ``(reason, detail)`` for each chip (empty strings if none)."""
+        lim = self.limits
+        n = temperature.size
+        reasons = [("", "")] * n
+        trip = np.zeros(n, dtype=bool)
+        bad = ~np.isfinite(temperature)
+        self.over = np.where(temperature > lim.max_temperature_c, self.over + 1, 0)
+        hot = self.over >= lim.debounce_samples
+        with np.errstate(invalid="ignore"):
+            rate = (temperature - self.last) / self.dt
+        fast = np.isfinite(rate) & (np.abs(rate) > lim.max_rate_c_per_s)
+        for i in np.flatnonzero(latched | bad | hot | fast):
+            trip[i] = True
+            if latched[i]:
+                reasons[i] = ("board_fault", "the board's own over-temperature cutoff has latched")
+            elif bad[i]:
+                reasons[i] = ("sensor_fault", f"temperature reading is {temperature[i]}")
+            elif hot[i]:
+                reasons[i] = (
+                    "over_temperature",
+                    f"{temperature[i]:.2f} C > {lim.max_temperature_c:g} C for {self.over[i]} samples",
+                )
+            else:
+                reasons[i] = ("sensor_fault", f"temperature changes at {rate[i]:.0f} C/s")
+        self.last = temperature.copy()
+        return trip, reasons
+
+
+def simulate_batch(
+    controller: Controller,
+    configs: Sequence[SimConfig],
+    program: Program,
+    *,
+    params: Any = None,
+    final_hold_s: float = 10.0,
+    fan_policy: str = "always_on",
+    safety: SafetyLimits | None = None,
+    max_samples: int | None = None,
+) -> BatchResult:
+    """Run ``program`` with ``controller`` on every chip of ``configs`` at once.
+
+    Parameters
+    ----------
+    controller
+        The law (its ``casadi.Function``) and its model; ``model_following``,
+        ``linearizing`` or ``linear_v``.
+    configs
+        One simulated-board configuration per chip (one kind and structure,
+        the controller's sample time; faults are not simulated).
+    program
+        The PCR program.
+    params
+        Parameter vector of the law (default ``controller.params``).
+    final_hold_s
+        Length of a final ``hold_s: 0`` step.
+    fan_policy
+        ``always_on``, ``cooling`` or ``off``.
+    safety
+        Host interlock limits (default :class:`SafetyLimits`).
+    max_samples
+        Stop after this many samples (default: the program's estimate, x4, + 20 s).
+
+    Returns
+    -------
+    BatchResult
+
+    Raises
+    ------
+    ConfigError
+        Mixed plants, a sample time other than the controller's, faults in a
+        plant, or an unknown fan policy.
+    """
+    if fan_policy not in FAN_POLICIES:
+        raise ConfigError(f"fan_policy = {fan_policy!r}: expected one of {', '.join(FAN_POLICIES)}")
+    if not configs:
+        raise ConfigError("a batch needs at least one chip")
+    dt = controller.dt_s
+    for c in configs:
+        if abs(c.sample_time_s - dt) > 1e-12:
+            raise ConfigError(
+                f"plant {c.name}: sample_time_s = {c.sample_time_s}: expected the controller's {dt} s"
+            )
+        if c.faults != type(c.faults)():
+            raise ConfigError(f"plant {c.name}: faults are not simulated in a batch; remove 'faults:'")
+    n = len(configs)
+    safety = safety or SafetyLimits()
+    p = np.asarray(controller.params if params is None else params, dtype=float)
+    law = _MappedLaw(controller, n, p)
+    init = controller.init_function.map(n)
+    q_domain = controller.options.kind in ("linearizing", "model_following")
+    host = [c.sensor for c in configs]  # the host knows each chip's calibration (as run --plant does)
+    cal = host[0]
+    film = tuple(np.array([getattr(s, k) for s in host]) for k in ("r0_ohm", "a_per_c", "b_per_c2"))
+    board = _Board(configs)
+    seq = BatchSequencer(program, n, final_hold_s=final_hold_s)
+    interlocks = _Interlocks(safety, dt, n)
+    limit = max_samples or math.ceil((program.estimate_duration_s(start_c=25.0) * 4 + 20.0) / dt)
+    running = np.ones(n, dtype=bool)
+    rows = np.zeros(n, dtype=np.int64)
+    status = ["completed"] * n
+    reasons: list[str | None] = [None] * n
+    details: list[str | None] = [None] * n
+    fan: np.ndarray | None = None
+    v = np.zeros(n)
+    columns: dict[str, list[np.ndarray]] = {name: [] for name in BATCH_COLUMNS}
+    adc, applied, latched = board.exchange(np.zeros(n, dtype=np.int64), running)
+    for k in range(limit):
+        t_s = k * dt
+        if k > 0:
+            adc, applied, latched = board.exchange(cal.volts_to_dacs(v), running)
+        temperature = cal.codes_to_celsius(adc, film)
+        trip, why = interlocks.check(temperature, latched)
+        if trip.any():
+            for i in np.flatnonzero(trip & running):
+                status[i], (reasons[i], details[i]) = "tripped", why[i]
+            running &= ~trip
+        cmd = seq.update(t_s, temperature, running)
+        running &= cmd.active
+        if not running.any():
+            break
+        if k == 0:
+            law.state[:] = np.array(init(cmd.setpoint_c[None, :], temperature[None, :], p)).T
+        out_v, diag = law.step(cmd.setpoint_c, temperature, running)
+        v = np.where(running, out_v, 0.0)
+        want = fan_wanted(fan_policy, cmd.setpoint_c, temperature)
+        fan = want.copy() if fan is None else np.where(running, want, fan)
+        board.fan = fan
+        q = diag[:, 2] if q_domain else np.asarray(controller.model.q_of_v(v), dtype=float)
+        row = (
+            np.full(n, t_s),
+            cmd.setpoint_c,
+            cmd.target_c,
+            temperature,
+            applied * cal.volts_per_code,
+            v,
+            q,
+            diag[:, 5],
+            diag[:, 4],
+            adc,
+            applied,
+            fan,
+            cmd.step,
+        )
+        for name, value in zip(BATCH_COLUMNS, row, strict=True):
+            columns[name].append(np.array(value, dtype=float))
+        rows += running
+    stacked = {name: np.array(col) if col else np.zeros((0, n)) for name, col in columns.items()}
+    past_end = np.arange(len(columns["t_s"]))[:, None] >= rows[None, :]
+    for col in stacked.values():
+        col[past_end] = np.nan
+    return BatchResult(stacked, rows, status, reasons, details)

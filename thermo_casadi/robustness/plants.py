@@ -1,0 +1,113 @@
+"""Many simulated chips stepped together: the plant physics of :mod:`thermo_casadi.plant` on arrays.
+
+A batch holds one plant kind (Hammerstein or thermal network) of one
+structure; each chip has its own parameters. The arithmetic is the
+single-chip plants' (the Hammerstein exact ZOH from the model's own
+discretisation, the network's :func:`~thermo_casadi.plant.network.network_rk4`),
+so chip ``i`` of a batch follows the same trajectory as
+:class:`~thermo_casadi.plant.HammersteinPlant` or
+:class:`~thermo_casadi.plant.ThermalNetworkPlant` built from its parameters.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import fields
+from typing import Protocol
+
+import numpy as np
+
+from ..errors import ConfigError
+from ..model import HammersteinModel
+from ..plant import NetworkParams
+from ..plant.network import network_rk4
+
+
+class BatchPlant(Protocol):
+    """Chips advanced together under held heater voltages."""
+
+    @property
+    def temperature_c(self) -> np.ndarray:
+        """True temperature of each chip's sensor node, shape ``(N,)``."""
+        ...
+
+    def step(self, voltage_v: np.ndarray, dt_s: float, fan_on: np.ndarray) -> None:
+        """Advance every chip by ``dt_s`` with its own voltage and fan state."""
+        ...
+
+
+class HammersteinBatch:
+    """``x <- Ad x + Bd q(v)`` for chips with their own model parameters (one structure).
+
+    Parameters
+    ----------
+    models
+        One model per chip; all of one structure.
+    dt_s
+        The step length (the board's sample time).
+    """
+
+    def __init__(self, models: Sequence[HammersteinModel], dt_s: float) -> None:
+        structures = {m.structure for m in models}
+        if len(structures) != 1:
+            raise ConfigError(
+                f"a batch of Hammerstein chips needs one structure, got {len(structures)}: "
+                + ", ".join(sorted(s.label for s in structures))
+            )
+        self.structure = models[0].structure
+        mats = [m.discretise(round(dt_s, 9)) for m in models]
+        self.Ad = np.stack([a for a, _ in mats])  # (N, n, n)
+        self.Bd = np.stack([b.ravel() for _, b in mats])  # (N, n)
+        self.theta = np.stack([m.theta for m in models], axis=1)  # (P, N): columns per chip
+        self.ambient_c = np.array([m.ambient_c for m in models], dtype=float)
+        self.x = np.zeros((len(models), self.structure.n))
+
+    @property
+    def temperature_c(self) -> np.ndarray:
+        """Output ``C x + ambient`` (``C`` picks the last state)."""
+        return self.x[:, -1] + self.ambient_c
+
+    def step(self, voltage_v: np.ndarray, dt_s: float, fan_on: np.ndarray) -> None:
+        """One zero-order-hold step (the fan does not change a Hammerstein chip)."""
+        s = self.structure
+        q = np.asarray(s.q_of_u(s.u_of_v(voltage_v), self.theta), dtype=float)
+        bq = self.Bd * q[:, None]
+        x = self.x
+        n = s.n
+        # the row-by-column sum in the order numpy's matmul uses for the single chip
+        new = np.empty_like(x)
+        for i in range(n):
+            acc = self.Ad[:, i, 0] * x[:, 0]
+            for j in range(1, n):
+                acc = acc + self.Ad[:, i, j] * x[:, j]
+            new[:, i] = acc
+        self.x = new + bq
+
+
+class NetworkBatch:
+    """The two-node thermal network for chips with their own :class:`NetworkParams`.
+
+    Parameters
+    ----------
+    params
+        One parameter set per chip.
+    """
+
+    def __init__(self, params: Sequence[NetworkParams]) -> None:
+        self.params = NetworkParams(
+            **{
+                f.name: np.array([getattr(p, f.name) for p in params], dtype=float)
+                for f in fields(NetworkParams)
+            }
+        )
+        self.t1 = self.params.ambient_c.copy()
+        self.t2 = self.params.ambient_c.copy()
+
+    @property
+    def temperature_c(self) -> np.ndarray:
+        """Temperature of node 1 (the film) per chip."""
+        return self.t1
+
+    def step(self, voltage_v: np.ndarray, dt_s: float, fan_on: np.ndarray) -> None:
+        """RK4 over ``dt_s`` with the single chip's sub-steps."""
+        self.t1, self.t2 = network_rk4(self.params, self.t1, self.t2, voltage_v, dt_s, fan_on, 1)
