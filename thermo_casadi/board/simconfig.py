@@ -148,6 +148,36 @@ class SimConfig:
         return out
 
 
+def plant_file_dict(config: SimConfig) -> dict[str, Any]:
+    """``config`` as a plant file mapping (what :func:`sim_config_from_reader` reads back to an equal config).
+
+    Written for chips made in memory (a robustness batch's worst case) so
+    they can be replayed with ``run --plant``. Faults are left out.
+    """
+    from dataclasses import asdict
+
+    out: dict[str, Any] = {"kind": config.kind, "name": config.name, "description": config.description}
+    if config.model is not None:
+        out.update(
+            structure=config.model.structure.as_dict(),
+            params={k: float(v) for k, v in config.model.params.items()},
+            ambient_c=float(config.model.ambient_c),
+        )
+    if config.network is not None:
+        out.update({k: float(v) for k, v in asdict(config.network).items()})
+    out.update(
+        noise_std_c=float(config.noise_std_c),
+        v_max_v=float(config.v_max_v),
+        seed=int(config.seed),
+        supply_quadratic_per_v=float(config.supply_quadratic_per_v),
+        sample_time_s=float(config.sample_time_s),
+        watchdog_s=float(config.watchdog_s),
+        overtemp_c=float(config.overtemp_c),
+        sensor=config.sensor.to_dict(),
+    )
+    return out
+
+
 def default_sim_config() -> SimConfig:
     """Paper model 4, v_max 3.5 V, noise 0.02 C, ambient 25 C: ``configs/plants/paper_model4.yaml``."""
     return SimConfig(kind="hammerstein", model=default_model(), name="paper_model4", source="built-in")

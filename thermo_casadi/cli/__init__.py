@@ -24,6 +24,7 @@ from . import (
     identify_cmd,
     limits_cmd,
     model_cmd,
+    robustness_cmd,
     run_cmd,
     tune_cmd,
 )
@@ -41,6 +42,7 @@ COMMAND_MODULES = [
     gui_cmd,
     demo_cmd,
     limits_cmd,
+    robustness_cmd,
 ]
 
 

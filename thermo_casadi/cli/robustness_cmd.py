@@ -1,0 +1,118 @@
+"""``thermo-casadi robustness``: one controller over a batch of chips (Monte Carlo), in process or on Dask."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from ..board.simconfig import load_sim_config
+from ..errors import ConfigError
+from ..model import load_model
+from ..pcr.program import load_program
+from ..robustness.controller import resolve_controller
+from ..robustness.evaluate import Spec, parse_spec
+from ..robustness.execute import SCHEDULER_ENV
+from ..robustness.spread import batch_from_identification, batch_from_spread, load_fitted_model, load_spread
+from ..robustness.study import StudySettings, run_study
+
+DEFAULT_PROGRAM = Path(__file__).resolve().parents[2] / "configs" / "pcr" / "paper_fig10.yaml"
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add the ``robustness`` command."""
+    p = sub.add_parser(
+        "robustness",
+        help="run one controller on a batch of chips (Monte Carlo over a spread or a fit's covariance)",
+        description="Draw a batch of chips from a spread YAML and / or an identification's covariance, "
+        "run the program on every chip with the same controller (in-process batch simulation of the "
+        "lock-step board, on Dask when installed), and write robustness.json, summary.txt, "
+        "robustness.png and worst_plant.yaml (replay it with: run --plant worst_plant.yaml).",
+    )
+    p.add_argument(
+        "--program", type=Path, default=None, help="PCR program YAML (default configs/pcr/paper_fig10.yaml)"
+    )
+    p.add_argument(
+        "--controller",
+        default=None,
+        help="preset name (default, paper, paper_no_antiwindup, linear_pi), gains.json, NAME:gains.json, "
+        "or a codegen folder (default: 'default', ITSE-tuned on the model)",
+    )
+    p.add_argument(
+        "--model", type=Path, help="model YAML for the controller (default: gains.json's, else model 4)"
+    )
+    p.add_argument(
+        "--spread", type=Path, help="spread YAML (relative / absolute spreads per plant parameter)"
+    )
+    p.add_argument(
+        "--from-identification",
+        type=Path,
+        metavar="RESULT_JSON",
+        help="sample the model parameters from this identification's covariance",
+    )
+    p.add_argument("--fit", help="with --from-identification: which model (default: the selected one)")
+    p.add_argument(
+        "--plant", type=Path, help="base chip (plant YAML; default: the spread's plant, else model 4)"
+    )
+    p.add_argument("--samples", type=int, default=1000, help="chips to draw (default 1000)")
+    p.add_argument(
+        "--seed", type=int, default=0, help="seed of the draws and of every chip's noise (default 0)"
+    )
+    p.add_argument(
+        "--spec",
+        default="",
+        help="overshoot=C,hold=C,after=S (default: the paper's overshoot=0.8,hold=0.1,after=3)",
+    )
+    p.add_argument(
+        "--scheduler",
+        help=f"Dask scheduler address, e.g. tcp://HOST:8786 (default ${SCHEDULER_ENV}, else a LocalCluster)",
+    )
+    p.add_argument(
+        "--workers", type=int, help="LocalCluster worker processes (default: one per core; 1 = no Dask)"
+    )
+    p.add_argument("--chunk-size", type=int, help="chips per chunk (default: ~4 chunks per worker, <= 250)")
+    p.add_argument("--final-hold", type=float, default=10.0, help="seconds of a final 'hold_s: 0' step (10)")
+    p.add_argument("--no-plots", action="store_true", help="skip robustness.png")
+    p.add_argument("--out", type=Path, default=Path("out/robustness"), help="output folder (out/robustness)")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Draw the batch, run it, write the folder; exit 0 (the fraction in spec is reported, not judged)."""
+    if args.samples < 1:
+        raise ConfigError(f"--samples = {args.samples}: expected an integer >= 1")
+    if args.spread is None and args.from_identification is None:
+        raise ConfigError("robustness: give --spread FILE and / or --from-identification result.json")
+    program = load_program(args.program or DEFAULT_PROGRAM)
+    spec = parse_spec(args.spec, Spec())
+    base = load_sim_config(args.plant) if args.plant else None
+    spread = load_spread(args.spread, base) if args.spread else None
+    if args.from_identification:
+        fitted = load_fitted_model(args.from_identification, args.fit)
+        batch = batch_from_identification(fitted, args.samples, args.seed, base=base, spec=spread)
+        nominal_model = fitted.model
+        board = (spread.base if spread else base) or load_sim_config(None)
+        nominal = board.replace(
+            kind="hammerstein", model=fitted.model.replace(dt_s=board.sample_time_s), network=None
+        )
+    else:
+        assert spread is not None
+        batch = batch_from_spread(spread, args.samples, args.seed)
+        nominal = spread.base
+        nominal_model = nominal.model
+    model = load_model(args.model) if args.model else nominal_model
+    recipe = resolve_controller(
+        args.controller, model=model, v_max=nominal.sensor.v_max_v, dt_s=nominal.sample_time_s
+    )
+    settings = StudySettings(
+        spec=spec,
+        final_hold_s=args.final_hold,
+        scheduler=args.scheduler,
+        workers=args.workers,
+        chunk_size=args.chunk_size,
+        plots=not args.no_plots,
+    )
+    run_study(
+        recipe, program, batch, args.out, settings, requested=args.samples, seed=args.seed, nominal=nominal
+    )
+    print(f"wrote {args.out}/ (robustness.json, summary.txt, robustness.png, worst_plant.yaml)")
+    return 0

@@ -1,0 +1,170 @@
+"""The human side of a robustness study: ``summary.txt``, ``robustness.png``, ``worst_plant.yaml``."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..board.simconfig import SimConfig
+from ..pcr.program import Program
+from ..plotting import new_figure, save_figure
+from .batch import simulate_batch
+from .controller import ControllerRecipe, build_from_recipe
+
+#: Figures summarised by quantiles: key, label, unit.
+FIGURES = (
+    ("overshoot_c", "overshoot", "C"),
+    ("hold_error_c", "hold error from {after:g} s after a step", "C"),
+    ("hold_error_min_time_c", "hold error from minimum time + 1 s", "C"),
+    ("settling_ratio", "settling time / minimum time", "x"),
+    ("cycle_time_s", "cycle time", "s"),
+)
+QUANTILES = (0.05, 0.5, 0.95)
+WORST_TRACES = 5
+
+
+def _values(samples: list[dict[str, Any]], key: str) -> np.ndarray:
+    return np.array([s[key] for s in samples if s.get(key) is not None], dtype=float)
+
+
+def summary_text(payload: dict[str, Any]) -> str:
+    """``summary.txt``: the batch, the quantiles of each figure, the fraction in spec, the worst chip."""
+    spec = payload["spec"]
+    samples = payload["samples"]
+    lines = [
+        f"robustness of {payload['controller']['label']} on {payload['program']['name']}",
+        f"batch: {payload['source']}",
+        f"samples: {payload['samples_requested']} drawn, {len(payload['rejected'])} rejected "
+        f"(not run), {payload['samples_run']} run (seed {payload['seed']})"
+        + ("" if payload["complete"] else "  [INCOMPLETE: interrupted]"),
+        f"spec: overshoot <= {spec['max_overshoot_c']:g} C, |error| <= {spec['max_hold_error_c']:g} C "
+        f"from {spec['hold_after_s']:g} s after each step, every transition settled",
+        "",
+        f"{'figure':44s} {'p5':>9s} {'median':>9s} {'p95':>9s} {'max':>9s}",
+    ]
+    for key, label, unit in FIGURES:
+        v = _values(samples, key)
+        name = f"{label.format(after=spec['hold_after_s'])} ({unit})"
+        if v.size == 0:
+            lines.append(f"{name:44s} {'-':>9s}")
+            continue
+        q = [float(np.quantile(v, p)) for p in QUANTILES]
+        lines.append(f"{name:44s} " + " ".join(f"{x:9.3f}" for x in (*q, float(v.max()))))
+    n = payload["samples_run"]
+    if n:
+        ok = payload["in_spec"]
+        lines += ["", f"in spec: {ok} of {n} chips = {100.0 * ok / n:.1f} %"]
+        tripped = sum(1 for s in samples if s["status"] != "completed")
+        if tripped:
+            lines.append(f"tripped: {tripped} chips (an interlock stopped the run)")
+    if payload["rejected"]:
+        reasons: dict[str, int] = {}
+        for r in payload["rejected"]:
+            key = r["reason"].split(":")[0]
+            reasons[key] = reasons.get(key, 0) + 1
+        lines.append("rejected draws: " + ", ".join(f"{k}: {v}" for k, v in sorted(reasons.items())))
+    worst = payload.get("worst")
+    if worst:
+        lines += [
+            "",
+            f"worst chip: {worst['index']} (overshoot {worst['overshoot_c']} C, hold error "
+            f"{worst['hold_error_c']} C, in spec {worst['in_spec']}) -> {worst['plant_file']}",
+        ]
+    ex = payload["execution"]
+    lines.append(
+        f"ran: {ex['mode']}, {ex['workers']} worker(s), {ex['chunks']} chunks, {ex['wall_s']:.1f} s"
+        + (f" ({ex['note']})" if ex["note"] else "")
+    )
+    return "\n".join(lines) + "\n"
+
+
+def write_report(
+    out: Path,
+    payload: dict[str, Any],
+    recipe: ControllerRecipe,
+    program: Program,
+    batch: Any,
+    settings: Any,
+    nominal: SimConfig | None,
+    log: Callable[[str], None] = print,
+) -> None:
+    """Write ``worst_plant.yaml``, ``summary.txt`` and ``robustness.png``; add ``worst`` to the JSON."""
+    from ..serialize import write_json
+    from .study import JSON_NAME, ranking_key, write_worst_plant
+
+    samples = payload["samples"]
+    spec = settings.spec
+    ranked = sorted(samples, key=lambda s: -ranking_key(s, spec))
+    chips = {p["index"]: c for p, c in zip(batch.parameters, batch.chips, strict=True)}
+    if ranked:
+        worst = ranked[0]
+        path = write_worst_plant(out, chips[worst["index"]], worst)
+        payload["worst"] = {**{k: worst[k] for k in ("index", "overshoot_c", "hold_error_c", "in_spec")}}
+        payload["worst"]["plant_file"] = str(path)
+        write_json(out / JSON_NAME, payload)
+    text = summary_text(payload)
+    (out / "summary.txt").write_text(text, encoding="utf-8")
+    log(text.rstrip())
+    if settings.plots and ranked:
+        shown = [chips[s["index"]] for s in ranked[:WORST_TRACES]]
+        labels = [f"chip {s['index']}" for s in ranked[:WORST_TRACES]]
+        if nominal is not None and nominal.kind == shown[0].kind:
+            shown.append(nominal)
+            labels.append("nominal")
+        traces = simulate_batch(
+            build_from_recipe(recipe),
+            shown,
+            program,
+            params=recipe.params,
+            final_hold_s=settings.final_hold_s,
+            fan_policy=settings.fan_policy,
+        )
+        plot_study(out / "robustness.png", payload, traces, labels)
+
+
+def plot_study(path: Path, payload: dict[str, Any], traces: Any, labels: list[str]) -> Path:
+    """Histograms of the figures (spec limits marked) over the worst runs' traces against the nominal."""
+    fig, axes = new_figure(3, 2, width=11.0, height=10.0, sharex=False)
+    spec = payload["spec"]
+    samples = payload["samples"]
+    limits = {"overshoot_c": spec["max_overshoot_c"], "hold_error_c": spec["max_hold_error_c"]}
+    for ax, (key, label, unit) in zip(axes[:4], FIGURES[:4], strict=True):
+        v = _values(samples, key)
+        if v.size:
+            ax.hist(v, bins=40, color="tab:blue", alpha=0.8)
+        if key in limits:
+            ax.axvline(limits[key], color="tab:red", ls="--", label="spec")
+            ax.legend(loc="upper right")
+        ax.set_xlabel(f"{label.format(after=spec['hold_after_s'])} ({unit})")
+        ax.set_ylabel("chips")
+    gs = axes[4].get_gridspec()
+    for ax in axes[4:]:
+        ax.remove()
+    ax = fig.add_subplot(gs[2, :])
+    ax.grid(True, alpha=0.3)
+    for i, label in enumerate(labels):
+        log = traces.log(i)
+        nominal = label == "nominal"
+        ax.plot(
+            log["t_s"],
+            log["temperature_c"],
+            color="black" if nominal else None,
+            lw=1.6 if nominal else 0.9,
+            label=label,
+            zorder=3 if nominal else 2,
+        )
+    first = traces.log(0)
+    ax.plot(first["t_s"], first["target_c"], color="gray", ls=":", lw=1.0, label="target")
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("temperature (C)")
+    ax.legend(loc="lower right", ncol=4, fontsize=8)
+    n = payload["samples_run"]
+    frac = f"{100.0 * payload['in_spec'] / n:.1f} %" if n else "-"
+    fig.suptitle(
+        f"{payload['controller']['label']} on {payload['program']['name']}: {n} chips, {frac} in spec; "
+        f"the {len(labels) - labels.count('nominal')} worst runs"
+    )
+    return save_figure(fig, path)
