@@ -1,0 +1,194 @@
+"""thermo-casadi robustness: sampling, the study's files, replay of the worst chip, Dask vs one process."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from thermo_casadi.cli import main
+from thermo_casadi.errors import ConfigError
+from thermo_casadi.model import default_model
+from thermo_casadi.pcr.program import program_from_dict
+from thermo_casadi.robustness import execute
+from thermo_casadi.robustness.controller import resolve_controller
+from thermo_casadi.robustness.evaluate import Spec, parse_spec
+from thermo_casadi.robustness.spread import (
+    batch_from_identification,
+    batch_from_spread,
+    draw_from_covariance,
+    load_fitted_model,
+    load_spread,
+)
+from thermo_casadi.robustness.study import StudySettings, run_study
+
+REPO = Path(__file__).resolve().parents[1]
+SHORT = {
+    "name": "short",
+    "stages": [{"steps": [{"temperature_c": 60, "hold_s": 3.5}, {"temperature_c": 90, "hold_s": 3.5}]}],
+}
+
+
+def _result_json(tmp_path: Path, std_scale: float = 1.0) -> Path:
+    """A result.json as ``identify`` writes it: model 4 with correlated standard errors, ambient estimated."""
+    m = default_model()
+    names = ["a1", "a2", "b1", "b2", "p1", "ambient_c", "x0_e_1"]
+    estimated = {**dict(m.params), "ambient_c": 24.8, "x0_e_1": 0.3}
+    std = dict(zip(names, np.array([0.03, 0.004, 0.1, 0.03, 0.0004, 0.05, 0.2]) * std_scale, strict=True))
+    corr = np.eye(len(names))
+    corr[0, 1] = corr[1, 0] = 0.8  # a1 and a2 move together
+    corr[2, 3] = corr[3, 2] = -0.5
+    corr[1, 3] = corr[3, 1] = 0.3
+    assert np.linalg.eigvalsh(corr).min() > 0  # a real covariance
+    entry = {
+        "name": "m4",
+        "structure": m.structure.as_dict(),
+        "params": dict(m.params),
+        "ambient_c": 24.8,
+        "dt_s": 0.055,
+        "estimated": estimated,
+        "std_all": std,
+        "correlation": {"names": names, "matrix": corr.tolist()},
+    }
+    path = tmp_path / "result.json"
+    path.write_text(json.dumps({"models": [entry], "selected": "m4"}), encoding="utf-8")
+    return path
+
+
+def test_covariance_draws_match_the_fit(tmp_path):
+    fitted = load_fitted_model(_result_json(tmp_path))
+    assert fitted.names == ("a1", "a2", "b1", "b2", "p1", "ambient_c")  # the initial state is not a chip's
+    draws = draw_from_covariance(fitted, 10_000, np.random.default_rng(3))
+    std = np.sqrt(np.diag(fitted.covariance))
+    # 10,000 draws: the mean within 4 standard errors, the covariance within 5 % of each std product
+    assert np.all(np.abs(draws.mean(axis=0) - fitted.mean) < 4 * std / 100)
+    cov = np.cov(draws.T)
+    # each entry within 4 % of the product of the stds (the sampling error is ~1 %)
+    np.testing.assert_array_less(np.abs(cov - fitted.covariance), 0.04 * np.outer(std, std))
+    assert np.allclose(np.sqrt(np.diag(cov)) / std, 1.0, atol=0.03)
+    corr = np.corrcoef(draws.T)
+    assert corr[0, 1] == pytest.approx(0.8, abs=0.02) and corr[2, 3] == pytest.approx(-0.5, abs=0.02)
+
+
+def test_unstable_draws_are_counted_and_not_run(tmp_path):
+    # a fit so uncertain that a2 (the product of the poles) often comes out negative
+    fitted = load_fitted_model(_result_json(tmp_path, std_scale=80.0))
+    n = 300
+    batch = batch_from_identification(fitted, n, seed=5)
+    draws = draw_from_covariance(fitted, n, np.random.default_rng(5))
+    a = draws[:, :2]
+    unstable = np.count_nonzero((a[:, 0] <= 0) | (a[:, 1] <= 0))  # 2nd order: stable iff a1, a2 > 0
+    assert unstable > 20
+    unstable_rejected = [r for r in batch.rejected if r["reason"].startswith("unstable")]
+    assert len(unstable_rejected) == unstable
+    assert len(batch.chips) + len(batch.rejected) == n
+    assert all(c.model.poles().real.max() < 0 for c in batch.chips)
+
+
+def test_spread_yaml_errors_name_the_key(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("parameters:\n  gain: {relative: 0.1, absolute: 1}\n", encoding="utf-8")
+    with pytest.raises(ConfigError, match="gain"):
+        load_spread(bad)
+    bad.write_text("parameters:\n  gian: {relative: 0.1}\n", encoding="utf-8")
+    with pytest.raises(ConfigError, match="gian"):
+        load_spread(bad)
+    with pytest.raises(ConfigError, match="hold"):
+        parse_spec("hold=abc")
+
+
+def test_time_scale_and_gain_spread_keep_what_they_should():
+    spec = load_spread(REPO / "configs" / "robustness" / "paper_batch.yaml")
+    batch = batch_from_spread(spec, 50, seed=1)
+    nominal = default_model()
+    slow = [c.model.poles().real.max() / nominal.poles().real.max() for c in batch.chips]
+    gains = [c.model.dc_gain() / nominal.dc_gain() for c in batch.chips]
+    assert min(slow) >= 1 / 1.1 - 1e-9 and max(slow) <= 1 / 0.9 + 1e-9  # poles / k, k in [0.9, 1.1]
+    assert min(gains) >= 0.92 - 1e-9 and max(gains) <= 1.08 + 1e-9
+    assert len({c.seed for c in batch.chips}) == 50  # each chip its own noise stream
+
+
+def _small_study(tmp_path, name, workers, chunk_size=2, n=6):
+    spec = load_spread(REPO / "configs" / "robustness" / "paper_batch.yaml")
+    batch = batch_from_spread(spec, n, seed=2)
+    recipe = resolve_controller("default")
+    settings = StudySettings(spec=Spec(), workers=workers, chunk_size=chunk_size, plots=False)
+    out = tmp_path / name
+    run_study(recipe, program_from_dict(SHORT), batch, out, settings, seed=2, log=lambda _: None)
+    return json.loads((out / "robustness.json").read_text(encoding="utf-8"))
+
+
+def test_interrupted_study_keeps_a_partial_json(tmp_path, monkeypatch):
+    calls = []
+    real = execute.run_chunk
+
+    def flaky(task):
+        calls.append(task)
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        return real(task)
+
+    monkeypatch.setattr(execute, "run_chunk", flaky)
+    with pytest.raises(KeyboardInterrupt):
+        _small_study(tmp_path, "partial", workers=1)
+    data = json.loads((tmp_path / "partial" / "robustness.json").read_text(encoding="utf-8"))
+    assert data["complete"] is False and data["samples_run"] == 2
+    assert [s["index"] for s in data["samples"]] == [0, 1]
+    assert all("parameters" in s and "b2" in s["parameters"] for s in data["samples"])
+
+
+@pytest.mark.slow
+def test_dask_two_workers_give_the_same_json_as_one_process(tmp_path):
+    pytest.importorskip("dask.distributed")
+    one = _small_study(tmp_path, "one", workers=1)
+    two = _small_study(tmp_path, "two", workers=2)
+    assert one["execution"]["mode"] == "single-process" and two["execution"]["mode"] == "dask"
+    assert two["execution"]["workers"] == 2 and two["execution"]["chunks"] == 3
+    for d in (one, two):
+        d.pop("execution")
+        d["worst"].pop("plant_file")  # in each run's own folder
+    assert one == two
+
+
+@pytest.mark.slow
+def test_worst_chip_replays_with_run_plant(tmp_path, capsys):
+    program = tmp_path / "short.yaml"
+    program.write_text(yaml.safe_dump(SHORT), encoding="utf-8")
+    out = tmp_path / "rob"
+    code = main(
+        [
+            "robustness",
+            "--spread",
+            str(REPO / "configs" / "robustness" / "paper_batch.yaml"),
+            "--program",
+            str(program),
+            "--samples",
+            "8",
+            "--seed",
+            "4",
+            "--workers",
+            "1",
+            "--out",
+            str(out),
+        ]
+    )
+    assert code == 0
+    for name in ("robustness.json", "summary.txt", "robustness.png", "worst_plant.yaml"):
+        assert (out / name).is_file()
+    data = json.loads((out / "robustness.json").read_text(encoding="utf-8"))
+    replay_dir = tmp_path / "replay"
+    worst = next(s for s in data["samples"] if s["index"] == data["worst"]["index"])
+    assert "in spec:" in (out / "summary.txt").read_text(encoding="utf-8")
+    assert (
+        main(
+            ["run", str(program), "--plant", str(out / "worst_plant.yaml"), "--out", str(tmp_path / "replay")]
+        )
+        == 0
+    )
+    replay = json.loads((replay_dir / "metrics.json").read_text(encoding="utf-8"))["run"]
+    assert replay["worst_overshoot_c"] == pytest.approx(worst["overshoot_c"], abs=1e-6)
+    assert replay["worst_error_after_s_c"] == pytest.approx(worst["hold_error_c"], abs=1e-6)
+    assert replay["samples"] == worst["samples"]
