@@ -56,7 +56,23 @@ class ControllerRecipe:
 
 
 def recipe_of(controller: Controller, label: str, gains: Gains, params: Any = None) -> ControllerRecipe:
-    """The recipe of a built controller (``gains`` as given to the builder, before any conversion)."""
+    """The recipe of a built controller.
+
+    Parameters
+    ----------
+    controller
+        The built law.
+    label
+        Name for reports.
+    gains
+        The gains as given to the builder (before a ``linear_v`` conversion).
+    params
+        The parameter vector the law runs with (``None``: as built).
+
+    Returns
+    -------
+    ControllerRecipe
+    """
     return ControllerRecipe(
         label=label,
         model=controller.model.to_dict(),

@@ -90,7 +90,26 @@ def chip_figures(
     min_times: Mapping[tuple[float, float], float],
     band_c: float = 0.5,
 ) -> dict[str, Any]:
-    """The figures of one chip's run (JSON-ready), ``in_spec`` included."""
+    """The figures of one chip's run (JSON-ready), ``in_spec`` included.
+
+    Parameters
+    ----------
+    log
+        The chip's log columns (``t_s``, ``target_c``, ``temperature_c``, ``voltage_v``).
+    status
+        ``completed`` or ``tripped``.
+    spec
+        What the chip must meet.
+    min_times
+        ``{(from_c, to_c): seconds}`` on the controller's model.
+    band_c
+        Settling band in C.
+
+    Returns
+    -------
+    dict
+        See the module docstring.
+    """
     metrics = run_metrics(log, band=band_c, error_after_s=spec.hold_after_s)
     program = [s for s in metrics["transitions"] if not s["warmup"]]
     t = np.asarray(log["t_s"], dtype=float)

@@ -102,7 +102,29 @@ def make_tasks(
     fan_policy: str = "always_on",
     band_c: float = 0.5,
 ) -> list[ChunkTask]:
-    """Cut ``chips`` (``(index, SimConfig)``) into tasks of ``chunk_size`` chips."""
+    """Cut ``chips`` into tasks of ``chunk_size`` chips.
+
+    Parameters
+    ----------
+    recipe
+        The controller.
+    program
+        The program.
+    chips
+        ``(index, SimConfig)`` per chip.
+    spec
+        The spec.
+    min_times
+        ``{(from_c, to_c): seconds}``.
+    chunk_size
+        Chips per task.
+    final_hold_s, fan_policy, band_c
+        As in :class:`ChunkTask`.
+
+    Returns
+    -------
+    list of ChunkTask
+    """
     if chunk_size < 1:
         raise ConfigError(f"chunk size = {chunk_size!r}: expected an integer >= 1")
     program_dict = program_to_dict(program)

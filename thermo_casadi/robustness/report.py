@@ -91,7 +91,27 @@ def write_report(
     nominal: SimConfig | None,
     log: Callable[[str], None] = print,
 ) -> None:
-    """Write ``worst_plant.yaml``, ``summary.txt`` and ``robustness.png``; add ``worst`` to the JSON."""
+    """Write ``worst_plant.yaml``, ``summary.txt`` and ``robustness.png``; add ``worst`` to the JSON.
+
+    Parameters
+    ----------
+    out
+        The output folder.
+    payload
+        The ``robustness.json`` content (gets a ``worst`` entry).
+    recipe
+        The controller (re-simulates the worst chips for their traces).
+    program
+        The program.
+    batch
+        The :class:`~thermo_casadi.robustness.spread.Batch`.
+    settings
+        The study's settings.
+    nominal
+        The nominal chip, drawn against the worst ones.
+    log
+        Where the summary is printed.
+    """
     from ..serialize import write_json
     from .study import JSON_NAME, ranking_key, write_worst_plant
 
@@ -126,7 +146,23 @@ def write_report(
 
 
 def plot_study(path: Path, payload: dict[str, Any], traces: Any, labels: list[str]) -> Path:
-    """Histograms of the figures (spec limits marked) over the worst runs' traces against the nominal."""
+    """Histograms of the figures (spec limits marked) over the worst runs' traces against the nominal.
+
+    Parameters
+    ----------
+    path
+        The PNG to write.
+    payload
+        The ``robustness.json`` content.
+    traces
+        A :class:`~thermo_casadi.robustness.batch.BatchResult` of the chips to draw.
+    labels
+        One label per chip of ``traces`` (``"nominal"`` is drawn in black).
+
+    Returns
+    -------
+    Path
+    """
     fig, axes = new_figure(3, 2, width=11.0, height=10.0, sharex=False)
     spec = payload["spec"]
     samples = payload["samples"]

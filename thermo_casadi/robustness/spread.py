@@ -364,7 +364,22 @@ def batch_from_identification(
 ) -> Batch:
     """``n`` chips whose models are drawn from the fitted covariance; a spread (ambient, noise ...) on top.
 
-    ``base`` gives the board around the model (default: the default simulated board).
+    Parameters
+    ----------
+    fitted
+        The identified model and its covariance.
+    n
+        Draws.
+    seed
+        Seed of the draws and of the chips' noise.
+    base
+        The board around the model (default: the default simulated board).
+    spec
+        A spread applied on top of each draw (its ``plant`` is the board).
+
+    Returns
+    -------
+    Batch
     """
     rng = np.random.default_rng(seed)
     board = (spec.base if spec is not None else base) or default_sim_config()

@@ -85,7 +85,27 @@ def study_payload(
     execution: Execution,
     complete: bool,
 ) -> dict[str, Any]:
-    """The ``robustness.json`` content (records sorted by chip index, parameters attached)."""
+    """The ``robustness.json`` content (records sorted by chip index, parameters attached).
+
+    Parameters
+    ----------
+    recipe, program, batch, settings
+        What ran.
+    requested, seed
+        Samples asked for, and the seed.
+    min_times
+        The minimum times used.
+    records
+        The chips' figures so far.
+    execution
+        Where it ran.
+    complete
+        Whether every chunk is in.
+
+    Returns
+    -------
+    dict
+    """
     params = {p["index"]: {k: v for k, v in p.items() if k != "index"} for p in batch.parameters}
     samples = [{**r, "parameters": params[r["index"]]} for r in sorted(records, key=lambda r: r["index"])]
     done = len(samples)
