@@ -45,7 +45,7 @@ def _result_json(tmp_path: Path, std_scale: float = 1.0) -> Path:
     assert np.linalg.eigvalsh(corr).min() > 0  # a real covariance
     entry = {
         "name": "m4",
-        "structure": m.structure.as_dict(),
+        "structure": m.structure.to_dict(),
         "params": dict(m.params),
         "ambient_c": 24.8,
         "dt_s": 0.055,

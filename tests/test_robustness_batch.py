@@ -67,7 +67,7 @@ def _network_chips():
 def prepared(tmp_path_factory):
     """The default controller on model 4, generated as C and compiled (what ``run`` uses)."""
     with Session.open("sim") as session:
-        return session.prepare(None, law="default", workdir=tmp_path_factory.mktemp("codegen"))
+        return session.prepare("default", workdir=tmp_path_factory.mktemp("codegen"))
 
 
 def _pty_run(config, prepared, tmp_path, i):
@@ -78,10 +78,10 @@ def _pty_run(config, prepared, tmp_path, i):
     samples = []
     with open_board("sim", plant=config) as board:
         board.configure_watchdog(LOCKSTEP_WATCHDOG_S)
-        dt = config.sample_time_s
+        dt = config.dt_s
         loop = ControlLoop(
             board,
-            prepared.loop_controller,
+            prepared.controller,
             SafetyMonitor(SafetyLimits(), board.calibration.v_max_v, dt),
             SimulatedClock(),
             dt_s=dt,
@@ -100,7 +100,7 @@ def _pty_run(config, prepared, tmp_path, i):
 @pytest.mark.parametrize("chips", [_model4_chips, _network_chips], ids=["model4", "network"])
 def test_batch_equals_pty_lockstep_path(chips, prepared, tmp_path):
     configs = chips()
-    controller = prepared.loop_controller.controller
+    controller = prepared.controller.controller
     batch = simulate_batch(controller, configs, PROGRAM, final_hold_s=1.0)
     for i, config in enumerate(configs):
         samples = _pty_run(config, prepared, tmp_path, i)

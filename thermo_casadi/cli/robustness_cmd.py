@@ -92,7 +92,7 @@ def run(args: argparse.Namespace) -> int:
         nominal_model = fitted.model
         board = (spread.base if spread else base) or load_sim_config(None)
         nominal = board.replace(
-            kind="hammerstein", model=fitted.model.replace(dt_s=board.sample_time_s), network=None
+            kind="hammerstein", model=fitted.model.replace(dt_s=board.dt_s), network=None
         )
     else:
         assert spread is not None
@@ -101,7 +101,7 @@ def run(args: argparse.Namespace) -> int:
         nominal_model = nominal.model
     model = load_model(args.model) if args.model else nominal_model
     recipe = resolve_controller(
-        args.controller, model=model, v_max=nominal.sensor.v_max_v, dt_s=nominal.sample_time_s
+        args.controller, model=model, v_max=nominal.sensor.v_max_v, dt_s=nominal.dt_s
     )
     settings = StudySettings(
         spec=spec,

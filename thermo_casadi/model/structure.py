@@ -27,6 +27,7 @@ from typing import Literal
 import casadi as ca
 import numpy as np
 
+from ..deprecation import renamed_method
 from ..errors import ConfigError
 
 InputKind = Literal["v2", "v"]
@@ -109,7 +110,9 @@ class Structure:
         text = f"n={self.n}, m={self.m}, u={u}, {'zero' if self.zero else 'no zero'}"
         return text + (f", delay={self.delay}" if self.delay else "")
 
-    def as_dict(self) -> dict[str, object]:
+    as_dict = renamed_method("as_dict", "to_dict")
+
+    def to_dict(self) -> dict[str, object]:
         """The YAML form ``{n, m, input, zero}`` (plus ``delay`` when it is not 0)."""
         out: dict[str, object] = {"n": self.n, "m": self.m, "input": self.input, "zero": self.zero}
         if self.delay:

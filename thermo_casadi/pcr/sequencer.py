@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from ..interfaces import Preview
 from ..runtime.loop import SetpointCommand
 from .program import FlatStep, Program
 
@@ -43,7 +44,19 @@ def ramp_toward(setpoint: Any, target: Any, max_move: Any) -> Any:
 
 
 def hold_may_start(setpoint: Any, target: Any, temperature: Any, band: float) -> Any:
-    """The hold-start rule: the ramp is done *and* the measured temperature is inside ``+-band``."""
+    """The hold-start rule: the ramp is done *and* the measured temperature is inside ``+-band``.
+
+    Parameters
+    ----------
+    setpoint, target, temperature
+        Set point, step target and measured temperature in C (numbers or arrays).
+    band
+        Hold band in C.
+
+    Returns
+    -------
+    bool or numpy.ndarray
+    """
     ramp_done = abs(setpoint - target) < RAMP_DONE_TOL_C
     inside = abs(temperature - target) <= band
     return (ramp_done and inside) if np.ndim(ramp_done) == 0 else (ramp_done & inside)
@@ -276,3 +289,25 @@ class ProgramSequencer:
         if step.final_hold:
             return self.final_hold_s is not None and t_s - self._hold_start >= self.final_hold_s
         return t_s - self._hold_start >= step.hold_s
+
+
+def sequencer_preview(sequencer: ProgramSequencer, dt_s: float) -> Preview:
+    """The program's coming targets as a controller's preview (``preview(n) -> n targets``).
+
+    Parameters
+    ----------
+    sequencer
+        The sequencer the run follows (a live edit shows up in the next preview).
+    dt_s
+        The loop's sample time.
+
+    Returns
+    -------
+    Preview
+        See :data:`thermo_casadi.interfaces.Preview`.
+    """
+
+    def preview(n: int) -> list[float]:
+        return [float(x) for x in sequencer.preview(n, dt_s)]
+
+    return preview

@@ -40,7 +40,7 @@ import casadi as ca
 import numpy as np
 
 from ..board.simconfig import SimConfig
-from ..control.law import Controller
+from ..control.law import ControlLaw
 from ..errors import ConfigError
 from ..identify.functions import JIT_OPTIONS
 from ..pcr.program import Program
@@ -102,7 +102,7 @@ class BatchResult:
         return {name: col[:k, i].copy() for name, col in self.columns.items()}
 
 
-def compiled_law(controller: Controller, n: int) -> ca.Function:
+def compiled_law(controller: ControlLaw, n: int) -> ca.Function:
     """The law mapped over ``n`` chips and JIT-compiled to C as one loop, cached on the controller.
 
     The generated C evaluates the same expressions as the loop's generated
@@ -138,7 +138,7 @@ def build_batch_plant(configs: Sequence[SimConfig]) -> BatchPlant:
     kinds = {c.kind for c in configs}
     if len(kinds) != 1:
         raise ConfigError(f"a batch needs chips of one kind, got {', '.join(sorted(kinds))}")
-    dt = configs[0].sample_time_s
+    dt = configs[0].dt_s
     if kinds == {"hammerstein"}:
         return HammersteinBatch([c.model for c in configs], dt)  # type: ignore[misc]
     return NetworkBatch([c.network for c in configs])  # type: ignore[misc]
@@ -213,7 +213,7 @@ class _Board:
         self.film = tuple(
             np.array([getattr(s, k) for s in sensors]) for k in ("r0_ohm", "a_per_c", "b_per_c2")
         )
-        self.dt = configs[0].sample_time_s
+        self.dt = configs[0].dt_s
         self.noise = GaussStreams([c.seed for c in configs], [c.noise_std_c for c in configs])
         self.v_max = np.array([c.v_max_v for c in configs], dtype=float)
         self.quad = np.array([c.supply_quadratic_per_v for c in configs], dtype=float)
@@ -248,7 +248,7 @@ class _Board:
 class _MappedLaw:
     """The law for every chip through CasADi's zero-copy buffers (state kept here, per chip)."""
 
-    def __init__(self, controller: Controller, n: int, params: np.ndarray) -> None:
+    def __init__(self, controller: ControlLaw, n: int, params: np.ndarray) -> None:
         law = controller.function
         self.buffer, self.evaluate = compiled_law(controller, n).buffer()
         n_state, n_diag = law.size1_in(2), law.size1_out(2)
@@ -310,7 +310,7 @@ class _Interlocks:
 
 
 def simulate_batch(
-    controller: Controller,
+    controller: ControlLaw,
     configs: Sequence[SimConfig],
     program: Program,
     *,
@@ -359,10 +359,8 @@ def simulate_batch(
         raise ConfigError("a batch needs at least one chip")
     dt = controller.dt_s
     for c in configs:
-        if abs(c.sample_time_s - dt) > 1e-12:
-            raise ConfigError(
-                f"plant {c.name}: sample_time_s = {c.sample_time_s}: expected the controller's {dt} s"
-            )
+        if abs(c.dt_s - dt) > 1e-12:
+            raise ConfigError(f"plant {c.name}: dt_s = {c.dt_s}: expected the controller's {dt} s")
         if c.faults != type(c.faults)():
             raise ConfigError(f"plant {c.name}: faults are not simulated in a batch; remove 'faults:'")
     n = len(configs)

@@ -13,13 +13,13 @@ from pathlib import Path
 from typing import Any
 
 from ..config import ConfigReader
-from ..control.law import Controller, ControllerOptions, Gains, build_controller
+from ..control.law import ControlLaw, ControllerOptions, Gains, build_controller
 from ..control.presets import CONTROLLER_NAMES, build_named
 from ..errors import ConfigError
 from ..model import HammersteinModel, default_model, model_from_reader
 from ..runtime.prepare import paper_tuned_gains, read_gains
 
-_BUILT: dict[str, Controller] = {}
+_BUILT: dict[str, ControlLaw] = {}
 
 
 @dataclass(frozen=True)
@@ -55,7 +55,7 @@ class ControllerRecipe:
         return repr(asdict(self))
 
 
-def recipe_of(controller: Controller, label: str, gains: Gains, params: Any = None) -> ControllerRecipe:
+def recipe_of(controller: ControlLaw, label: str, gains: Gains, params: Any = None) -> ControllerRecipe:
     """The recipe of a built controller.
 
     Parameters
@@ -83,7 +83,7 @@ def recipe_of(controller: Controller, label: str, gains: Gains, params: Any = No
     )
 
 
-def build_from_recipe(recipe: ControllerRecipe) -> Controller:
+def build_from_recipe(recipe: ControllerRecipe) -> ControlLaw:
     """The controller of ``recipe`` (built once per process)."""
     built = _BUILT.get(recipe.key)
     if built is None:

@@ -172,7 +172,7 @@ class Execution:
     wall_s: float = 0.0
     chunk_wall_s: list[float] = field(default_factory=list)
 
-    def as_dict(self) -> dict[str, Any]:
+    def to_dict(self) -> dict[str, Any]:
         """JSON-ready."""
         return {
             "mode": self.mode,

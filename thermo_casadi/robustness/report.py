@@ -8,11 +8,13 @@ from typing import Any
 
 import numpy as np
 
-from ..board.simconfig import SimConfig
+from ..board.simconfig import SimConfig, plant_file_dict
 from ..pcr.program import Program
 from ..plotting import new_figure, save_figure
+from ..serialize import write_json, write_yaml
 from .batch import simulate_batch
 from .controller import ControllerRecipe, build_from_recipe
+from .evaluate import Spec
 
 #: Figures summarised by quantiles: key, label, unit.
 FIGURES = (
@@ -24,6 +26,27 @@ FIGURES = (
 )
 QUANTILES = (0.05, 0.5, 0.95)
 WORST_TRACES = 5
+JSON_NAME = "robustness.json"
+WORST_PLANT_NAME = "worst_plant.yaml"
+
+
+def ranking_key(record: dict[str, Any], spec: Spec) -> float:
+    """How bad a chip is: out of spec first, then its worst figure relative to the spec."""
+    over = (record["overshoot_c"] or 0.0) / max(spec.max_overshoot_c, 1e-9)
+    hold = (record["hold_error_c"] if record["hold_error_c"] is not None else 1e9) / max(
+        spec.max_hold_error_c, 1e-9
+    )
+    return (0.0 if record["in_spec"] else 1e6) + max(over, hold)
+
+
+def write_worst_plant(out: Path, chip: SimConfig, record: dict[str, Any]) -> Path:
+    """The worst chip as a plant file (with what it scored), replayable with ``run --plant``."""
+    data = plant_file_dict(chip)
+    data["description"] = (
+        f"worst chip of a robustness batch (chip {record['index']}): overshoot "
+        f"{record['overshoot_c']} C, hold error {record['hold_error_c']} C, in spec: {record['in_spec']}"
+    )
+    return write_yaml(out / WORST_PLANT_NAME, data)
 
 
 def _values(samples: list[dict[str, Any]], key: str) -> np.ndarray:
@@ -112,9 +135,6 @@ def write_report(
     log
         Where the summary is printed.
     """
-    from ..serialize import write_json
-    from .study import JSON_NAME, ranking_key, write_worst_plant
-
     samples = payload["samples"]
     spec = settings.spec
     ranked = sorted(samples, key=lambda s: -ranking_key(s, spec))

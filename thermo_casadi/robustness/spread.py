@@ -386,7 +386,7 @@ def batch_from_identification(
     draws = draw_from_covariance(fitted, n, rng)
     extra = {s.name: s.draw(rng, n) for s in spec.spreads} if spec is not None else {}
     by_name = {s.name: s for s in spec.spreads} if spec is not None else {}
-    dt = board.sample_time_s
+    dt = board.dt_s
     chips, params, rejected = [], [], []
     names = fitted.names
     for i in range(n):

@@ -17,17 +17,15 @@ from pathlib import Path
 from typing import Any
 
 from .. import __version__
-from ..board.simconfig import SimConfig, plant_file_dict
+from ..board.simconfig import SimConfig
 from ..optimal.limits import minimum_times
 from ..pcr.program import Program, program_to_dict
-from ..serialize import write_json, write_yaml
+from ..serialize import write_json
 from .controller import ControllerRecipe
 from .evaluate import Spec, program_pairs
 from .execute import Execution, default_chunk_size, make_tasks, plan_execution, run_tasks
+from .report import JSON_NAME, write_report
 from .spread import Batch
-
-JSON_NAME = "robustness.json"
-WORST_PLANT_NAME = "worst_plant.yaml"
 
 
 @dataclass(frozen=True)
@@ -62,15 +60,6 @@ class StudySettings:
     workers: int | None = None
     chunk_size: int | None = None
     plots: bool = True
-
-
-def ranking_key(record: dict[str, Any], spec: Spec) -> float:
-    """How bad a chip is: out of spec first, then its worst figure relative to the spec."""
-    over = (record["overshoot_c"] or 0.0) / max(spec.max_overshoot_c, 1e-9)
-    hold = (record["hold_error_c"] if record["hold_error_c"] is not None else 1e9) / max(
-        spec.max_hold_error_c, 1e-9
-    )
-    return (0.0 if record["in_spec"] else 1e6) + max(over, hold)
 
 
 def study_payload(
@@ -127,7 +116,7 @@ def study_payload(
         "in_spec": in_spec,
         "fraction_in_spec": in_spec / done if done else None,
         "min_times": [{"from_c": a, "to_c": b, "min_time_s": t} for (a, b), t in sorted(min_times.items())],
-        "execution": execution.as_dict(),
+        "execution": execution.to_dict(),
         "samples": samples,
     }
 
@@ -167,8 +156,6 @@ def run_study(
     log
         Where progress lines go.
     """
-    from .report import write_report
-
     settings = settings or StudySettings()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -243,13 +230,3 @@ def load_model_dict(data: dict[str, Any]):
     from ..model import model_from_reader
 
     return model_from_reader(ConfigReader(data, prefix="model"))
-
-
-def write_worst_plant(out: Path, chip: SimConfig, record: dict[str, Any]) -> Path:
-    """The worst chip as a plant file (with what it scored), replayable with ``run --plant``."""
-    data = plant_file_dict(chip)
-    data["description"] = (
-        f"worst chip of a robustness batch (chip {record['index']}): overshoot "
-        f"{record['overshoot_c']} C, hold error {record['hold_error_c']} C, in spec: {record['in_spec']}"
-    )
-    return write_yaml(out / WORST_PLANT_NAME, data)
