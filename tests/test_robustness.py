@@ -192,3 +192,20 @@ def test_worst_chip_replays_with_run_plant(tmp_path, capsys):
     assert replay["worst_overshoot_c"] == pytest.approx(worst["overshoot_c"], abs=1e-6)
     assert replay["worst_error_after_s_c"] == pytest.approx(worst["hold_error_c"], abs=1e-6)
     assert replay["samples"] == worst["samples"]
+
+
+def test_robust_gains_take_the_grid_point_with_the_most_chips_in_spec():
+    from thermo_casadi.robustness.tuning import robust_gains, score_gains
+
+    spec = load_spread(REPO / "configs" / "robustness" / "paper_batch.yaml")
+    chips = batch_from_spread(spec, 6, seed=3).chips
+    program = program_from_dict(SHORT)
+    recipe = resolve_controller("default")
+    # a PI 20x too weak cannot remove a chip's model error within 3 s; twice the ITSE gain can
+    tuned, points = robust_gains(
+        recipe, chips, program, Spec(), kc_factors=(0.05, 2.0), ti_factors=(1.0,), log=lambda _: None
+    )
+    weak, strong = points
+    assert weak.fraction_in_spec < strong.fraction_in_spec
+    assert tuned.gains == {"kc": strong.kc, "ti_s": strong.ti_s}
+    assert score_gains(tuned, chips, program, Spec(), strong.kc, strong.ti_s) == strong

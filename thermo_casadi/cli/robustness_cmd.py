@@ -71,6 +71,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--chunk-size", type=int, help="chips per chunk (default: ~4 chunks per worker, <= 250)")
     p.add_argument("--final-hold", type=float, default=10.0, help="seconds of a final 'hold_s: 0' step (10)")
+    p.add_argument(
+        "--tune",
+        action="store_true",
+        help="first find the PI gains that keep the most chips of a training batch (drawn with seed+1, "
+        "--tune-samples chips) in spec, write them as tuned_gains.json, then run the study with them",
+    )
+    p.add_argument("--tune-samples", type=int, default=200, help="training chips for --tune (200)")
     p.add_argument("--no-plots", action="store_true", help="skip robustness.png")
     p.add_argument("--out", type=Path, default=Path("out/robustness"), help="output folder (out/robustness)")
     p.set_defaults(func=run)
@@ -91,18 +98,16 @@ def run(args: argparse.Namespace) -> int:
         batch = batch_from_identification(fitted, args.samples, args.seed, base=base, spec=spread)
         nominal_model = fitted.model
         board = (spread.base if spread else base) or load_sim_config(None)
-        nominal = board.replace(
-            kind="hammerstein", model=fitted.model.replace(dt_s=board.dt_s), network=None
-        )
+        nominal = board.replace(kind="hammerstein", model=fitted.model.replace(dt_s=board.dt_s), network=None)
     else:
         assert spread is not None
         batch = batch_from_spread(spread, args.samples, args.seed)
         nominal = spread.base
         nominal_model = nominal.model
     model = load_model(args.model) if args.model else nominal_model
-    recipe = resolve_controller(
-        args.controller, model=model, v_max=nominal.sensor.v_max_v, dt_s=nominal.dt_s
-    )
+    recipe = resolve_controller(args.controller, model=model, v_max=nominal.sensor.v_max_v, dt_s=nominal.dt_s)
+    if args.tune:
+        recipe = _tune(args, recipe, program, spec, spread, base)
     settings = StudySettings(
         spec=spec,
         final_hold_s=args.final_hold,
@@ -116,3 +121,35 @@ def run(args: argparse.Namespace) -> int:
     )
     print(f"wrote {args.out}/ (robustness.json, summary.txt, robustness.png, worst_plant.yaml)")
     return 0
+
+
+def _tune(args: argparse.Namespace, recipe, program, spec, spread, base):
+    """Robust gains on a training batch independent of the study's (seed + 1); writes tuned_gains.json."""
+    from ..robustness.tuning import robust_gains, write_gains_file
+
+    if args.tune_samples < 1:
+        raise ConfigError(f"--tune-samples = {args.tune_samples}: expected an integer >= 1")
+    seed = args.seed + 1
+    if args.from_identification:
+        fitted = load_fitted_model(args.from_identification, args.fit)
+        training = batch_from_identification(fitted, args.tune_samples, seed, base=base, spec=spread)
+    else:
+        training = batch_from_spread(spread, args.tune_samples, seed)
+    print(
+        f"robustness --tune: {len(training.chips)} training chips (seed {seed}), grid around kc "
+        f"{recipe.gains['kc']:.4f}, ti {recipe.gains['ti_s']:.4f} s"
+    )
+    tuned, points = robust_gains(recipe, training.chips, program, spec, final_hold_s=args.final_hold)
+    args.out.mkdir(parents=True, exist_ok=True)
+    path = write_gains_file(
+        args.out / "tuned_gains.json",
+        tuned,
+        points,
+        {"samples": len(training.chips), "seed": seed, "source": training.source},
+    )
+    best = max(points, key=lambda p: (p.fraction_in_spec, -p.mean_worst_ratio))
+    print(
+        f"robust gains: kc {best.kc:.4f}, ti {best.ti_s:.4f} s ({100 * best.fraction_in_spec:.1f} % of the "
+        f"training chips in spec) -> {path}"
+    )
+    return tuned

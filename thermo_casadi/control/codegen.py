@@ -585,9 +585,7 @@ def build_and_load(
     return compiled, manifest
 
 
-def load_controller(
-    directory: str | Path, *, fallback: ControlLaw | None = None
-) -> CtypesLaw | FunctionLaw:
+def load_controller(directory: str | Path, *, fallback: ControlLaw | None = None) -> CtypesLaw | FunctionLaw:
     """Load the compiled controller that :func:`build_and_load` wrote into ``directory``.
 
     Parameters

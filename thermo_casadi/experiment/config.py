@@ -142,12 +142,12 @@ class ExperimentConfig:
         return out
 
 
-
 ExperimentConfig.__init__ = renamed_kwargs({"sample_time_s": "dt_s"})(  # type: ignore[method-assign]
     ExperimentConfig.__init__
 )
 #: Old experiment-file keys, read under the new name with a warning (``docs/file-formats.md``).
 RENAMED_KEYS = {"sample_time_s": "dt_s"}
+
 
 def _points(reader: ConfigReader, key: str, what: str) -> tuple[tuple[float, float], ...]:
     value = reader.raw(key)

@@ -83,11 +83,16 @@ def recipe_of(controller: ControlLaw, label: str, gains: Gains, params: Any = No
     )
 
 
+def load_law_model(recipe: ControllerRecipe) -> HammersteinModel:
+    """The law's model of ``recipe``."""
+    return model_from_reader(ConfigReader(recipe.model, prefix="model"))
+
+
 def build_from_recipe(recipe: ControllerRecipe) -> ControlLaw:
     """The controller of ``recipe`` (built once per process)."""
     built = _BUILT.get(recipe.key)
     if built is None:
-        model = model_from_reader(ConfigReader(recipe.model, prefix="model"))
+        model = load_law_model(recipe)
         built = build_controller(
             model, Gains(**recipe.gains), recipe.v_max, ControllerOptions(**recipe.options)
         )

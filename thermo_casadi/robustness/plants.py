@@ -19,6 +19,8 @@ import numpy as np
 
 from ..errors import ConfigError
 from ..model import HammersteinModel
+from ..model.discretize import augmented_norm, squarings_for
+from ..model.simulate import discretisation_function
 from ..plant import NetworkParams
 from ..plant.network import network_rk4
 
@@ -55,10 +57,8 @@ class HammersteinBatch:
                 + ", ".join(sorted(s.label for s in structures))
             )
         self.structure = models[0].structure
-        mats = [m.discretise(round(dt_s, 9)) for m in models]
-        self.Ad = np.stack([a for a, _ in mats])  # (N, n, n)
-        self.Bd = np.stack([b.ravel() for _, b in mats])  # (N, n)
         self.theta = np.stack([m.theta for m in models], axis=1)  # (P, N): columns per chip
+        self.Ad, self.Bd = _discretise_all(models, round(dt_s, 9), self.theta)
         self.ambient_c = np.array([m.ambient_c for m in models], dtype=float)
         self.x = np.zeros((len(models), self.structure.n))
 
@@ -82,6 +82,27 @@ class HammersteinBatch:
                 acc = acc + self.Ad[:, i, j] * x[:, j]
             new[:, i] = acc
         self.x = new + bq
+
+
+def _discretise_all(
+    models: Sequence[HammersteinModel], dt_s: float, theta: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Every chip's exact ZOH ``(Ad (N, n, n), Bd (N, n))``: the model's own CasADi function, mapped.
+
+    Chips are grouped by the number of squarings each needs (as
+    :meth:`HammersteinModel.discretise` chooses it), so each gets the same
+    numbers as its own ``discretise`` call, at one call per group.
+    """
+    structure = models[0].structure
+    n = structure.n
+    Ad, Bd = np.zeros((len(models), n, n)), np.zeros((len(models), n))
+    squarings = np.array([squarings_for(augmented_norm(*m.state_space()[:2], dt_s)) for m in models])
+    for s in np.unique(squarings):
+        idx = np.flatnonzero(squarings == s)
+        a, b = discretisation_function(structure, dt_s, int(s)).map(idx.size)(theta[:, idx])
+        Ad[idx] = np.array(a).reshape(n, idx.size, n).transpose(1, 0, 2)  # columns are chips' blocks
+        Bd[idx] = np.array(b).T
+    return Ad, Bd
 
 
 class NetworkBatch:

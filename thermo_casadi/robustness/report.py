@@ -53,13 +53,30 @@ def _values(samples: list[dict[str, Any]], key: str) -> np.ndarray:
     return np.array([s[key] for s in samples if s.get(key) is not None], dtype=float)
 
 
+def describe_source(source: dict[str, Any]) -> str:
+    """One line for where the chips came from (spread entries, or the fit and what was sampled)."""
+    spreads = ", ".join(
+        f"{s['parameter']} +-{100 * s['size']:g} %" if s["relative"] else f"{s['parameter']} +-{s['size']:g}"
+        for s in source.get("spreads", [])
+    )
+    kinds = sorted({s["distribution"] for s in source.get("spreads", [])})
+    if kinds:
+        spreads += f" ({'/'.join(kinds)}; normal: 1 std)" if "normal" in kinds else f" ({kinds[0]})"
+    if source.get("kind") == "identification":
+        head = (
+            f"model {source['model']} of {source['file']}, {', '.join(source['sampled'])} from its covariance"
+        )
+        return head + (f"; plus {spreads}" if spreads else "")
+    return f"{source.get('base_plant')} ({source.get('file') or 'spread'}): {spreads or 'no spread'}"
+
+
 def summary_text(payload: dict[str, Any]) -> str:
     """``summary.txt``: the batch, the quantiles of each figure, the fraction in spec, the worst chip."""
     spec = payload["spec"]
     samples = payload["samples"]
     lines = [
         f"robustness of {payload['controller']['label']} on {payload['program']['name']}",
-        f"batch: {payload['source']}",
+        f"batch: {describe_source(payload['source'])}",
         f"samples: {payload['samples_requested']} drawn, {len(payload['rejected'])} rejected "
         f"(not run), {payload['samples_run']} run (seed {payload['seed']})"
         + ("" if payload["complete"] else "  [INCOMPLETE: interrupted]"),
@@ -206,17 +223,19 @@ def plot_study(path: Path, payload: dict[str, Any], traces: Any, labels: list[st
         nominal = label == "nominal"
         ax.plot(
             log["t_s"],
-            log["temperature_c"],
+            log["temperature_c"] - log["target_c"],
             color="black" if nominal else None,
-            lw=1.6 if nominal else 0.9,
+            lw=1.4 if nominal else 0.8,
             label=label,
             zorder=3 if nominal else 2,
         )
-    first = traces.log(0)
-    ax.plot(first["t_s"], first["target_c"], color="gray", ls=":", lw=1.0, label="target")
+    hold = spec["max_hold_error_c"]
+    ax.axhspan(-hold, hold, color="tab:green", alpha=0.15, label=f"+-{hold:g} C")
+    ax.axhline(spec["max_overshoot_c"], color="tab:red", ls="--", lw=0.8, label="overshoot limit")
+    ax.set_ylim(-1.5, 1.5)
     ax.set_xlabel("t (s)")
-    ax.set_ylabel("temperature (C)")
-    ax.legend(loc="lower right", ncol=4, fontsize=8)
+    ax.set_ylabel("temperature - target (C)")
+    ax.legend(loc="lower right", ncol=5, fontsize=8)
     n = payload["samples_run"]
     frac = f"{100.0 * payload['in_spec'] / n:.1f} %" if n else "-"
     fig.suptitle(

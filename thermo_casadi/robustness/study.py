@@ -21,7 +21,7 @@ from ..board.simconfig import SimConfig
 from ..optimal.limits import minimum_times
 from ..pcr.program import Program, program_to_dict
 from ..serialize import write_json
-from .controller import ControllerRecipe
+from .controller import ControllerRecipe, load_law_model
 from .evaluate import Spec, program_pairs
 from .execute import Execution, default_chunk_size, make_tasks, plan_execution, run_tasks
 from .report import JSON_NAME, write_report
@@ -132,6 +132,7 @@ def run_study(
     seed: int = 0,
     nominal: SimConfig | None = None,
     log: Callable[[str], None] = print,
+    execution: Execution | None = None,
 ) -> dict[str, Any]:
     """Run the batch and write the output folder; returns the ``robustness.json`` content.
 
@@ -155,16 +156,19 @@ def run_study(
         The nominal chip, drawn against the worst runs in the plot.
     log
         Where progress lines go.
+    execution
+        Force where to run (default: from ``settings.scheduler`` / ``workers``;
+        the benchmark runs a one-worker LocalCluster this way).
     """
     settings = settings or StudySettings()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     requested = requested if requested is not None else len(batch.chips) + len(batch.rejected)
-    model = load_model_dict(recipe.model)
+    model = load_law_model(recipe)
     targets = [s.temperature_c for s in program.flatten() if s.pause is None]
     pairs = [p for p in program_pairs(targets) if abs(p[1] - p[0]) > settings.band_c]
     min_times = minimum_times(model, pairs, v_max=recipe.v_max, band_c=settings.band_c, dt_s=model.dt_s)
-    execution = plan_execution(settings.scheduler, settings.workers)
+    execution = execution or plan_execution(settings.scheduler, settings.workers)
     if execution.note:
         log(f"robustness: running in a single process ({execution.note})")
     chunk = settings.chunk_size or default_chunk_size(len(batch.chips), max(1, execution.workers))
@@ -222,11 +226,3 @@ def run_study(
     payload = save(True)
     write_report(out, payload, recipe, program, batch, settings, nominal, log)
     return payload
-
-
-def load_model_dict(data: dict[str, Any]):
-    """The controller's model from its mapping."""
-    from ..config import ConfigReader
-    from ..model import model_from_reader
-
-    return model_from_reader(ConfigReader(data, prefix="model"))

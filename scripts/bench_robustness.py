@@ -1,0 +1,114 @@
+"""Benchmark: the in-process batch simulation vs the pty lock-step path, and Dask scaling.
+
+Everything in one run on the same machine:
+
+1. baseline: the paper's Fig. 10 program with the default controller through
+   the pty lock-step path (the loop, the driver, the protocol, the simulated
+   board on a pseudo-terminal, the compiled C law): plant-samples per second
+   of the loop alone (controller compile, metrics and report not counted);
+2. the batch path in this process (one core): ``--chips`` chips of the
+   issue's batch (+-10 % time scale, +-8 % gain, +-2 C ambient) through
+   :func:`thermo_casadi.robustness.batch.simulate_batch`, first call (JIT
+   compile, plant set-up) and a second call: plant-samples per second and the
+   ratio to the baseline;
+3. the whole study (``thermo-casadi robustness`` minus the plot): the same
+   chips x Fig. 10 on a Dask LocalCluster with 1 and with 2 worker processes
+   (cluster start-up included), the wall time and the 1 -> 2 worker scaling.
+
+    python scripts/bench_robustness.py [--chips 1000] [--skip-dask]
+
+Timings on a shared machine are noisy: compare the ratios, which are measured
+in the same run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import tempfile
+import time
+from pathlib import Path
+
+from thermo_casadi.pcr.program import load_program
+from thermo_casadi.robustness.batch import simulate_batch
+from thermo_casadi.robustness.controller import build_from_recipe, resolve_controller
+from thermo_casadi.robustness.evaluate import Spec
+from thermo_casadi.robustness.execute import Execution
+from thermo_casadi.robustness.spread import batch_from_spread, load_spread
+from thermo_casadi.robustness.study import StudySettings, run_study
+from thermo_casadi.session import Session
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def pty_baseline(program, out: Path) -> float:
+    """Plant-samples per second of the lock-step loop over the pty (one chip)."""
+    with Session.open("sim") as session:
+        prepared = session.prepare("default", workdir=out / "codegen")
+        result = session.run(program, prepared, out_dir=out / "pty", report_limits=False)
+    loop_s = result.loop.timing["wall_s"]
+    print(f"pty lock-step path: {result.loop.samples} samples in {loop_s:.2f} s (loop only)")
+    return result.loop.samples / loop_s
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--chips", type=int, default=1000)
+    parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--skip-dask", action="store_true", help="only the single-core comparison")
+    args = parser.parse_args()
+    program = load_program(REPO / "configs" / "pcr" / "paper_fig10.yaml")
+    spread = load_spread(REPO / "configs" / "robustness" / "paper_batch.yaml")
+    batch = batch_from_spread(spread, args.chips, args.seed)
+    out = Path(tempfile.mkdtemp(prefix="bench_robustness_"))
+    print(f"machine: {os.cpu_count()} cores (shared: compare the ratios)")
+
+    base = pty_baseline(program, out)
+    recipe = resolve_controller("default")
+    law = build_from_recipe(recipe)
+    rates = []
+    for label in ("first call (JIT compile + plant set-up)", "second call"):
+        t0 = time.perf_counter()
+        result = simulate_batch(law, batch.chips, program)
+        wall = time.perf_counter() - t0
+        samples = int(result.rows.sum())
+        rates.append(samples / wall)
+        print(
+            f"batch path, 1 core, {label}: {len(batch.chips)} chips, {samples} plant-samples "
+            f"in {wall:.2f} s = {samples / wall:,.0f} plant-samples/s"
+        )
+    print(f"pty path: {base:,.0f} plant-samples/s")
+    print(
+        f"RATIO batch / pty per core: {rates[0] / base:,.0f}x (first call), {rates[1] / base:,.0f}x "
+        "(second call); target >= 100x"
+    )
+    if args.skip_dask:
+        return
+    walls = {}
+    for workers in (1, 2):
+        settings = StudySettings(spec=Spec(), workers=workers, plots=False)
+        execution = Execution("dask", workers=workers)
+        t0 = time.perf_counter()
+        run_study(
+            recipe,
+            program,
+            batch,
+            out / f"study_{workers}",
+            settings,
+            seed=args.seed,
+            log=lambda _msg: None,
+            execution=execution,
+        )
+        walls[workers] = time.perf_counter() - t0
+        print(
+            f"study on a Dask LocalCluster with {workers} worker(s): {len(batch.chips)} chips x "
+            f"{program.name} in {walls[workers]:.1f} s (cluster start-up, JIT per worker, metrics included)"
+        )
+    print(
+        f"SCALING 1 -> 2 workers: {walls[1] / walls[2]:.2f}x; 2 workers: {walls[2]:.1f} s "
+        f"for {len(batch.chips)} chips (target < 60 s)"
+    )
+
+
+if __name__ == "__main__":
+    main()
