@@ -60,7 +60,27 @@ def score_gains(
     ti_s: float,
     final_hold_s: float = 10.0,
 ) -> GridPoint:
-    """Run ``chips`` with the law of ``recipe`` at gains ``(kc, ti_s)``; the fraction in spec."""
+    """Run ``chips`` with the law of ``recipe`` at gains ``(kc, ti_s)``; the fraction in spec.
+
+    Parameters
+    ----------
+    recipe
+        The controller (its law, with the gains replaced in its parameter vector).
+    chips
+        The training chips.
+    program
+        The program.
+    spec
+        The spec.
+    kc, ti_s
+        The gains to try.
+    final_hold_s
+        Length of a final ``hold_s: 0`` step.
+
+    Returns
+    -------
+    GridPoint
+    """
     law = build_from_recipe(recipe)
     names = law.param_names
     p = np.array(recipe.params if recipe.params is not None else law.params, dtype=float)
@@ -142,7 +162,23 @@ def robust_gains(
 def write_gains_file(
     path: Any, recipe: ControllerRecipe, points: list[GridPoint], training: dict[str, Any]
 ) -> Any:
-    """A ``gains.json`` for the tuned gains (``run --controller default:FILE`` reads it), with the grid."""
+    """A ``gains.json`` for the tuned gains (``run --controller default:FILE`` reads it), with the grid.
+
+    Parameters
+    ----------
+    path
+        The file to write.
+    recipe
+        The tuned controller.
+    points
+        The grid that was tried.
+    training
+        How the training batch was drawn (recorded).
+
+    Returns
+    -------
+    Path
+    """
     model = load_law_model(recipe)
     return write_json(
         path,
