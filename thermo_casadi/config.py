@@ -22,6 +22,7 @@ import yaml
 
 from .deprecation import warn_user_renamed
 from .errors import ConfigError
+from .packaged import resolve_config
 
 _MISSING: Any = object()
 
@@ -93,8 +94,19 @@ class ConfigReader:
         self.prefix = prefix
 
     @classmethod
-    def from_file(cls, path: str | Path) -> ConfigReader:
-        """Load ``path`` with :func:`load_yaml` and wrap it."""
+    def from_file(cls, path: str | Path, kind: str | tuple[str, ...] | None = None) -> ConfigReader:
+        """Load ``path`` with :func:`load_yaml` and wrap it.
+
+        Parameters
+        ----------
+        path
+            The file; with ``kind``, a path that does not exist may name a
+            shipped config (:func:`thermo_casadi.packaged.resolve_config`).
+        kind
+            The shipped-config folder(s) this loader reads (``"pcr"``, ...).
+        """
+        if kind is not None:
+            path = resolve_config(path, kind)
         return cls(load_yaml(path), source=path)
 
     # -- messages ---------------------------------------------------------
