@@ -68,3 +68,18 @@ def test_mpc_plans_through_the_dead_time() -> None:
     assert abs(y_smith[-1] - 50.0) < 0.05
     assert overshoot(y_smith, 50.0) < 0.2
     assert overshoot(y_blind, 50.0) > overshoot(y_smith, 50.0) + 0.3
+
+
+def test_model_plant_board_and_synthetic_records_delay_the_heat() -> None:
+    from thermo_casadi.identify.synthetic import ClosedLoopSettings, closed_loop_dataset
+    from thermo_casadi.pcr.evaluate import ModelPlantBoard
+
+    board = ModelPlantBoard(RIG, v_max=100.0)
+    temps = [board.exchange(80.0).temperature_c for _ in range(6)]
+    # the first command reaches the linear part after 3 samples, its output one sample later
+    assert temps[:4] == [RIG.ambient_c] * 4 and temps[5] > temps[4] > RIG.ambient_c
+    d = closed_loop_dataset(
+        ClosedLoopSettings(duration_s=80.0, noise_std_c=0.0, v_max=3.5, v_full_scale=5.0), RIG
+    )
+    sim = RIG.simulate(d.voltage_v, x0="zero").temperature_c
+    assert abs(d.temperature_c - sim).max() < 0.01  # ADC quantisation only

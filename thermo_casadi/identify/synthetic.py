@@ -137,6 +137,7 @@ def closed_loop_dataset(
     dac = np.empty(n)
     adc = np.empty(n)
     warm = round(cfg.warmup_s / dt)
+    in_transit = [0.0] * plant.structure.delay
     for k in range(n):
         true_c = plant.ambient_c + x[-1]
         code = round((true_c + cfg.noise_std_c * rng.standard_normal() - lo) / (hi - lo) * adc_max)
@@ -152,7 +153,8 @@ def closed_loop_dataset(
         dcode = round(v / cfg.v_full_scale * dac_max)
         v_held = dcode * cfg.v_full_scale / dac_max
         t_meas[k], volts[k], dac[k], adc[k] = measured, v_held, dcode, code
-        x = Ad @ x + bd * float(plant.q_of_v(v_held))
+        in_transit.append(float(plant.q_of_v(v_held)))  # a dead time delays the heat
+        x = Ad @ x + bd * in_transit.pop(0)
     meta = {
         "dt_s": dt,
         "source": "thermo_casadi.identify.synthetic.closed_loop_dataset",

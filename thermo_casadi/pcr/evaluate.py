@@ -57,10 +57,13 @@ class ModelPlantBoard:
         self.C = np.asarray(self.plant.state_space()[2]).ravel()
         self.rng = np.random.default_rng(self.seed)
         self.x = np.zeros(self.plant.structure.n)
+        q0 = 0.0
         if self.start_c is not None:
             A, B, _ = self.plant.state_space()
             q0 = (self.start_c - self.plant.ambient_c) / self.plant.dc_gain()
             self.x = np.linalg.solve(-A, B.ravel() * q0)
+        # a plant with a dead time: the heat of the last `delay` commands is still on its way
+        self._in_transit = [q0] * self.plant.structure.delay
 
     def exchange(self, voltage_v: float) -> Reading:
         """Read the temperature now, then hold ``voltage_v`` over the coming sample."""
@@ -68,7 +71,8 @@ class ModelPlantBoard:
         true = float(self.C @ self.x) + self.plant.ambient_c
         self.true_temperature_c.append(true)
         self.applied_v.append(v)
-        self.x = self.Ad @ self.x + self.Bd * float(self.plant.q_of_v(v))
+        self._in_transit.append(float(self.plant.q_of_v(v)))
+        self.x = self.Ad @ self.x + self.Bd * self._in_transit.pop(0)
         noise = float(self.rng.normal(0.0, self.noise_c)) if self.noise_c else 0.0
         self.samples += 1
         return Reading.of_model(true + noise, v, k=self.samples - 1, dt_s=self.plant.dt_s)
