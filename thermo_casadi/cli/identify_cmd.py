@@ -4,17 +4,13 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from ..config import ConfigReader
-from ..dataset import read_dataset
 from ..errors import ConfigError
-from ..identify.fit import SOLVERS
-from ..identify.functions import INITIAL_STATES
-from ..identify.job import Job, ModelSpec, Selection, load_job, parse_ambient, run_job
-from ..identify.records import read_record, starts_at_rest
-from ..identify.search import PARSIMONY, SearchSpace, look_alikes
-from ..identify.search_run import RESAMPLE_CHOICES, prepare_records, run_search
-from ..model import structure_from_reader
+from .choices import IDENTIFY_SOLVERS, INITIAL_STATES, RESAMPLE_CHOICES
+
+if TYPE_CHECKING:  # annotations only: the modules load when the command runs
+    from ..identify.job import Job, ModelSpec
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -116,7 +112,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         metavar="ROWS",
         help="search: table rows printed (20)",
     )
-    p.add_argument("--solver", choices=SOLVERS, help="lm (default), gn or ipopt")
+    p.add_argument("--solver", choices=IDENTIFY_SOLVERS, help="lm (default), gn or ipopt")
     p.add_argument(
         "--initial-state",
         choices=(*INITIAL_STATES, "auto"),
@@ -146,6 +142,10 @@ def parse_structure(text: str, index: int = 0) -> ModelSpec:
     ConfigError
         On an unknown key or a bad value (named as ``--structure``).
     """
+    from ..config import ConfigReader
+    from ..identify.job import ModelSpec
+    from ..model import structure_from_reader
+
     values: dict[str, object] = {}
     for part in filter(None, (s.strip() for s in text.split(","))):
         if "=" not in part:
@@ -176,6 +176,8 @@ def _scalar(text: str) -> object:
 
 
 def _read(paths, args: argparse.Namespace) -> list:
+    from ..identify.records import read_record
+
     units = {"input": args.input_unit, "output": args.output_unit}
     return [
         read_record(p, args.time_column, args.input_column, args.output_column, args.dt, units) for p in paths
@@ -184,6 +186,8 @@ def _read(paths, args: argparse.Namespace) -> list:
 
 def _prepared(args: argparse.Namespace) -> tuple[list, list]:
     """The --data and --validation records, read, split at gaps and resampled as asked."""
+    from ..identify.search_run import prepare_records
+
     est = prepare_records(_read(args.data, args), args.resample, args.split_at_gaps)
     val = prepare_records(_read(args.validation, args), args.resample, args.split_at_gaps)
     for note in est.notes + val.notes:
@@ -192,6 +196,8 @@ def _prepared(args: argparse.Namespace) -> tuple[list, list]:
 
 
 def _initial_state(args: argparse.Namespace, records) -> str:
+    from ..identify.records import starts_at_rest
+
     mode = args.initial_state or "auto"
     if mode != "auto":
         return mode
@@ -200,6 +206,7 @@ def _initial_state(args: argparse.Namespace, records) -> str:
 
 def _job_from_args(args: argparse.Namespace) -> Job:
     from ..identify.fit import FitOptions
+    from ..identify.job import Job, Selection
 
     if not args.data:
         raise ConfigError("give a job YAML file or --data CSV [CSV ...] (see thermo-casadi identify --help)")
@@ -220,6 +227,8 @@ def _job_from_args(args: argparse.Namespace) -> Job:
 
 
 def _options(args: argparse.Namespace, base):
+    from ..identify.job import parse_ambient
+
     changes = {}
     if args.solver:
         changes["solver"] = args.solver
@@ -233,6 +242,8 @@ def _options(args: argparse.Namespace, base):
 
 def _search(args: argparse.Namespace) -> int:
     from ..identify.fit import FitOptions
+    from ..identify.search import SearchSpace
+    from ..identify.search_run import run_search
 
     if args.split is not None and args.validation:
         raise ConfigError("give --validation or --split, not both")
@@ -268,6 +279,8 @@ def _search(args: argparse.Namespace) -> int:
 
 
 def _search_job(job: Job, args: argparse.Namespace) -> int:
+    from ..identify.search_run import run_search
+
     out = args.out if args.out is not None else Path("out") / "identify" / job.name
     result, written = run_search(
         job.estimation,
@@ -301,6 +314,8 @@ def _print_search(name: str, result, written, held: str, top: int) -> int:
 
 
 def _report_selected(result, written) -> int:
+    from ..identify.search import PARSIMONY, look_alikes
+
     chosen = result.selected
     if chosen is None:
         print(
@@ -330,6 +345,9 @@ def _report_selected(result, written) -> int:
 
 
 def _run(args: argparse.Namespace) -> int:
+    from ..dataset import read_dataset
+    from ..identify.job import load_job, run_job
+
     if args.job is not None:
         if args.data or args.structure:
             raise ConfigError("give either a job file or --data/--structure, not both")
