@@ -28,7 +28,7 @@ LAYERS: list[tuple[str, ...]] = [
     ("experiment", "identify", "control", "optimal", "mpc"),
     ("runtime",),
     ("pcr",),
-    ("session",),
+    ("session", "robustness"),
     ("cli", "gui", "demo"),
 ]
 LAYER_OF = {unit: i for i, units in enumerate(LAYERS) for unit in units}
