@@ -57,6 +57,8 @@ DEFAULT_CFLAGS = ("-O2", "-fPIC", "-shared", "-std=c99")
 class CompiledLaw(Protocol):
     """A law's runnable backend: :class:`CtypesLaw` (generated C) or :class:`FunctionLaw` (fallback)."""
 
+    #: ``"compiled"`` (C through ctypes) or ``"casadi"`` (the Function fallback).
+    backend: str
     n_params: int
 
     def __call__(
@@ -585,9 +587,7 @@ def build_and_load(
     return compiled, manifest
 
 
-def load_controller(
-    directory: str | Path, *, fallback: ControlLaw | None = None
-) -> CtypesLaw | FunctionLaw:
+def load_controller(directory: str | Path, *, fallback: ControlLaw | None = None) -> CtypesLaw | FunctionLaw:
     """Load the compiled controller that :func:`build_and_load` wrote into ``directory``.
 
     Parameters
