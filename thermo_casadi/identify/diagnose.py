@@ -46,8 +46,10 @@ def identifiability(jacobian: np.ndarray, values: np.ndarray, names: Sequence[st
     dict
         ``condition`` (of the scaled Jacobian; its square is that of ``J^T J``),
         ``singular_values`` (scaled, largest first), ``combinations``: one
-        ``{"terms": {name: relative weight}, "singular_value", "relative_std",
-        "text"}`` per undetermined direction, and ``not_meaningful``: the
+        ``{"reason", "terms": {name: relative weight}, "singular_value",
+        "relative_std", "text"}`` per undetermined direction (``reason``:
+        ``condition`` beyond the limit, or ``noise``: one standard error along
+        it exceeds 100 %), and ``not_meaningful``: the
         names whose standard errors those directions make meaningless.
     """
     J = np.asarray(jacobian, dtype=float)
@@ -76,6 +78,7 @@ def identifiability(jacobian: np.ndarray, values: np.ndarray, names: Sequence[st
         text = " ".join(f"{weights[i]:+.2f} {names[i]}" for i in members)
         combos.append(
             {
+                "reason": "condition" if s[j] <= s_max / CONDITION_LIMIT else "noise",
                 "terms": terms,
                 "singular_value": float(s[j]),
                 "relative_std": float(rel_std),
@@ -108,8 +111,11 @@ def identifiability_message(info: Mapping, input_levels: int) -> str | None:
         if input_levels <= 3
         else "use a richer input (more levels, a PRBS with varied hold times) or fix one of them"
     )
+    exact = any(c["reason"] == "condition" for c in info["combinations"])
+    # beyond the condition limit: a true dependence; else a direction within the noise
+    head = "not identifiable" if exact else "not determined by these data (1-sigma beyond 100 %)"
     return (
-        f"not identifiable: the output hardly changes along {'; '.join(parts)}; condition number of the "
+        f"{head}: the output hardly changes along {'; '.join(parts)}; condition number of the "
         f"scaled Jacobian {info['condition']:.2e} (limit {CONDITION_LIMIT:.0e}); the standard errors of "
         f"{', '.join(info['not_meaningful'])} are not meaningful; {advice}"
     )
