@@ -79,18 +79,24 @@ def machine() -> dict:
     }
 
 
-def timed(argv: list[str], env: dict | None = None, timeout: float = 900) -> tuple[float, str]:
-    """Run a command from the repository root; wall seconds and its stdout (stderr on failure)."""
+def timed(
+    argv: list[str], env: dict | None = None, timeout: float = 900, check: bool = True
+) -> tuple[float, str, int]:
+    """Run a command from the repository root: wall seconds, stdout, exit status.
+
+    With ``check`` a failure raises with the end of stderr; benchmarks exit 1
+    when a floor is missed, which is a figure to report, not a failure.
+    """
     t0 = time.perf_counter()
     proc = subprocess.run(argv, cwd=REPO, capture_output=True, text=True, timeout=timeout, env=env)
     wall = time.perf_counter() - t0
-    if proc.returncode != 0:
+    if check and proc.returncode != 0:
         raise RuntimeError(f"{' '.join(argv)} exited {proc.returncode}:\n{proc.stderr[-2000:]}")
-    return wall, proc.stdout
+    return wall, proc.stdout, proc.returncode
 
 
 def step_demo(tmp: Path, figures: dict) -> None:
-    wall, out = timed([PY, "-m", "thermo_casadi", "demo", "--out", str(tmp / "demo")])
+    wall, out, _ = timed([PY, "-m", "thermo_casadi", "demo", "--out", str(tmp / "demo")])
     figures["demo_s"] = wall
     shutil.copy(tmp / "demo" / "06_compare" / "compare.png", IMG / "fig10_12_compare.png")
     shutil.copy(tmp / "demo" / "05_runs" / "short_pcr" / "report.png", IMG / "short_pcr_report.png")
@@ -98,7 +104,7 @@ def step_demo(tmp: Path, figures: dict) -> None:
 
 
 def step_run30(tmp: Path, figures: dict) -> None:
-    wall, out = timed([PY, "-m", "thermo_casadi", "run", "standard_3step", "--out", str(tmp / "run30")])
+    wall, out, _ = timed([PY, "-m", "thermo_casadi", "run", "standard_3step", "--out", str(tmp / "run30")])
     figures["run30_s"] = wall
     m = re.search(r"(\d+) samples, ([\d.]+) s", out)
     if m:
@@ -111,8 +117,10 @@ def step_benches(tmp: Path, figures: dict, skip: set[str]) -> None:
         if name in skip:
             continue
         argv = [PY, str(REPO / "scripts" / f"{name}.py"), *[a.format(tmp=tmp) for a in args]]
-        wall, out = timed(argv)
-        outputs[name] = {"wall_s": wall, "output": out.rstrip()}
+        wall, out, status = timed(argv, check=False)
+        outputs[name] = {"wall_s": wall, "output": out.rstrip(), "exit": status}
+        save(figures)
+        print(f"  {name}: done in {wall:.0f} s (exit {status})", flush=True)
     board = tmp / "bench_board.json"
     if board.exists():
         figures["run_loop_lateness_ms"] = json.loads(board.read_text())["run_loop_lateness_ms"]
@@ -204,6 +212,16 @@ def rewrite_benchmarks(figures: dict) -> None:
     path.write_text(replace_between(text, "<!-- figures:run -->", "<!-- /figures:run -->", "\n".join(lines)))
 
 
+def save(figures: dict) -> dict:
+    """Merge this run's figures into docs/img/figures.json (after every step: a crash keeps them)."""
+    figures["machine"]["load_at_end"] = os.getloadavg()
+    path = IMG / "figures.json"
+    merged = json.loads(path.read_text()) if path.exists() else {}
+    merged.update(figures)
+    path.write_text(json.dumps(merged, indent=1, default=str) + "\n", encoding="utf-8")
+    return merged
+
+
 STEPS = {"demo": step_demo, "run30": step_run30, "gui": step_gui, "control": step_control}
 
 
@@ -224,20 +242,17 @@ def main() -> None:
             if name not in skip:
                 t0 = time.perf_counter()
                 step(tmp, figures)
+                save(figures)
                 print(f"  {name}: done in {time.perf_counter() - t0:.0f} s", flush=True)
         step_benches(tmp, figures, skip)
         print("  benchmarks: done", flush=True)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
-    figures["machine"]["load_at_end"] = os.getloadavg()
-    old = IMG / "figures.json"
-    merged = json.loads(old.read_text()) if old.exists() else {}
-    merged.update(figures)
-    old.write_text(json.dumps(merged, indent=1, default=str) + "\n", encoding="utf-8")
+    merged = save(figures)
     rewrite_readme(merged)  # a skipped step keeps its figures from the last run
     rewrite_benchmarks(merged)
     print(
-        f"wrote README.md, docs/benchmarks.md, {old.relative_to(REPO)}, the PNGs in docs/img/: look at them"
+        "wrote README.md, docs/benchmarks.md, docs/img/figures.json and the PNGs in docs/img/: look at them"
     )
 
 

@@ -39,6 +39,7 @@ def test_tune_without_config_writes_gains_json_and_png(tmp_path: Path, repo: Pat
     assert (tmp_path / "gains.png").stat().st_size > 20_000
 
 
+@pytest.mark.slow
 def test_tune_config_with_sweeps_and_ipopt(tmp_path: Path, repo: Path) -> None:
     cfg = tmp_path / "tune.yaml"
     cfg.write_text(

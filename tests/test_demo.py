@@ -12,6 +12,7 @@ from thermo_casadi import demo
 from thermo_casadi.cli import main
 
 
+@pytest.mark.slow
 def test_demo_end_to_end_learns_the_plant_and_meets_the_targets(tmp_path: Path, repo: Path) -> None:
     result = demo.run_demo(tmp_path, experiment_s=60, pcr_cycles=2, compare=False, say=lambda s: None)
     s = result.summary

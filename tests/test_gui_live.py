@@ -13,7 +13,7 @@ from thermo_casadi.errors import ConfigError
 from thermo_casadi.gui.live import LiveRun
 
 
-def wait_for(predicate, timeout_s: float = 20.0) -> None:
+def wait_for(predicate, timeout_s: float = 120.0) -> None:  # a hang guard, not a timing check
     deadline = time.monotonic() + timeout_s
     while not predicate():
         if time.monotonic() > deadline:

@@ -26,7 +26,7 @@ def display():
         stderr=subprocess.DEVNULL,
     )
     socket = Path(f"/tmp/.X11-unix/X{number}")
-    deadline = time.monotonic() + 10
+    deadline = time.monotonic() + 30  # a hang guard: Xvfb starts slowly on a busy machine
     while not socket.exists() and time.monotonic() < deadline:
         time.sleep(0.05)
     yield f":{number}"
@@ -34,6 +34,7 @@ def display():
     proc.wait(5)
 
 
+@pytest.mark.slow
 def test_window_runs_screenshots_and_closes_mid_run_safely(tmp_path: Path, display: str, repo: Path) -> None:
     from PIL import Image
 

@@ -98,6 +98,7 @@ def test_squarings_are_increased_when_the_parameters_outgrow_the_margin():
     np.testing.assert_allclose(result.traces[0].predicted_c, sim, atol=1e-9)
 
 
+@pytest.mark.slow
 def test_noisy_estimates_lie_within_three_standard_errors_and_match_the_monte_carlo_spread():
     truth = model4()
     v = random_steps(5000, seed=11)
@@ -210,6 +211,7 @@ def test_a_record_that_starts_at_ambient_with_the_heater_on_warns_under_steady()
     assert _max_rel_error(zero, truth) < 0.01
 
 
+@pytest.mark.slow
 def test_jit_compiled_fit_equals_the_uncompiled_one_and_falls_back_without_a_compiler(monkeypatch):
     from thermo_casadi.identify import functions
 

@@ -142,6 +142,7 @@ def test_synthetic_closed_loop_data_is_quantised_and_follows_the_set_point():
     assert closed_loop_dataset(cfg).temperature_c.tolist() == d.temperature_c.tolist()  # seeded
 
 
+@pytest.mark.slow
 def test_shipped_table1_job_ranks_the_five_structures_as_the_paper_does(repo, tmp_path):
     from dataclasses import replace
 
@@ -161,6 +162,7 @@ def test_shipped_table1_job_ranks_the_five_structures_as_the_paper_does(repo, tm
         assert abs(m4.params[k] - v) < 4 * m4.std[k], k
 
 
+@pytest.mark.slow
 def test_thermal_network_plant_job_ranks_like_the_paper_and_selects_model_4(repo, tmp_path):
     from dataclasses import replace
 

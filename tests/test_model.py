@@ -11,21 +11,36 @@ from thermo_casadi.model import HammersteinModel, Structure, paper_model
 
 
 def rk4_reference(model: HammersteinModel, v: np.ndarray, x0: np.ndarray, substeps: int) -> np.ndarray:
-    """Independent reference: classic RK4 with many steps per sample, q held per sample."""
+    """Independent reference: classic RK4 with many steps per sample, q held per sample.
+
+    The system is linear with q held, so ``substeps`` RK4 steps are one linear
+    map ``x -> M x + N q``; it is built by running the RK4 step itself on the
+    unit states (q = 0) and on q = 1 from rest, then applied once per sample
+    (the same numbers as looping, 400 times faster).
+    """
     A, B, C = model.state_space()
     B = B.ravel()
     h = model.dt_s / substeps
+
+    def rk4(x: np.ndarray, qk: float) -> np.ndarray:
+        k1 = A @ x + B * qk
+        k2 = A @ (x + 0.5 * h * k1) + B * qk
+        k3 = A @ (x + 0.5 * h * k2) + B * qk
+        k4 = A @ (x + h * k3) + B * qk
+        return x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+    n = B.size
+    step_m = np.column_stack([rk4(e, 0.0) for e in np.eye(n)])
+    step_n = rk4(np.zeros(n), 1.0)
+    M, N = np.eye(n), np.zeros(n)
+    for _ in range(substeps):  # x <- step_m x + step_n q, substeps times
+        M, N = step_m @ M, step_m @ N + step_n
     q = model.q_of_v(v)
     x = x0.copy()
     y = np.empty(v.size)
     for k, qk in enumerate(q):
         y[k] = (C @ x).item() + model.ambient_c
-        for _ in range(substeps):
-            k1 = A @ x + B * qk
-            k2 = A @ (x + 0.5 * h * k1) + B * qk
-            k3 = A @ (x + 0.5 * h * k2) + B * qk
-            k4 = A @ (x + h * k3) + B * qk
-            x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        x = M @ x + N * qk
     return y
 
 

@@ -152,6 +152,7 @@ def test_without_the_disturbance_state_the_gain_error_leaves_an_offset(
     assert min(abs(err) for _, err in hold_ends(log, true)) > 1.0
 
 
+@pytest.mark.slow
 def test_a_different_plant_model_leaves_no_offset(tmp_path: Path) -> None:
     for plant, name in ((paper_model(5), "m5"), (paper_model(3), "m3")):
         _, _, _, log, true = run(tmp_path / name, plant, noise=0.02)

@@ -53,6 +53,7 @@ def independent_ramp_rate(t: np.ndarray, y: np.ndarray, y0: float, y1: float) ->
     return 0.8 * (y1 - y0) / (cross(y0 + 0.9 * (y1 - y0)) - cross(y0 + 0.1 * (y1 - y0)))
 
 
+@pytest.mark.slow
 def test_thirty_cycles_complete_with_holds_inside_the_band(tmp_path: Path, prepared) -> None:
     program = program_from_dict(THIRTY)
     with Session.open("sim") as s:
@@ -141,6 +142,7 @@ def test_run_command_end_to_end(tmp_path: Path, repo: Path, capsys: pytest.Captu
     assert (out / "codegen" / "codegen.json").exists() and (out / "run.yaml").exists()
 
 
+@pytest.mark.slow
 def test_run_reports_achieved_over_minimum_time_and_the_mpc_law(tmp_path: Path, repo: Path) -> None:
     program = repo / "configs" / "pcr" / "paper_fig10.yaml"
     assert main(["run", str(program), "--controller", "mpc", "--out", str(tmp_path / "mpc")]) == 0

@@ -127,3 +127,20 @@ def test_the_clock_does_its_housekeeping_only_where_there_is_slack() -> None:
     assert calls == []
     clock.sleep_until(clock.now() + 0.3)
     assert len(calls) == 1
+
+
+def test_the_real_time_log_syncs_in_its_own_thread_and_is_whole_on_close(tmp_path: Path) -> None:
+    def syncers() -> int:
+        return sum(t.name == "log-fsync" for t in threading.enumerate())
+
+    now, before = [0.0], syncers()
+    log = CsvLog(tmp_path / "a.csv", ("t_s", "x"), wall_clock=lambda: now[0], sync_in_background=True)
+    assert syncers() == before + 1
+    log.write((0.0, 1.0))
+    now[0] = 1.5  # the flush interval has passed: rows written whole (the fsync is the helper's)
+    log.write((0.055, 2.0))
+    assert (tmp_path / "a.csv").read_text() == "t_s,x\n0,1\n0.055,2\n"
+    log.write((0.11, 3.0))
+    log.close()
+    assert (tmp_path / "a.csv").read_text().splitlines()[-1] == "0.11,3"
+    assert syncers() == before

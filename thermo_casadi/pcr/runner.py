@@ -187,7 +187,7 @@ def run_program(
     )
     if loop_hook is not None:
         loop_hook(loop)
-    log = CsvLog(out / "log.csv", LOG_COLUMNS)
+    log = CsvLog(out / "log.csv", LOG_COLUMNS, sync_in_background=settings.realtime)
     try:
         with section or contextlib.nullcontext():
             if section is not None:

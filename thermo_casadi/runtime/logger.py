@@ -2,7 +2,9 @@
 
 Rows are buffered in memory and written as whole lines, then flushed and
 ``fsync``-ed at least every ``flush_interval_s`` of wall time: a crash loses at
-most that much, and never leaves a half-written row in the file.
+most that much, and never leaves a half-written row in the file. In a
+real-time run the ``fsync`` (tens of ms on a busy disk) is done by a helper
+thread, so it never holds up a sample.
 """
 
 from __future__ import annotations
@@ -10,6 +12,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import threading
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -44,6 +47,9 @@ class CsvLog:
         Longest time rows stay only in memory.
     wall_clock
         Time source for the flush interval (wall time even in lock-step runs).
+    sync_in_background
+        ``fsync`` in a helper thread (the real-time loop); the rows are still
+        written whole at each flush, and :meth:`close` syncs before it returns.
     """
 
     def __init__(
@@ -52,6 +58,7 @@ class CsvLog:
         columns: Sequence[str],
         flush_interval_s: float = 1.0,
         wall_clock: Callable[[], float] = time.monotonic,
+        sync_in_background: bool = False,
     ) -> None:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
@@ -62,6 +69,12 @@ class CsvLog:
         self._pending: list[str] = []
         self._last_flush = self._clock()
         self.rows_written = 0
+        self._sync_wanted = threading.Event()
+        self._closing = False
+        self._syncer: threading.Thread | None = None
+        if sync_in_background:
+            self._syncer = threading.Thread(target=self._sync_loop, name="log-fsync", daemon=True)
+            self._syncer.start()
         self._fh.write(",".join(self.columns) + "\n")
         self.flush()
 
@@ -82,14 +95,34 @@ class CsvLog:
             self.rows_written += len(self._pending)
             self._pending.clear()
         self._fh.flush()
-        os.fsync(self._fh.fileno())
+        if self._syncer is not None:
+            self._sync_wanted.set()
+        else:
+            os.fsync(self._fh.fileno())
         self._last_flush = self._clock()
 
+    def _sync_loop(self) -> None:
+        while True:
+            self._sync_wanted.wait()
+            self._sync_wanted.clear()
+            if self._closing:
+                return
+            try:
+                os.fsync(self._fh.fileno())
+            except (OSError, ValueError):  # closed meanwhile: close() synced it
+                return
+
     def close(self) -> None:
-        """Flush and close (idempotent)."""
-        if not self._fh.closed:
-            self.flush()
-            self._fh.close()
+        """Flush, sync and close (idempotent)."""
+        if self._fh.closed:
+            return
+        if self._syncer is not None:
+            self._closing = True
+            self._sync_wanted.set()
+            self._syncer.join()
+            self._syncer = None
+        self.flush()  # inline: the file is durable when close returns
+        self._fh.close()
 
     def __enter__(self) -> CsvLog:
         return self
