@@ -187,7 +187,8 @@ def run_program(
     )
     if loop_hook is not None:
         loop_hook(loop)
-    log = CsvLog(out / "log.csv", LOG_COLUMNS, sync_in_background=settings.realtime)
+    # the fsync off the loop thread is one of the real-time measures (off in the benchmarks' baseline)
+    log = CsvLog(out / "log.csv", LOG_COLUMNS, sync_in_background=bool(section and section.settings.priority))
     try:
         with section or contextlib.nullcontext():
             if section is not None:

@@ -9,6 +9,7 @@ thread, so it never holds up a sample.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -19,6 +20,9 @@ from pathlib import Path
 from typing import Any
 
 from ..serialize import to_plain
+
+#: SCHED_FIFO priority of the real-time log's fsync thread (below the loop's 50 and the board's 49).
+SYNC_THREAD_PRIORITY = 48
 
 
 def _cell(value: Any) -> str:
@@ -102,6 +106,10 @@ class CsvLog:
         self._last_flush = self._clock()
 
     def _sync_loop(self) -> None:
+        # it takes the GIL between fsyncs: descheduled then by a busy machine, an ordinary thread
+        # would hold up the real-time loop, so it runs at FIFO too where that is permitted
+        with contextlib.suppress(AttributeError, OSError):
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(SYNC_THREAD_PRIORITY))
         while True:
             self._sync_wanted.wait()
             self._sync_wanted.clear()
