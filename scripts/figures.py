@@ -152,8 +152,9 @@ def step_control(tmp: Path, figures: dict) -> None:
 
 def replace_between(text: str, start: str, end: str, new: str) -> str:
     """Replace what lies between the markers ``start`` and ``end`` (both kept); error if missing."""
-    i, j = text.find(start), text.find(end)
-    if i < 0 or j < i:
+    i = text.find(start)
+    j = text.find(end, i + len(start)) if i >= 0 else -1
+    if i < 0 or j < 0:
         raise RuntimeError(f"markers {start!r} ... {end!r} not found")
     return text[: i + len(start)] + new + text[j:]
 
@@ -161,9 +162,11 @@ def replace_between(text: str, start: str, end: str, new: str) -> str:
 def rewrite_readme(figures: dict) -> None:
     path = REPO / "README.md"
     text = path.read_text(encoding="utf-8")
+    m = figures["machine"]
+    where = f"{m['cores']}-core {m['host']} at load {m['load_at_start'][0]:.0f}"
     spans = {
-        "demo_s": f"about {figures['demo_s']:.0f} s" if "demo_s" in figures else None,
-        "run30_s": f"~{figures['run30_s']:.0f} s" if "run30_s" in figures else None,
+        "demo_s": f"about {figures['demo_s']:.0f} s on a {where}" if "demo_s" in figures else None,
+        "run30_s": f"~{figures['run30_s']:.0f} s ({where})" if "run30_s" in figures else None,
     }
     for key, value in spans.items():
         if value is not None:
@@ -190,10 +193,13 @@ def rewrite_benchmarks(figures: dict) -> None:
         )
     late = figures.get("run_loop_lateness_ms")
     if late:
+        label = {"idle": "no load added (the machine's own)", "loaded": "every core loaded by the bench"}
         for key in ("idle_realtime", "idle_baseline", "loaded_realtime", "loaded_baseline"):
-            r = late[key]
+            r, (load, kind) = late[key], key.split("_")
+            measures = "real-time measures" if kind == "realtime" else "baseline: measures off"
             lines.append(
-                f"- run-loop lateness, {key.replace('_', ', ')}: p50 {r['p50']:.3f} ms, "
+                f"- run-loop lateness, {label[load]}, {measures}: "
+                f"p50 {r['p50']:.3f} ms, "
                 f"p99 {r['p99']:.3f} ms, max {r['max']:.3f} ms "
                 f"({r['over_2ms']} of {r['samples']} samples > 2 ms)"
             )
@@ -229,7 +235,15 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     choices = [*STEPS, *(name for name, _ in BENCHES)]
     parser.add_argument("--skip", action="append", default=[], choices=choices, help="leave a step out")
+    parser.add_argument(
+        "--rewrite-only", action="store_true", help="only rewrite README / docs from docs/img/figures.json"
+    )
     args = parser.parse_args()
+    if args.rewrite_only:
+        saved = json.loads((IMG / "figures.json").read_text())
+        rewrite_readme(saved)
+        rewrite_benchmarks(saved)
+        return
     skip = set(args.skip)
     figures: dict = {"machine": machine()}
     print(
