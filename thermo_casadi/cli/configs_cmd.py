@@ -3,10 +3,7 @@
 from __future__ import annotations
 
 import argparse
-from itertools import groupby
 from pathlib import Path
-
-from ..packaged import config_root, copy_config, shipped_configs
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -32,6 +29,10 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run_list(args: argparse.Namespace) -> int:
     """Print the shipped configs grouped by kind."""
+    from itertools import groupby
+
+    from ..packaged import config_root, shipped_configs
+
     configs = shipped_configs()
     print(f"shipped configs in {config_root()} (use a name wherever a file is expected):")
     for kind, group in groupby(configs, key=lambda c: c.kind):
@@ -43,6 +44,8 @@ def run_list(args: argparse.Namespace) -> int:
 
 def run_copy(args: argparse.Namespace) -> int:
     """Copy one config into a folder."""
+    from ..packaged import copy_config
+
     target = copy_config(args.name, args.folder, overwrite=args.force)
     print(f"wrote {target}")
     return 0
