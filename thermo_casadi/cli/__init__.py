@@ -24,6 +24,7 @@ from . import (
     identify_cmd,
     limits_cmd,
     model_cmd,
+    robustness_cmd,
     run_cmd,
     tune_cmd,
 )
@@ -42,6 +43,7 @@ COMMAND_MODULES = [
     demo_cmd,
     limits_cmd,
     configs_cmd,
+    robustness_cmd,
 ]
 
 
