@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 
 import pytest
 import yaml
@@ -11,6 +12,7 @@ from identify_helpers import model4, simulated_dataset
 from thermo_casadi.cli import main
 from thermo_casadi.dataset import write_dataset
 from thermo_casadi.errors import ConfigError
+from thermo_casadi.identify.fit import fit
 from thermo_casadi.identify.job import Selection, load_job, run_job, select_model
 from thermo_casadi.identify.synthetic import ClosedLoopSettings, closed_loop_dataset
 from thermo_casadi.model import load_model
@@ -205,3 +207,28 @@ def test_synthetic_table1_job_loads_without_the_board(repo):
     job = load_job(repo / "configs" / "identify" / "paper_table1_synthetic.yaml")
     assert [len(d) for d in job.estimation + job.validation] == [5455, 5455]
     assert job.estimation[0].meta["source"].endswith("closed_loop_dataset")
+
+
+def test_a_job_fit_stopped_by_the_iteration_limit_is_retried_and_stays_flagged_if_the_retry_stops(
+    data_dir, tmp_path
+):
+    truth = model4()
+    far = {k: v * (1.3 if i % 2 == 0 else 0.7) for i, (k, v) in enumerate(truth.params.items())}
+    structures = [
+        {"name": "auto_start", "n": 2, "m": 2, "input": "v2"},
+        {"name": "far_start", "n": 2, "m": 2, "input": "v2", "start": far},
+    ]
+    path = _job(data_dir / "retry.yaml", structures=structures, solver_options={"max_iterations": 1})
+    job = replace(load_job(path), plots=False)
+    # without a retry both stop at the limit
+    alone = [fit(s.structure, job.estimation, job.options.replace(start=s.start)) for s in job.models]
+    assert [r.status for r in alone] == ["max_iterations", "max_iterations"]
+    res = run_job(job, tmp_path / "out")
+    by_name = {r.name: r for r in res.results}
+    # one more run from the end point with 2 iterations converges from the equation-error start ...
+    assert by_name["auto_start"].status == "converged"
+    assert by_name["auto_start"].metrics["v"] <= alone[0].metrics["v"]
+    assert "refitted from there with 2" in by_name["auto_start"].warnings[0]
+    # ... but not from 30 % off (5 iterations needed): still flagged
+    assert by_name["far_start"].status == "max_iterations"
+    assert "refitted" in by_name["far_start"].warnings[0]

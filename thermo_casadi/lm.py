@@ -188,7 +188,7 @@ def levenberg_marquardt(
     z = np.clip(np.asarray(z0, dtype=float), lo, hi)
     r, J = residual_jacobian(z)
     N = r.size
-    cost = 0.5 * float(r @ r) / N
+    cost = 0.5 * sum_of_squares(r) / N
     if not math.isfinite(cost):
         return z, SolverReport(opt_name(opt), False, "start_not_finite", 0, 1, time.perf_counter() - t0)
     A = J.T @ J / N
@@ -278,6 +278,18 @@ def levenberg_marquardt(
     return z, report
 
 
+def sum_of_squares(r: np.ndarray) -> float:
+    """``sum(r**2)`` by numpy's pairwise summation, without BLAS.
+
+    ``r @ r`` calls OpenBLAS's threaded ``ddot``: on this shared 2-core VM its
+    thread start-up cost 7-15 ms per call at N = 40,000 (as much as evaluating
+    the residual) against 0.03 ms here. Pairwise summation is also the more
+    accurate sum (error growing like log N), which matters to the ``cost``
+    rule at tight ``ftol``.
+    """
+    return float(np.square(r).sum())
+
+
 def opt_name(opt: LMOptions) -> str:
     """``"lm"`` or ``"gn"``."""
     return "lm" if opt.damped else "gn"
@@ -306,7 +318,7 @@ def _chord(residual, z, r, cost, last: float, J, A, mu, lo, hi, N: int, opt: LMO
         r_new = residual(z_new)
         tries += 1
         with np.errstate(over="ignore", invalid="ignore"):
-            cost_new = 0.5 * float(r_new @ r_new) / N
+            cost_new = 0.5 * sum_of_squares(r_new) / N
         if not (math.isfinite(cost_new) and cost_new < cost):
             break
         gain = cost - cost_new
@@ -329,7 +341,7 @@ def _trial(residual: ResidualFn, z, h, lo, hi, N: int, damped: bool, cost0: floa
         r_new = residual(z_new)
         tries += 1
         with np.errstate(over="ignore", invalid="ignore"):  # a wild trial point is just rejected
-            cost_new = 0.5 * float(r_new @ r_new) / N
+            cost_new = 0.5 * sum_of_squares(r_new) / N
         if not math.isfinite(cost_new):
             cost_new = math.inf
         if damped:

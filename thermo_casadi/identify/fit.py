@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 
 from ..dataset import Dataset
-from ..errors import IdentificationError
+from ..errors import IdentificationError, ThermoCasadiError
 from ..lm import LMOptions, levenberg_marquardt
 from ..model import HammersteinModel, Structure
 from ..model.discretize import squarings_for
@@ -414,6 +414,59 @@ def default_bounds(
 
 
 # -- helpers -------------------------------------------------------------------
+#: Statuses after which :func:`fit_retrying` fits once more.
+RETRY_STATUSES = ("max_iterations", "not_converged")
+
+
+def fit_retrying(
+    structure: Structure,
+    datasets: Sequence[Dataset] | Dataset,
+    options: FitOptions | None = None,
+    *,
+    validation: Sequence[Dataset] = (),
+    name: str = "model",
+) -> tuple[IdentificationResult, bool]:
+    """:func:`fit`, and once more from where it stopped if it hit a limit.
+
+    A fit whose status is in :data:`RETRY_STATUSES` is refitted from its end
+    point (parameters and ambient) with twice the iteration limit; the retry
+    replaces it when it reaches a cost no higher. A retry that stops again
+    keeps its ``max_iterations`` / ``not_converged`` flag, so the caller
+    still sees that the result is not a converged optimum.
+
+    Parameters
+    ----------
+    structure, datasets, options, validation, name
+        As for :func:`fit`.
+
+    Returns
+    -------
+    result, retried
+        The result to use and whether it is the retry's.
+
+    Raises
+    ------
+    IdentificationError
+        As :func:`fit` (for the first fit; a retry that fails keeps the first result).
+    """
+    opt = options or FitOptions()
+    first = fit(structure, datasets, opt, validation=validation, name=name)
+    if first.status not in RETRY_STATUSES:
+        return first, False
+    again_opt = opt.replace(
+        start={**first.params, "ambient_c": first.model.ambient_c}, max_iterations=2 * opt.max_iterations
+    )
+    try:
+        again = fit(structure, datasets, again_opt, validation=validation, name=name)
+    except ThermoCasadiError:  # e.g. the end point cannot be simulated: keep the first result
+        return first, False
+    if again.metrics["v"] <= first.metrics["v"]:
+        limit = opt.max_iterations
+        note = f"stopped at {limit} iterations; refitted from there with {2 * limit}"
+        return replace(again, warnings=(note, *again.warnings)), True
+    return first, False
+
+
 def _check_names(structure: Structure, opt: FitOptions) -> None:
     allowed = (*structure.param_names, "ambient_c")
     for what, mapping in (("fixed", opt.fixed), ("bounds", opt.bounds), ("start", opt.start)):

@@ -41,7 +41,7 @@ from ..errors import ConfigError, IdentificationError
 from ..model import Structure, load_model, structure_from_reader
 from ..model.io import STRUCTURE_KEYS
 from ..packaged import resolve_config
-from .fit import SOLVERS, FitOptions, fit
+from .fit import SOLVERS, FitOptions, fit_retrying
 from .functions import INITIAL_STATES
 from .records import starts_at_rest
 from .report import comparison_table, write_outputs
@@ -309,7 +309,11 @@ def run_job(job: Job, out_dir: str | Path | None = None, verbose: bool = False) 
         opt = job.options.replace(fixed=spec.fixed, bounds=spec.bounds, start=spec.start, verbose=verbose)
         if verbose:
             print(f"{spec.name}: {spec.structure.label()} ({opt.solver})")
-        results.append(fit(spec.structure, job.estimation, opt, validation=job.validation, name=spec.name))
+        # a fit stopped by the iteration limit is retried from its end point (as in the search)
+        result, _ = fit_retrying(
+            spec.structure, job.estimation, opt, validation=job.validation, name=spec.name
+        )
+        results.append(result)
     selected = select_model(results, job.selection)
     data_written = [str(write_dataset(d, out / "data" / fname)) for fname, d in job.generated]
     extra = {

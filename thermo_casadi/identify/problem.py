@@ -19,6 +19,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 
 from ..errors import IdentificationError
+from ..lm import sum_of_squares
 from ..model.discretize import squarings_for
 from ..model.structure import Structure
 from .data import Experiment
@@ -152,7 +153,7 @@ class PredictionErrorProblem:
 
     def cost(self, r: np.ndarray) -> float:
         """``V = 0.5 / N * sum r^2`` (inf if any residual is not finite)."""
-        value = 0.5 * float(np.dot(r, r)) / self.n_samples
+        value = 0.5 * sum_of_squares(r) / self.n_samples
         return value if np.isfinite(value) else np.inf
 
     def predict(self, phi: np.ndarray) -> np.ndarray:

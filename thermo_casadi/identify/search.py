@@ -46,7 +46,7 @@ from ..dataset import Dataset
 from ..errors import IdentificationError, ThermoCasadiError
 from ..model import Structure
 from .data import check_dataset
-from .fit import FitOptions, fit, simulate_experiment
+from .fit import FitOptions, fit, fit_retrying, simulate_experiment
 from .records import starts_at_rest
 from .result import IdentificationResult, Trace
 from .stats import fit_metrics
@@ -255,26 +255,12 @@ def search(
         name = _name(structure)
         fits += 1
         try:
-            r = fit(structure, estimation, base, name=name)
+            r, retried = fit_retrying(structure, estimation, base, name=name)
         except ThermoCasadiError as exc:
             if verbose:
                 print(f"  {name}: failed ({exc})")
             return None  # type: ignore[return-value]
-        retried = False
-        if r.status in ("max_iterations", "not_converged"):
-            start = {**r.params, "ambient_c": r.model.ambient_c}
-            fits += 1
-            try:
-                again = fit(
-                    structure,
-                    estimation,
-                    base.replace(start=start, max_iterations=2 * base.max_iterations),
-                    name=name,
-                )
-                if again.metrics["v"] <= r.metrics["v"]:
-                    r, retried = again, True
-            except ThermoCasadiError:
-                pass
+        fits += retried
         row = _validated(r, validation, initial_state, retried)
         if verbose:
             print(
