@@ -6,6 +6,7 @@ import math
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -13,8 +14,9 @@ import serial
 
 from thermo_casadi.board import Faults, SimulatedBoard, Status, default_sim_config, open_board
 from thermo_casadi.board.driver import Board
+from thermo_casadi.board.faults import load_faults
 from thermo_casadi.board.protocol import ErrorCode, ErrorReply, FrameParser, SetDac, encode_frame
-from thermo_casadi.errors import BoardProtocolError, BoardTimeout
+from thermo_casadi.errors import BoardError, BoardProtocolError, BoardTimeout, ConfigError
 from thermo_casadi.model import default_model
 
 QUIET = default_sim_config().replace(noise_std_c=0.0)
@@ -80,6 +82,29 @@ def test_retries_recover_from_drops_corruption_and_garbage() -> None:
     )
     assert c.duplicates >= c.dropped_replies  # a lost reply was answered from the cache, not re-run
     assert stats.retries >= c.dropped_requests + c.dropped_replies
+
+
+def test_line_faults_act_only_inside_their_time_window(tmp_path: Path) -> None:
+    path = tmp_path / "faults.yaml"
+    path.write_text("faults: {corrupt_prob: 1.0, corrupt_from_s: 1.0, corrupt_until_s: 1.5}\n")
+    faults = load_faults(path)
+    assert (faults.corrupt_from_s, faults.corrupt_until_s) == (1.0, 1.5)
+    with open_board("sim", faults=faults, timeout_s=0.05, retries=2) as board:
+        sim = board.simulator
+        while sim.firmware.sim_time_s < 1.0 - 1e-9:  # a clean line before the window
+            board.exchange(1.0)
+        assert sim.counters.corrupted_replies == 0 and board.stats.retries == 0
+        with pytest.raises(BoardError):  # every reply broken inside it
+            board.exchange(1.0)
+        assert sim.counters.corrupted_replies == 3
+        sim.firmware.sim_time_s = 1.5  # past the window (lock-step time): clean again
+        board.exchange(1.0)
+        assert sim.counters.corrupted_replies == 3
+    path.write_text("faults: {delay_ms: 5, delay_from_s: 2, delay_until_s: 1}\n")
+    with pytest.raises(
+        ConfigError, match=r"faults.yaml: faults.delay_until_s = 1: expected a finite number > 2"
+    ):
+        load_faults(path)
 
 
 def test_a_dead_board_raises_board_timeout_within_the_configured_time() -> None:

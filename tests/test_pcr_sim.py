@@ -12,7 +12,7 @@ import pytest
 from thermo_casadi.board.faults import Faults
 from thermo_casadi.cli import main
 from thermo_casadi.pcr.program import program_from_dict
-from thermo_casadi.pcr.runlog import read_run_log
+from thermo_casadi.pcr.runlog import control_samples, read_run_log
 from thermo_casadi.session import Session
 
 DT = 0.055
@@ -58,10 +58,12 @@ def test_thirty_cycles_complete_with_holds_inside_the_band(tmp_path: Path, prepa
     with Session.open("sim") as s:
         result = s.run(program, prepared, out_dir=tmp_path, final_hold_s=2.0)
     assert result.status == "completed"
-    log = read_run_log(tmp_path / "log.csv")
-    # one row per sample, no gaps
-    assert np.allclose(np.diff(log["t_s"]), DT) and log["t_s"][0] == 0.0
-    assert result.loop.samples == log["t_s"].size
+    full = read_run_log(tmp_path / "log.csv")
+    # one row per sample, no gaps, the last two the sample that ended the program and the heater-off
+    assert np.allclose(np.diff(full["t_s"]), DT) and full["t_s"][0] == 0.0
+    assert list(full["record"][-2:]) == ["end", "heater_off"] and full["voltage_v"][-1] == 0.0
+    log = control_samples(full)
+    assert result.loop.samples == log["t_s"].size == full["t_s"].size - 2
     # every step ran, in order
     assert int(log["step"].max()) == len(program.flatten()) - 1
     assert np.all(np.diff(log["step"]) >= 0)
@@ -98,11 +100,18 @@ def test_thirty_cycles_complete_with_holds_inside_the_band(tmp_path: Path, prepa
         (Faults(sensor_short_at_s=4.0), "sensor_fault"),
         (Faults(heater_detached_at_s=4.0), "cannot_control"),
         (Faults(reset_at_s=4.0), "board_fault"),
+        # line faults from a start time: every request or reply lost, every reply broken, slow replies
+        (Faults(drop_prob=1.0, drop_from_s=4.0), "lost_board"),
+        (Faults(corrupt_prob=1.0, corrupt_from_s=4.0), "lost_board"),
+        (Faults(delay_ms=250, delay_from_s=4.0), "lost_board"),
+        # noise before every reply: the parser resynchronises, the run completes
+        (Faults(garbage_prob=1.0, garbage_from_s=4.0, garbage_until_s=5.0), None),
     ],
+    ids=lambda v: ",".join(Faults.to_dict(v)) if isinstance(v, Faults) else str(v),
 )
-def test_faults_mid_run_end_safely(tmp_path: Path, prepared, faults: Faults, reason: str) -> None:
+def test_faults_mid_run_end_safely(tmp_path: Path, prepared, faults: Faults, reason: str | None) -> None:
     program = program_from_dict(
-        {"stages": [{"steps": [{"temperature_c": 60, "hold_s": 2}, {"temperature_c": 95, "hold_s": 30}]}]}
+        {"stages": [{"steps": [{"temperature_c": 60, "hold_s": 2}, {"temperature_c": 95, "hold_s": 3}]}]}
     )
     if reason == "cannot_control":  # heater off the chip while heating from 60 to 95 C
         program = program_from_dict(
@@ -113,20 +122,46 @@ def test_faults_mid_run_end_safely(tmp_path: Path, prepared, faults: Faults, rea
             }
         )
     with Session.open("sim", faults=faults) as s:
-        result = s.run(program, prepared, out_dir=tmp_path)
+        result = s.run(program, prepared, out_dir=tmp_path, final_hold_s=1.0)
         sim = s.board.simulator
-        assert result.status == "tripped" and result.loop.trip_reason == reason
-        # heater off on the board: nothing applied after the trip (a dead board's own watchdog)
-        if reason != "lost_board":
-            assert sim.firmware.applied_dac() == 0
-    rows = list(csv.reader((tmp_path / "log.csv").open()))
-    assert all(len(r) == len(rows[0]) for r in rows)  # no torn rows
-    t = np.array([float(r[0]) for r in rows[1:]])
-    assert np.allclose(np.diff(t), DT) and t[-1] < 4.0 + 2.5  # log up to the fault, no further
+        assert (
+            (result.status, result.loop.trip_reason) == ("completed", None)
+            if reason is None
+            else (
+                "tripped",
+                reason,
+            )
+        )
+        applied_after_run = sim.firmware.applied_dac()
+    rows = list(csv.DictReader((tmp_path / "log.csv").open()))
+    assert all(None not in r.values() for r in rows)  # no torn rows
+    t = np.array([float(r["t_s"]) for r in rows])
+    assert np.allclose(np.diff(t), DT)  # lock-step: every exchange in its own sample, no gaps
+    control = [r for r in rows if not r["record"]]
+    if reason is not None:
+        assert float(control[-1]["t_s"]) < 4.0 + 2.5  # log up to the fault, no further
     if reason in ("sensor_fault", "lost_board", "board_fault"):
-        assert t[-1] <= 4.0 + DT + 1e-9  # the trip came within one sample of the fault
+        # the trip came within one sample of the fault (a slow reply: two, the first retry's answer
+        # is the late reply to the first try)
+        slack = 2 if faults.delay_ms else 1
+        assert float(control[-1]["t_s"]) <= 4.0 + slack * DT + 1e-9
+    if reason in ("sensor_fault", "board_fault"):  # the tripping sample is logged, with its flags
+        trip = rows[-2]
+        assert trip["record"] == "trip" and int(trip["flags"]) != 0
+        assert (trip["temperature_c"] == "nan") == (reason == "sensor_fault")
+    # the last row: the board's answer to the heater-off (0 V applied), or marked unconfirmed
+    last = rows[-1]
+    events = [json.loads(line) for line in (tmp_path / "events.jsonl").read_text().splitlines()]
+    if last["record"] == "heater_off":
+        assert float(last["voltage_v"]) == 0.0 and int(last["dac_code"]) == 0
+    else:
+        assert last["record"] == "heater_off_unconfirmed" and last["voltage_v"] in ("", "nan")
+        assert "heater_off_unconfirmed" in [e["event"] for e in events]
+    assert events[0]["event"] == "start"
+    if reason in ("sensor_fault", "board_fault", "cannot_control", None):  # the board answered
+        assert last["record"] == "heater_off" and applied_after_run == 0
     metrics = json.loads((tmp_path / "metrics.json").read_text())
-    assert metrics["trip"]["reason"] == reason and (tmp_path / "report.png").exists()
+    assert (metrics["trip"] or {}).get("reason") == reason and (tmp_path / "report.png").exists()
 
 
 def test_run_command_end_to_end(tmp_path: Path, repo: Path, capsys: pytest.CaptureFixture) -> None:

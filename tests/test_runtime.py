@@ -60,14 +60,19 @@ def test_completed_run_logs_one_row_per_sample_and_switches_heater_off(tmp_path:
     board = ModelBoard()
     result, rows, evs = run(tmp_path, board, duration_s=5.0)
     assert result.status == "completed" and result.ok
-    assert result.samples == len(rows) == math.ceil(5.0 / DT)
+    control = [r for r in rows if not r["record"]]
+    assert result.samples == len(control) == len(rows) - 2 == math.ceil(5.0 / DT)
+    assert [r["record"] for r in rows[-2:]] == ["end", "heater_off"]  # the sample that ended it is logged
     times = [float(r["t_s"]) for r in rows]
     assert all(abs(b - a - DT) < 1e-9 for a, b in itertools.pairwise(times))
-    # voltage_v is what the board applied from each sample on; command_v reaches it one sample later
-    assert [float(r["voltage_v"]) for r in rows] == pytest.approx(board.applied[:-1], abs=1e-9)
-    assert [float(r["command_v"]) for r in rows] == pytest.approx(board.applied[1:], abs=1e-9)
-    assert board.heater_off_calls == 1 and board.fan is True
-    assert float(rows[-1]["temperature_c"]) > 55
+    # every exchange is logged; voltage_v is what the board applied from each sample on, and
+    # command_v reaches it one sample later
+    assert [float(r["voltage_v"]) for r in rows] == pytest.approx(board.applied, abs=1e-9)
+    assert [float(r["command_v"]) for r in control] == pytest.approx(board.applied[1:-1], abs=1e-9)
+    # the last row is the board's answer to the heater-off, with a last temperature
+    assert rows[-1]["record"] == "heater_off" and float(rows[-1]["voltage_v"]) == 0.0
+    assert board.voltage == 0.0 and board.fan is True
+    assert float(rows[-2]["temperature_c"]) > 55 and float(rows[-1]["temperature_c"]) > 55
     assert [e["event"] for e in evs] == ["start", "end"]
 
 
@@ -100,9 +105,18 @@ def test_every_fault_trips_with_heater_off_and_intact_log(tmp_path: Path, fault:
         setpoint=40.0 if fault in ("stuck_on_after", "offset_after") else 95.0,
     )
     assert result.status == "tripped" and result.trip_reason == reason
-    assert board.heater_off_calls >= 1 and board.voltage == 0.0 and board.fan is True
-    # log intact: every sample before the fault is there, with no gaps or torn rows
-    assert len(rows) == result.samples
+    assert board.voltage == 0.0 and board.fan is True
+    # log intact: every sample before the fault is there, with no gaps or torn rows, then the
+    # tripping sample (if one arrived) and the heater-off: applied 0 V, or marked unconfirmed
+    trip_rows = [r for r in rows if r["record"] == "trip"]
+    assert len(rows) == result.samples + len(trip_rows) + 1
+    assert len(trip_rows) == (0 if reason == "lost_board" else 1) and rows[-2:-1][0]["record"] in ("", "trip")
+    if fault == "sensor_open_after":
+        assert trip_rows[0]["temperature_c"] == "nan" and int(trip_rows[0]["flags"]) == 0  # fake: no status
+    if reason == "lost_board":  # the fake answers nothing after the fault: the heater-off is unconfirmed
+        assert rows[-1]["record"] == "heater_off_unconfirmed" and board.heater_off_calls == 1
+    else:
+        assert rows[-1]["record"] == "heater_off" and float(rows[-1]["voltage_v"]) == 0.0
     assert all(len(r) == len(LOG_COLUMNS) and None not in r.values() for r in rows)
     assert evs[-2]["event"] == "trip" and evs[-2]["reason"] == reason
     # tripped within one sample of the fault becoming visible (detached: one runaway window)
@@ -110,13 +124,23 @@ def test_every_fault_trips_with_heater_off_and_intact_log(tmp_path: Path, fault:
     assert result.samples <= limit.get(fault, at + 1)
 
 
+def test_board_silent_from_the_first_exchange_still_leaves_a_record(tmp_path: Path) -> None:
+    board = ModelBoard()
+    board.dead_after = 0
+    result, rows, evs = run(tmp_path, board)
+    assert result.trip_reason == "lost_board" and result.samples == 0
+    assert next(e["event"] for e in evs) == "start"  # written before the first exchange
+    assert [r["record"] for r in rows] == ["heater_off_unconfirmed"] and rows[0]["voltage_v"] == "nan"
+
+
 def test_over_temperature_trip_is_debounced(tmp_path: Path) -> None:
     limits = SafetyLimits(max_temperature_c=50.0)
     result, rows, _ = run(tmp_path, ModelBoard(), duration_s=10, setpoint=70.0, limits=limits)
     assert result.trip_reason == "over_temperature"
-    temps = [float(r["temperature_c"]) for r in rows]
-    assert temps[-1] > 50.0  # the last logged sample was already over ...
+    temps = [float(r["temperature_c"]) for r in rows if not r["record"]]
+    assert temps[-1] > 50.0  # the last control sample was already over ...
     assert sum(t > 50.0 for t in temps) == 1  # ... and the next one tripped (2-sample debounce)
+    assert rows[-2]["record"] == "trip" and float(rows[-2]["temperature_c"]) > 50.0
 
 
 def test_bug_in_controller_still_turns_heater_off(tmp_path: Path) -> None:
@@ -134,9 +158,9 @@ def test_bug_in_controller_still_turns_heater_off(tmp_path: Path) -> None:
     log = CsvLog(tmp_path / "log.csv", LOG_COLUMNS)
     with pytest.raises(ZeroDivisionError):
         loop.run(ConstantSchedule(80, 10), log, EventLog(tmp_path / "e.jsonl"))
-    assert board.heater_off_calls == 1
+    assert board.voltage == 0.0
     rows = list(csv.DictReader((tmp_path / "log.csv").open()))  # flushed before re-raising
-    assert len(rows) >= 2 and float(rows[-1]["temperature_c"]) <= 40
+    assert len(rows) >= 3 and float(rows[-2]["temperature_c"]) <= 40 and rows[-1]["record"] == "heater_off"
 
 
 def test_stop_request_ends_run_cleanly(tmp_path: Path) -> None:
@@ -159,7 +183,10 @@ def test_stop_request_ends_run_cleanly(tmp_path: Path) -> None:
     log = CsvLog(tmp_path / "log.csv", LOG_COLUMNS)
     result = loop.run(ConstantSchedule(60, 100), log, EventLog(tmp_path / "e.jsonl"), on_sample=on_sample)
     assert result.status == "stopped" and result.samples == 21 and seen[-1] == 20
-    assert board.heater_off_calls == 1
+    rows = list(csv.DictReader((tmp_path / "log.csv").open()))
+    assert (
+        board.voltage == 0.0 and [r["record"] for r in rows[-2:]] == ["end", "heater_off"] and len(rows) == 23
+    )
 
 
 def test_csv_log_is_durable_and_never_torn(tmp_path: Path) -> None:

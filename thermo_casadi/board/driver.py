@@ -316,10 +316,11 @@ class Board:
         self._note_status(r.status)  # type: ignore[attr-defined]
         return self.calibration.dac_to_volts(r.dac_code)  # type: ignore[attr-defined]
 
-    def heater_off(self) -> None:
-        """DAC to 0 (with retries)."""
+    def heater_off(self) -> int:
+        """DAC to 0 (with retries); returns the DAC code the board now applies (0)."""
         r = self._request(SetDac(0))
         self._note_status(r.status)  # type: ignore[attr-defined]
+        return int(r.dac_code)  # type: ignore[attr-defined]
 
     def set_fan(self, on: bool) -> Status:
         """Switch the fan; returns the status byte."""

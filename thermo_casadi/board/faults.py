@@ -9,6 +9,8 @@ from pathlib import Path
 from ..config import ConfigReader
 
 _PROBS = ("drop_prob", "corrupt_prob", "garbage_prob")
+#: The line faults with a time window: ``<name>_from_s`` .. ``<name>_until_s`` (board time).
+WINDOWED = ("drop", "corrupt", "garbage", "delay")
 _TIMES = (
     "stop_answering_at_s",
     "reset_at_s",
@@ -33,6 +35,10 @@ class Faults:
         Probability that 1-8 random bytes precede a reply.
     delay_ms
         Extra delay before every reply (wall-clock, in both clocks).
+    drop_from_s, drop_until_s, corrupt_from_s, corrupt_until_s, garbage_from_s, garbage_until_s, \
+delay_from_s, delay_until_s
+        The window of board time in which each line fault acts (default: from
+        the start, for ever); outside it the line is clean.
     stop_answering_at_s
         From then on the board is dead: no replies, heater off.
     reset_at_s
@@ -48,6 +54,14 @@ class Faults:
     corrupt_prob: float = 0.0
     garbage_prob: float = 0.0
     delay_ms: float = 0.0
+    drop_from_s: float = 0.0
+    drop_until_s: float = math.inf
+    corrupt_from_s: float = 0.0
+    corrupt_until_s: float = math.inf
+    garbage_from_s: float = 0.0
+    garbage_until_s: float = math.inf
+    delay_from_s: float = 0.0
+    delay_until_s: float = math.inf
     stop_answering_at_s: float = math.inf
     reset_at_s: float = math.inf
     sensor_open_at_s: float = math.inf
@@ -58,6 +72,10 @@ class Faults:
     def any(self) -> bool:
         """Whether any fault is configured."""
         return self != Faults()
+
+    def active(self, fault: str, board_time_s: float) -> bool:
+        """Whether line fault ``fault`` (one of :data:`WINDOWED`) acts at ``board_time_s``."""
+        return getattr(self, f"{fault}_from_s") <= board_time_s < getattr(self, f"{fault}_until_s")
 
     def to_dict(self) -> dict[str, float | None]:
         """Only the configured entries (``inf`` left out)."""
@@ -84,6 +102,12 @@ def faults_from_reader(reader: ConfigReader) -> Faults:
     for key in _TIMES:
         if reader.has(key):
             kw[key] = reader.number(key, minimum=0.0)
+    for name in WINDOWED:
+        start, until = f"{name}_from_s", f"{name}_until_s"
+        if reader.has(start):
+            kw[start] = reader.number(start, minimum=0.0)
+        if reader.has(until):
+            kw[until] = reader.number(until, minimum=kw.get(start, 0.0), exclusive_minimum=True)
     return Faults(**kw)
 
 

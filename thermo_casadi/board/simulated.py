@@ -340,6 +340,8 @@ class SimulatedBoard:
         self._stop = threading.Event()
         self._lock = threading.Lock()
         self.error: BaseException | None = None
+        #: Board time at which the frame being answered arrived (for the line faults' windows).
+        self._line_time_s = 0.0
 
     @property
     def counters(self) -> BoardCounters:
@@ -391,6 +393,7 @@ class SimulatedBoard:
                     for frame in frames:
                         self._on_frame(frame, now)
                     if parser.errors > crc_before and not frames and not fw.dead:
+                        self._line_time_s = fw.sim_time_s
                         # tell the host at once that its frame arrived broken (it retries)
                         self._send(encode(ErrorReply(ErrorCode.BAD_CRC, 0), 0), corrupt_ok=False)
                 with self._lock:
@@ -398,16 +401,23 @@ class SimulatedBoard:
         except BaseException as exc:
             self.error = exc
 
+    def _line_fault(self, name: str, probability: float = 1.0) -> bool:
+        """Whether line fault ``name`` hits this frame: inside its time window, with its probability."""
+        if not (probability and self.faults.active(name, self._line_time_s)):
+            return False
+        return probability >= 1.0 or self._rng.random() < probability
+
     def _on_frame(self, frame: Frame, now: float) -> None:
         f = self.faults
-        if f.drop_prob and self._rng.random() < f.drop_prob:
+        self._line_time_s = self.firmware.sim_time_s  # the window is judged when the request arrives
+        if self._line_fault("drop", f.drop_prob):
             self.counters.dropped_requests += 1
             return
         with self._lock:
             reply = self.firmware.handle(frame, now)
         if reply is None:
             return
-        if f.drop_prob and self._rng.random() < f.drop_prob:
+        if self._line_fault("drop", f.drop_prob):
             self.counters.dropped_replies += 1
             return
         self._send(reply)
@@ -415,15 +425,15 @@ class SimulatedBoard:
     def _send(self, reply: bytes, corrupt_ok: bool = True) -> None:
         f = self.faults
         data = bytearray(reply)
-        if corrupt_ok and f.corrupt_prob and self._rng.random() < f.corrupt_prob:
+        if corrupt_ok and self._line_fault("corrupt", f.corrupt_prob):
             i = self._rng.randrange(1, len(data))  # keep the start byte so the frame is really broken
             data[i] ^= 1 << self._rng.randrange(8)
             self.counters.corrupted_replies += 1
-        if f.garbage_prob and self._rng.random() < f.garbage_prob:
+        if self._line_fault("garbage", f.garbage_prob):
             junk = bytes(self._rng.randrange(256) for _ in range(self._rng.randint(1, 8)))
             data[0:0] = junk
             self.counters.garbage_bursts += 1
-        if f.delay_ms:
+        if f.delay_ms and self._line_fault("delay"):
             time.sleep(f.delay_ms / 1000.0)
         self.counters.replies += 1
         view = memoryview(data)

@@ -10,7 +10,7 @@ import numpy as np
 
 from ..errors import ConfigError
 
-TEXT_COLUMNS = ("step_name",)
+TEXT_COLUMNS = ("step_name", "record")
 REQUIRED = ("t_s", "setpoint_c", "temperature_c", "voltage_v")
 
 
@@ -24,7 +24,7 @@ def read_run_log(path: str | Path) -> dict[str, np.ndarray]:
     Returns
     -------
     dict
-        Column name -> array (float for numbers, object for ``step_name``).
+        Column name -> array (float for numbers, object for ``step_name`` and ``record``).
 
     Raises
     ------
@@ -66,3 +66,16 @@ def _is_number(cell: str) -> bool:
     except ValueError:
         return False
     return True
+
+
+def control_samples(log: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """The rows the controller acted on: without the trip sample and the final heater-off row.
+
+    Those two rows (``record`` not empty) are the record of how the run ended;
+    metrics and plots describe control, so they leave them out. A log
+    without a ``record`` column is returned as it is.
+    """
+    if "record" not in log:
+        return log
+    keep = np.array([not r for r in log["record"]], dtype=bool)
+    return {name: col[keep] for name, col in log.items()}

@@ -33,7 +33,7 @@ from ..serialize import write_json, write_yaml
 from .metrics import run_metrics
 from .program import Program, program_to_dict
 from .report import plot_run
-from .runlog import read_run_log
+from .runlog import control_samples, read_run_log
 from .sequencer import ProgramSequencer
 
 
@@ -182,8 +182,12 @@ def run_program(
 def write_run_outputs(
     out: Path, title: str, result: LoopResult, settings: RunSettings, events: list[dict[str, Any]]
 ) -> dict[str, Any]:
-    """Compute ``metrics.json`` from ``log.csv`` as written and draw ``report.png``."""
-    log = read_run_log(out / "log.csv")
+    """Compute ``metrics.json`` from ``log.csv`` as written and draw ``report.png``.
+
+    The metrics and the plot use the control samples (the trip and heater-off
+    rows at the end left out, see :func:`~.runlog.control_samples`).
+    """
+    log = control_samples(read_run_log(out / "log.csv"))
     metrics = run_metrics(
         log,
         heater_resistance_ohm=settings.heater_resistance_ohm,

@@ -15,6 +15,14 @@ drifts):
    applies from ``t_k`` (``voltage_v``, quantised, as a dataset wants it) and
    the new command (``command_v``).
 
+The log holds every sample the loop received: a reading that trips an
+interlock is logged too (``record = trip``, its NaN temperature and flags),
+so is the one received when the schedule ends or a stop comes (``record =
+end``), and every run ends with one row holding the board's answer to the heater-off
+(``record = heater_off``, the applied ``dac_code``, normally 0) or, when the
+board did not answer, ``record = heater_off_unconfirmed``. The ``start`` event
+is written before the first exchange.
+
 In lock-step the simulated board advances one sample per exchange and the
 loop runs as fast as the board answers; in real time it waits for each
 deadline on the monotonic clock.
@@ -36,7 +44,7 @@ from typing import Any, Literal, Protocol
 
 import numpy as np
 
-from ..errors import BoardError, SafetyTrip
+from ..errors import BoardError, BoardTimeout, SafetyTrip
 from .clock import Clock
 from .logger import CsvLog, EventLog
 from .safety import SafetyMonitor
@@ -63,7 +71,14 @@ LOG_COLUMNS = (
     "step_name",
     "flags",
     "late_ms",
+    "record",
 )
+
+#: ``record`` of a row: empty for a control sample, else what the row records.
+END_RECORD = "end"  # the sample received when the schedule ended or a stop came (no control step)
+TRIP_RECORD = "trip"  # the sample that tripped an interlock (no control step ran on it)
+HEATER_OFF_RECORD = "heater_off"  # the board's answer to the heater-off (``dac_code`` 0)
+UNCONFIRMED_RECORD = "heater_off_unconfirmed"  # the board did not confirm the heater-off
 
 
 class BoardLike(Protocol):
@@ -73,8 +88,8 @@ class BoardLike(Protocol):
         """Set the heater voltage and read one sample (attributes ``temperature_c`` etc.)."""
         ...
 
-    def heater_off(self) -> None:
-        """Switch the heater off."""
+    def heater_off(self) -> Any:
+        """Switch the heater off; returns the DAC code the board applies (if it says)."""
         ...
 
     def set_fan(self, on: bool) -> None:
@@ -164,6 +179,42 @@ class LoopResult:
     def ok(self) -> bool:
         """True when the run ended as planned (completed or stopped on request)."""
         return self.status in ("completed", "stopped")
+
+
+def _sample_row(
+    t_s: float,
+    command: SetpointCommand | None,
+    temperature_c: float,
+    reading: Any,
+    command_v: float,
+    out: ControlOutput,
+    fan: bool | None,
+    late_ms: float,
+    record: str = "",
+) -> tuple[Any, ...]:
+    """One log row in :data:`LOG_COLUMNS` order (``command`` ``None``: before the schedule spoke)."""
+    c = command or SetpointCommand(math.nan, math.nan, step_name="")
+    return (
+        t_s,
+        c.setpoint_c,
+        c.target_c,
+        temperature_c,
+        float(getattr(reading, "voltage_v", math.nan)),  # applied from t_k on
+        command_v,  # the command, applied from the next exchange on
+        out.q,
+        out.integral,
+        out.saturated,
+        getattr(reading, "adc_code", None),
+        getattr(reading, "dac_code", None),
+        fan,
+        c.stage,
+        c.cycle,
+        c.step,
+        c.step_name,
+        int(getattr(reading, "status", 0) or 0),
+        late_ms,
+        record,
+    )
 
 
 def _percentiles(values: list[float], scale: float) -> dict[str, float | None]:
@@ -264,10 +315,14 @@ class ControlLoop:
         setpoint = math.inf  # until the schedule has spoken, assume the chip wants heat
         wall0 = time.perf_counter()
         t_s = 0.0
+        command: SetpointCommand | None = None
+        reading: Any = None
+        next_row_t = 0.0
+        t0 = self.clock.now()
+        events.log("start", 0.0, realtime=self.realtime, dt_s=self.dt_s, fan_policy=self.fan_policy)
         try:
             reading = self.board.exchange(0.0)
             t0 = self.clock.now()
-            events.log("start", 0.0, realtime=self.realtime, dt_s=self.dt_s, fan_policy=self.fan_policy)
             started = False
             while True:
                 t_s = k * self.dt_s
@@ -286,14 +341,30 @@ class ControlLoop:
                     reading = self.board.exchange(v)
                 work0 = time.perf_counter()
                 temperature = float(reading.temperature_c)
-                self.safety.check(temperature, v, getattr(reading, "flags", reading), setpoint)
+                try:
+                    self.safety.check(temperature, v, getattr(reading, "flags", reading), setpoint)
+                except SafetyTrip:
+                    # the reading that tripped is data too: log it before the heater-off row
+                    log.write(
+                        _sample_row(
+                            t_s, command, temperature, reading, 0.0, _NO_OUTPUT, fan, late * 1e3, TRIP_RECORD
+                        )
+                    )
+                    next_row_t = t_s + self.dt_s
+                    raise
                 if self.stop_event.is_set():
                     status = "stopped"
                     events.log("stop", t_s, by="request")
+                next_command = None if status == "stopped" else schedule.update(t_s, temperature)
+                if next_command is None:  # received, but no control step follows: logged as the end
+                    log.write(
+                        _sample_row(
+                            t_s, command, temperature, reading, 0.0, _NO_OUTPUT, fan, late * 1e3, END_RECORD
+                        )
+                    )
+                    next_row_t = t_s + self.dt_s
                     break
-                command = schedule.update(t_s, temperature)
-                if command is None:
-                    break
+                command = next_command
                 setpoint = command.setpoint_c
                 if not started:
                     self.controller.reset(temperature, command.setpoint_c)
@@ -304,28 +375,7 @@ class ControlLoop:
                 if want_fan != fan:
                     self.board.set_fan(want_fan)
                     fan = want_fan
-                log.write(
-                    (
-                        t_s,
-                        command.setpoint_c,
-                        command.target_c,
-                        temperature,
-                        float(getattr(reading, "voltage_v", math.nan)),  # applied from t_k on
-                        v,  # the command, applied from the next exchange on
-                        out.q,
-                        out.integral,
-                        out.saturated,
-                        getattr(reading, "adc_code", None),
-                        getattr(reading, "dac_code", None),
-                        fan,
-                        command.stage,
-                        command.cycle,
-                        command.step,
-                        command.step_name,
-                        int(getattr(reading, "status", 0) or 0),
-                        late * 1e3,
-                    )
-                )
+                log.write(_sample_row(t_s, command, temperature, reading, v, out, fan, late * 1e3))
                 overhead.append(time.perf_counter() - work0)
                 self.live = {
                     "samples": k + 1,
@@ -336,6 +386,7 @@ class ControlLoop:
                 if on_sample is not None:
                     on_sample(Sample(k, t_s, command, temperature, out, fan, reading))
                 k += 1
+                next_row_t = k * self.dt_s
         except SafetyTrip as trip:
             status, reason, detail = "tripped", trip.reason, trip.detail
         except BoardError as exc:
@@ -344,7 +395,9 @@ class ControlLoop:
             status = "interrupted"
             events.log("stop", t_s, by="keyboard interrupt")
         finally:
-            self._make_safe(status == "tripped", events, t_s)
+            # lock-step: the heater-off exchange is the next sample; real time: now
+            t_off = self.clock.now() - t0 if self.realtime else next_row_t
+            self._make_safe(status == "tripped", events, t_off, log, command, fan)
             if status == "tripped":
                 events.log("trip", t_s, reason=reason, detail=detail)
             log.flush()
@@ -359,14 +412,65 @@ class ControlLoop:
         events.log("end", t_s, status=status, samples=k)
         return LoopResult(status, reason, detail, k, timing)
 
-    def _make_safe(self, tripped: bool, events: EventLog, t_s: float) -> None:
-        """Heater off (and fan on after a trip), whatever state the board is in."""
+    def _make_safe(
+        self,
+        tripped: bool,
+        events: EventLog,
+        t_s: float,
+        log: CsvLog,
+        command: SetpointCommand | None,
+        fan: bool | None,
+    ) -> None:
+        """Heater off (and fan on after a trip), whatever state the board is in; log the board's answer.
+
+        The heater-off is a "set DAC 0 then read" exchange, so the final row
+        holds the DAC code the board says it applies and a last temperature.
+        If that fails (the board is gone: its own watchdog then turns the
+        heater off), a plain heater-off is tried; if the board confirms
+        neither, the row says ``heater_off_unconfirmed``.
+        """
+        reading: Any = None
+        temperature = math.nan
+        silent = False  # the board timed out twice: a fan request would only wait out its retries
         try:
-            self.board.heater_off()
-        except Exception as exc:  # the board may be gone; its own watchdog then turns the heater off
-            events.log("heater_off_failed", t_s, error=str(exc))
-        if tripped:
+            reading = self.board.exchange(0.0)
+            temperature = float(reading.temperature_c)
+        except Exception as exc:
+            events.log("heater_off_exchange_failed", t_s, error=str(exc))
+            try:  # a plain heater-off, in case only the reading is broken
+                code = self.board.heater_off()
+                reading = _OffReply(code) if isinstance(code, int) else None
+            except Exception as exc2:
+                events.log("heater_off_failed", t_s, error=str(exc2))
+                silent = isinstance(exc, BoardTimeout) and isinstance(exc2, BoardTimeout)
+        dac = getattr(reading, "dac_code", None)
+        confirmed = reading is not None and dac == 0
+        if reading is not None and dac is None:  # a board that answers without codes (a test double)
+            confirmed = float(getattr(reading, "voltage_v", math.nan)) == 0.0
+        if not confirmed:
+            events.log("heater_off_unconfirmed", t_s, dac_code=dac)
+        if tripped and silent:
+            events.log("fan_on_skipped", t_s, error="the board does not answer")
+        elif tripped:
             try:
                 self.board.set_fan(True)
+                fan = True
             except Exception as exc:
                 events.log("fan_on_failed", t_s, error=str(exc))
+        record = HEATER_OFF_RECORD if confirmed else UNCONFIRMED_RECORD
+        log.write(_sample_row(t_s, command, temperature, reading, 0.0, _NO_OUTPUT, fan, math.nan, record))
+
+
+_NO_OUTPUT = ControlOutput(voltage_v=0.0)
+
+
+@dataclass(frozen=True)
+class _OffReply:
+    """What a plain "set DAC" reply tells: the applied code (no temperature)."""
+
+    dac_code: int
+
+    @property
+    def voltage_v(self) -> float:
+        """0 V for code 0; otherwise unknown here (the calibration is the driver's)."""
+        return 0.0 if self.dac_code == 0 else math.nan
