@@ -15,7 +15,7 @@ from thermo_casadi.mpc import DisturbanceKalmanFilter, MpcController, MpcSetting
 from thermo_casadi.mpc.evaluate import ModelPlantBoard, limit_ratios
 from thermo_casadi.optimal import q_max
 from thermo_casadi.pcr.program import program_from_dict
-from thermo_casadi.pcr.runlog import read_run_log
+from thermo_casadi.pcr.runlog import control_samples, read_run_log
 from thermo_casadi.pcr.runner import RunSettings
 
 MODEL = paper_model(4)
@@ -47,7 +47,7 @@ def run(tmp_path: Path, plant, settings: MpcSettings | None = None, noise: float
     ctrl = MpcController(MODEL, settings or MpcSettings())
     res = run_mpc_program(program, board, ctrl, tmp_path, SETTINGS)
     assert res.status == "completed", res.loop.trip_detail
-    log = read_run_log(tmp_path / "log.csv")
+    log = control_samples(read_run_log(tmp_path / "log.csv"))  # without the end / heater-off rows
     true = np.asarray(board.true_temperature_c[: log["t_s"].size])
     return res, ctrl, board, log, true
 

@@ -25,6 +25,14 @@ from .errors import ConfigError
 _MISSING: Any = object()
 
 
+def _yaml_problem(exc: yaml.YAMLError) -> str:
+    """The parser's complaint in one line: what, and at which line and column."""
+    mark = getattr(exc, "problem_mark", None)
+    problem = getattr(exc, "problem", None) or " ".join(str(exc).split())
+    where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark is not None else ""
+    return (where + " ".join(str(problem).split()))[:200]
+
+
 def load_yaml(path: str | Path) -> dict[str, Any]:
     """Read a YAML file whose top level must be a mapping.
 
@@ -48,12 +56,17 @@ def load_yaml(path: str | Path) -> dict[str, Any]:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise ConfigError(f"{path}: file not found") from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError(
+            f"{path}: not a text YAML file (byte 0x{exc.object[exc.start]:02x} at offset {exc.start} "
+            "is not UTF-8)"
+        ) from None
     except OSError as exc:
         raise ConfigError(f"{path}: cannot read file ({exc.strerror})") from None
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:
-        raise ConfigError(f"{path}: not valid YAML: {exc}") from None
+        raise ConfigError(f"{path}: not valid YAML: {_yaml_problem(exc)}") from None
     if data is None:
         return {}
     if not isinstance(data, dict):

@@ -23,6 +23,14 @@ from .errors import ConfigError
 from .serialize import write_yaml
 
 REQUIRED_COLUMNS = ("t_s", "voltage_v", "temperature_c")
+#: Physically possible values of the required columns; beyond them a cell is a unit or typing error.
+PLAUSIBLE = {
+    "t_s": (-1e9, 1e9),
+    "voltage_v": (-1e3, 1e3),
+    "temperature_c": (-273.15, 1e4),
+}
+#: Longest piece of a bad cell repeated in a message (a binary file must not flood the terminal).
+MAX_CELL_SHOWN = 40
 
 
 @dataclass(frozen=True)
@@ -118,21 +126,36 @@ def write_dataset(dataset: Dataset, path: str | Path) -> Path:
     return path
 
 
+def _shown(cell: str) -> str:
+    """A cell as a message shows it: quoted, at most :data:`MAX_CELL_SHOWN` characters."""
+    if len(cell) <= MAX_CELL_SHOWN:
+        return repr(cell)
+    return repr(cell[:MAX_CELL_SHOWN]) + f"... ({len(cell)} characters)"
+
+
 def read_dataset(path: str | Path) -> Dataset:
     """Read a dataset CSV (and its sidecar YAML if present).
 
     Raises
     ------
     ConfigError
-        If the file is missing, a required column is absent, or a cell is not
-        a number (naming file, row and column).
+        If the file is missing or not text, a required column is absent, or a
+        cell is not a number or (in a required column) not a plausible value:
+        NaN, infinite, 1e300 (naming the full path, line, column and value).
     """
-    path = Path(path)
+    path = Path(path).absolute()  # messages name the full path
     try:
         with path.open(newline="", encoding="utf-8") as fh:
             rows = list(csv.reader(fh))
     except FileNotFoundError:
         raise ConfigError(f"{path}: dataset file not found") from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError(
+            f"{path}: not a text CSV file (byte 0x{exc.object[exc.start]:02x} at offset {exc.start} is not "
+            "UTF-8); expected a header row with " + ", ".join(REQUIRED_COLUMNS)
+        ) from None
+    except csv.Error as exc:
+        raise ConfigError(f"{path}: not a CSV file ({exc})") from None
     except OSError as exc:
         raise ConfigError(f"{path}: cannot read dataset ({exc.strerror})") from None
     if not rows:
@@ -142,7 +165,7 @@ def read_dataset(path: str | Path) -> Dataset:
     if missing:
         raise ConfigError(
             f"{path}: missing column(s) {', '.join(missing)}; the header has "
-            f"{', '.join(header) or 'nothing'}; required: {', '.join(REQUIRED_COLUMNS)}"
+            f"{_shown(', '.join(header)) if header else 'nothing'}; required: {', '.join(REQUIRED_COLUMNS)}"
         )
     values = np.empty((len(rows) - 1, len(header)))
     for i, row in enumerate(rows[1:], start=2):
@@ -153,8 +176,19 @@ def read_dataset(path: str | Path) -> Dataset:
                 values[i - 2, j] = float(cell)
             except ValueError:
                 raise ConfigError(
-                    f"{path}: line {i}, column {header[j]!r} = {cell!r}: expected a number"
+                    f"{path}: line {i}, column {header[j]!r} = {_shown(cell)}: expected a number"
                 ) from None
+    for name in REQUIRED_COLUMNS:
+        col = values[:, header.index(name)]
+        low, high = PLAUSIBLE[name]
+        # NaN (a sensor fault, a gap) is data and stays for the fit to report; inf and 1e300 are not
+        bad = np.flatnonzero(~((col >= low) & (col <= high)) & ~np.isnan(col))
+        if bad.size:
+            k = int(bad[0])
+            raise ConfigError(
+                f"{path}: line {k + 2}, column {name!r} = {rows[k + 1][header.index(name)].strip()}: "
+                f"expected a number in {low:g} .. {high:g} or nan ({bad.size} such value(s) in the column)"
+            )
     cols = {name: values[:, j] for j, name in enumerate(header)}
     side = sidecar_path(path)
     meta = load_yaml(side) if side.exists() else {}

@@ -27,6 +27,7 @@ from . import __version__
 from .board.driver import Board, open_board
 from .model import HammersteinModel
 from .pcr.program import Program
+from .pcr.runfolder import RunFolderLock, new_run_folder
 from .pcr.runner import RunResult, RunSettings, run_program
 from .pcr.sequencer import ProgramSequencer
 from .plant.platinum import cvd_resistance
@@ -59,6 +60,7 @@ class Session:
         self.realtime = realtime
         self.description = description
         self.loop: ControlLoop | None = None
+        self._safety_from = "defaults"
 
     @classmethod
     def open(
@@ -125,12 +127,13 @@ class Session:
         law: str = "default",
         model: HammersteinModel | None = None,
         workdir: str | Path | None = None,
+        force: bool = False,
     ) -> PreparedController:
         """Build and compile a controller for this board (see :func:`prepare_controller`)."""
         workdir = Path(workdir) if workdir else Path(tempfile.mkdtemp(prefix="thermo_casadi_codegen_"))
         if model is not None and abs(model.dt_s - self.dt_s) > 1e-12:
             model = model.replace(dt_s=self.dt_s)
-        return prepare_controller(controller, workdir, law=law, model=model, v_max=self.v_max)
+        return prepare_controller(controller, workdir, law=law, model=model, v_max=self.v_max, force=force)
 
     def run(
         self,
@@ -139,15 +142,21 @@ class Session:
         *,
         law: str = "default",
         model: HammersteinModel | None = None,
-        out_dir: str | Path = "out/run",
+        out_dir: str | Path | None = None,
         final_hold_s: float | None = 10.0,
         fan_policy: str = "always_on",
         safety: SafetyLimits | None = None,
         on_sample: Callable[[Sample], None] | None = None,
         sequencer: ProgramSequencer | None = None,
         report_limits: bool = True,
+        force: bool = False,
+        safety_from: str | None = None,
     ) -> RunResult:
         """Run ``program`` and write the run folder ``out_dir``.
+
+        The program's targets are checked against the host limits before
+        anything else, and the folder is locked for the run (see
+        :class:`~thermo_casadi.pcr.runfolder.RunFolderLock`).
 
         Parameters
         ----------
@@ -161,13 +170,13 @@ class Session:
         model
             Model for a controller built here (default: paper model 4).
         out_dir
-            Run folder.
+            Run folder (default: a new ``out/runs/<UTC time>_<program name>``).
         final_hold_s
             How long to hold a final ``hold_s: 0`` step (``None``: until stopped).
         fan_policy
             ``always_on``, ``cooling`` or ``off``.
         safety
-            Host interlock limits.
+            Host interlock limits (default: the program's ``limits:``).
         on_sample
             Called after every sample (progress, GUI).
         sequencer
@@ -175,12 +184,61 @@ class Session:
         report_limits
             Compare each transition's settling time with the minimum time the
             controller's model allows (``min_time_s``, ``time_ratio`` in metrics.json).
+        force
+            Run gains that fail the closed-loop check (see :func:`prepare_controller`).
+        safety_from
+            Where ``safety`` came from (``"--max-c"``), recorded in run.yaml and named in messages.
+
+        Raises
+        ------
+        ConfigError
+            A target at or above the host trip limit, a folder another run
+            holds, or a model / gains refused by the checks.
         """
-        out = Path(out_dir)
+        if safety is not None:
+            origin = safety_from or "caller"
+        else:
+            safety = program.safety
+            origin = "program limits" if program.safety != SafetyLimits() else "defaults"
+        program.check_against(safety, safety_from)  # before anything is switched on
+        self._safety_from = origin
+        out = Path(out_dir) if out_dir is not None else new_run_folder(program.name)
+        with RunFolderLock(out):
+            return self._run_locked(
+                program,
+                controller,
+                law=law,
+                model=model,
+                out=out,
+                final_hold_s=final_hold_s,
+                fan_policy=fan_policy,
+                safety=safety,
+                on_sample=on_sample,
+                sequencer=sequencer,
+                report_limits=report_limits,
+                force=force,
+            )
+
+    def _run_locked(
+        self,
+        program: Program,
+        controller: PreparedController | str | Path | None,
+        *,
+        law: str,
+        model: HammersteinModel | None,
+        out: Path,
+        final_hold_s: float | None,
+        fan_policy: str,
+        safety: SafetyLimits,
+        on_sample: Callable[[Sample], None] | None,
+        sequencer: ProgramSequencer | None,
+        report_limits: bool,
+        force: bool,
+    ) -> RunResult:
         prepared = (
             controller
             if isinstance(controller, PreparedController)
-            else self.prepare(controller, law=law, model=model, workdir=out / "codegen")
+            else self.prepare(controller, law=law, model=model, workdir=out / "codegen", force=force)
         )
         ctl = prepared.loop_controller
         if hasattr(ctl, "set_preview"):  # a predictive controller sees the program ahead
@@ -197,7 +255,7 @@ class Session:
             realtime=self.realtime,
             fan_policy=fan_policy,  # type: ignore[arg-type]
             final_hold_s=final_hold_s,
-            safety=safety or SafetyLimits(),
+            safety=safety,
             heater_resistance_ohm=self._heater_resistance,
             limits_model=controller_model if report_limits else None,
         )
@@ -214,6 +272,7 @@ class Session:
                 **self.description,
                 "controller": prepared.description,
                 "software_version": __version__,
+                "safety_limits": {"from": self._safety_from, **vars(safety)},
             },
             on_sample=on_sample,
             sequencer=sequencer,

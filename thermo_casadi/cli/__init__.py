@@ -2,8 +2,9 @@
 
 Each sub-command lives in its own module with a ``register(subparsers)``
 function that adds its parser and sets ``func``; this file only assembles them.
-Errors the user can fix (:class:`ThermoCasadiError`) print one clear line and
-exit with status 2; nothing else is caught.
+Errors the user can fix (:class:`ThermoCasadiError`, and a value the
+parser refuses, see :mod:`.values`) print one clear line and exit with
+status 2; nothing else is caught.
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ from . import (
     run_cmd,
     tune_cmd,
 )
+from .values import OneLineParser
 
 #: Modules that contribute sub-commands, in the order ``--help`` lists them.
 COMMAND_MODULES = [
@@ -46,7 +48,7 @@ COMMAND_MODULES = [
 
 def build_parser() -> argparse.ArgumentParser:
     """The full argument parser (exposed for tests and documentation)."""
-    parser = argparse.ArgumentParser(
+    parser = OneLineParser(
         prog="thermo-casadi",
         description="Model, identify, tune and run fast thermal microsystems on CasADi.",
     )

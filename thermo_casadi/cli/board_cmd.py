@@ -18,6 +18,7 @@ from ..board.simconfig import load_sim_config
 from ..board.simulated import CLOCKS, SimulatedBoard
 from ..errors import ConfigError
 from ..serialize import write_json
+from . import values
 
 
 def add_device_options(parser: argparse.ArgumentParser, default_clock: str = "lockstep") -> None:
@@ -67,7 +68,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="temperature (C) [ADC code]",
     )
     cal.add_argument("--base", type=Path, help="calibration whose electronics to keep (default: built-in)")
-    cal.add_argument("--samples", type=int, default=50, help="readings averaged per measured point (50)")
+    cal.add_argument(
+        "--samples", type=values.integer(1), default=50, help="readings averaged per measured point (50)"
+    )
     cal.add_argument("--no-prompt", action="store_true", help="measure at once, do not wait for Enter")
     cal.add_argument("--out", type=Path, required=True, help="calibration YAML to write (JSON next to it)")
     add_device_options(cal)
@@ -104,21 +107,24 @@ def _board_sim(args: argparse.Namespace) -> int:
 
 def _calibrate(args: argparse.Namespace) -> int:
     base = load_calibration(args.base) if args.base else Calibration()
-    if args.samples < 1:
-        raise ConfigError(f"--samples = {args.samples}: expected >= 1")
     points: list[tuple[float, float]] = []
     to_measure: list[int] = []
-    for i, values in enumerate(args.point):
-        if len(values) > 2:
-            raise ConfigError(f"--point {' '.join(values)}: expected 'T' or 'T CODE'")
+    for i, given in enumerate(args.point):
+        if len(given) > 2:
+            raise ConfigError(f"--point {' '.join(given)}: expected 'T' or 'T CODE'")
         try:
-            nums = [float(x) for x in values]
+            nums = [float(x) for x in given]
         except ValueError:
-            raise ConfigError(f"--point {' '.join(values)}: expected numbers") from None
+            raise ConfigError(f"--point {' '.join(given)}: expected numbers") from None
         points.append((nums[0], nums[1] if len(nums) == 2 else float("nan")))
         if len(nums) == 1:
             to_measure.append(i)
     measured: dict[int, dict[str, float]] = {}
+    if to_measure and not args.no_prompt and not (sys.stdin is not None and sys.stdin.isatty()):
+        raise ConfigError(
+            f"--point {points[to_measure[0]][0]:g}: measuring a point waits for Enter on a terminal, and "
+            "stdin is not one; give the ADC code ('--point T CODE') or measure at once with --no-prompt"
+        )
     if to_measure:
         with open_board(
             args.device, plant=args.plant, faults=args.faults, clock=args.clock, calibration=base

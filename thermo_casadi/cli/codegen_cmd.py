@@ -7,10 +7,12 @@ from pathlib import Path
 from typing import Any
 
 from ..config import ConfigReader
+from ..control.checks import check_model_for_control
 from ..control.codegen import build_and_load
 from ..control.gainsfile import read_gains_json
 from ..control.law import ANTI_WINDUPS, KINDS, PARAMETER_MODES, ControllerOptions, Gains, build_controller
 from ..model import default_model, load_model
+from . import values
 
 CODEGEN_KEYS = (
     "gains",
@@ -43,7 +45,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "config", nargs="?", type=Path, help="codegen YAML (keys: " + ", ".join(CODEGEN_KEYS) + ")"
     )
     p.add_argument(
-        "--out", type=Path, default=Path("out/codegen"), help="output folder (default out/codegen)"
+        "--out", type=values.folder, default=Path("out/codegen"), help="output folder (default out/codegen)"
     )
     p.add_argument(
         "--gains", type=Path, help="gains.json from thermo-casadi tune (default: the paper's gains)"
@@ -51,19 +53,29 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--model", type=Path, help="model YAML (default: the model in gains.json, else paper model 4)"
     )
-    p.add_argument("--v-max", type=float, help=f"heater limit in V (default {DEFAULT_V_MAX})")
+    p.add_argument("--v-max", type=values.positive_volts, help=f"heater limit in V (default {DEFAULT_V_MAX})")
     p.add_argument(
         "--kind",
         choices=KINDS,
         help="model_following (default: reference + feedforward + linearizing PI), "
         "linearizing (the paper's) or linear_v (baseline)",
     )
-    p.add_argument("--reference-tau", type=float, help="model_following: reference time constant in s (0.1)")
+    p.add_argument(
+        "--reference-tau",
+        type=values.positive_seconds,
+        help="model_following: reference time constant in s (0.1)",
+    )
     p.add_argument(
         "--anti-windup", choices=ANTI_WINDUPS, help="conditional (default), back_calculation, none"
     )
-    p.add_argument("--tracking-time", type=float, help="back-calculation time constant in s (default ti)")
-    p.add_argument("--operating-point", type=float, help="linear_v: temperature the gains are converted at")
+    p.add_argument(
+        "--tracking-time",
+        type=values.positive_seconds,
+        help="back-calculation time constant in s (default ti)",
+    )
+    p.add_argument(
+        "--operating-point", type=values.celsius, help="linear_v: temperature the gains are converted at"
+    )
     p.add_argument("--parameters", choices=PARAMETER_MODES, help="passed (default) or baked into the code")
     p.add_argument("--name", help="C function name / symbol prefix (default thermo_pi)")
     p.add_argument("--compiler", help="C compiler command (default $CC, cc, gcc)")
@@ -79,6 +91,7 @@ def run(args: argparse.Namespace) -> int:
     gains_data, gains_model = read_gains_json(gains_path) if gains_path else (PAPER_GAINS, None)
     model_path = args.model or reader.path("model", None)
     model = load_model(model_path) if model_path else (gains_model or default_model())
+    check_model_for_control(model, str(model_path or gains_path or ""))
     if "dt_s" in gains_data and abs(float(gains_data["dt_s"]) - model.dt_s) > 1e-12:
         model = model.replace(dt_s=float(gains_data["dt_s"]))  # run at the sample time that was tuned
     v_max = (

@@ -11,6 +11,7 @@ from ..errors import ConfigError
 from ..pcr.report import plot_comparison
 from ..pcr.runlog import read_run_log
 from ..serialize import write_json
+from . import values
 
 #: (metrics.json run key, column title, format)
 COLUMNS = (
@@ -34,7 +35,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("runs", nargs="+", type=Path, help="run folders with log.csv and metrics.json")
     p.add_argument("--names", nargs="+", help="labels for the runs (default: folder names)")
-    p.add_argument("--out", type=Path, default=Path("out/compare"), help="output folder (out/compare)")
+    p.add_argument(
+        "--out", type=values.folder, default=Path("out/compare"), help="output folder (out/compare)"
+    )
     p.add_argument("--title", default="runs compared", help="figure title")
     p.set_defaults(func=_compare)
 

@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 
 from ..demo import run_demo
+from . import values
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -19,7 +20,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--out; a summary is printed at the end. The pipeline learns the plant from its own experiments.",
     )
     p.add_argument("--plant", type=Path, help="plant YAML of the simulated board (default: paper model 4)")
-    p.add_argument("--out", type=Path, default=Path("out/demo"), help="output folder (default out/demo)")
+    p.add_argument(
+        "--out", type=values.folder, default=Path("out/demo"), help="output folder (default out/demo)"
+    )
     p.add_argument("--no-compare", action="store_true", help="skip the paper-controller comparison")
     p.set_defaults(func=run)
 

@@ -18,6 +18,7 @@ from ..experiment.config import ExperimentConfig, load_experiment
 from ..experiment.runner import ExperimentResult, run_experiment, summary
 from ..plotting import new_figure, save_figure
 from ..serialize import write_json
+from . import values
 from .board_cmd import add_device_options
 
 SAFETY_STOPS = ("over_temperature", "board_over_temperature", "sensor_fault", "board_reset")
@@ -34,8 +35,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("config", type=Path, help="experiment YAML")
     add_device_options(p)
-    p.add_argument("--watchdog", type=float, default=0.5, help="board watchdog timeout in s (0.5)")
-    p.add_argument("--out", type=Path, help="output folder (default: out/experiments/NAME)")
+    p.add_argument(
+        "--watchdog",
+        type=values.watchdog_seconds,
+        default=0.5,
+        help="board watchdog timeout in s (0.01 .. 65.535; 0.5)",
+    )
+    p.add_argument("--out", type=values.folder, help="output folder (default: out/experiments/NAME)")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.set_defaults(func=_experiment)
 

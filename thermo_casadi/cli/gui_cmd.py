@@ -9,6 +9,7 @@ from pathlib import Path
 from ..errors import ThermoCasadiError
 from ..model import load_model
 from ..pcr.program import load_program
+from . import values
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -25,12 +26,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--faults", type=Path, help="sim only: faults file")
     p.add_argument("--program", type=Path, help="PCR program to load (default: hold 55 C)")
     p.add_argument("--model", type=Path, help="model for the controllers (default: paper model 4)")
-    p.add_argument("--out", type=Path, default=Path("out/gui"), help="run folders go here (out/gui)")
+    p.add_argument("--out", type=values.folder, default=Path("out/gui"), help="run folders go here (out/gui)")
     p.add_argument("--fast", action="store_true", help="sim: lock-step instead of real time")
     p.add_argument("--autostart", action="store_true", help="start the schedule when the window opens")
     p.add_argument("--screenshot", type=Path, help="save a PNG of the window after --screenshot-after s")
-    p.add_argument("--screenshot-after", type=float, default=5.0, help="seconds (5)")
-    p.add_argument("--quit-after", type=float, help="close the window after this many seconds")
+    p.add_argument("--screenshot-after", type=values.seconds, default=5.0, help="seconds (5)")
+    p.add_argument(
+        "--quit-after", type=values.positive_seconds, help="close the window after this many seconds"
+    )
     p.add_argument("--no-dialogs", action="store_true", help="no message boxes (for automation)")
     p.set_defaults(func=run)
 

@@ -12,6 +12,7 @@ from ..identify.fit import SOLVERS
 from ..identify.functions import INITIAL_STATES
 from ..identify.job import Job, ModelSpec, Selection, load_job, parse_ambient, run_job
 from ..model import structure_from_reader
+from . import values
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -38,7 +39,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--solver", choices=SOLVERS, help="lm (default), gn or ipopt")
     p.add_argument("--initial-state", choices=INITIAL_STATES, help="zero, steady (default) or estimate")
     p.add_argument("--ambient", metavar="C|estimate", help="fixed baseline in C, or 'estimate' (default)")
-    p.add_argument("--out", type=Path, help="output folder (default: out/identify/<job name>)")
+    p.add_argument("--out", type=values.folder, help="output folder (default: out/identify/<job name>)")
     p.add_argument("--jit", action="store_true", help="compile the simulation to C (pays only for many fits)")
     p.add_argument("--verbose", action="store_true", help="print each solver's iteration log")
     p.set_defaults(func=_run)

@@ -9,6 +9,7 @@ from pathlib import Path
 from ..optimal.limits import PCR_TRANSITIONS, LimitOptions, transition_limit
 from ..optimal.report import limits_table, plot_limits
 from ..serialize import write_json
+from . import values
 from .model_cmd import resolve_model
 
 
@@ -23,17 +24,38 @@ def register(sub: argparse._SubParsersAction) -> None:
         "transitions 55->95, 95->55, 55->72, 72->95, 95->72, 72->55.",
     )
     p.add_argument("file", nargs="?", type=Path, help="model YAML (default: paper model 4)")
-    p.add_argument("--from", dest="from_c", type=float, default=55.0, help="start temperature in C (55)")
-    p.add_argument("--to", dest="to_c", type=float, default=95.0, help="target temperature in C (95)")
+    p.add_argument(
+        "--from", dest="from_c", type=values.celsius, default=55.0, help="start temperature in C (55)"
+    )
+    p.add_argument(
+        "--to", dest="to_c", type=values.celsius, default=95.0, help="target temperature in C (95)"
+    )
     p.add_argument("--pcr", action="store_true", help="all six PCR transitions instead of --from/--to")
-    p.add_argument("--vmax", type=float, default=3.5, help="heater limit in V (3.5)")
-    p.add_argument("--slew", type=float, default=None, metavar="V_PER_S", help="heater slew limit in V/s")
-    p.add_argument("--band", type=float, default=0.5, help="band to enter and stay in, +-C (0.5)")
-    p.add_argument("--dt", type=float, default=None, help="sample time in s (default: the model's)")
-    p.add_argument("--tail", type=float, default=16.0, help="how long to stay in the band, s (16)")
-    p.add_argument("--max-time", type=float, default=30.0, help="longest transition searched, s (30)")
+    p.add_argument("--vmax", type=values.positive_volts, default=3.5, help="heater limit in V (3.5)")
+    p.add_argument(
+        "--slew",
+        type=values.number(0.0, exclusive_minimum=True, unit="V/s"),
+        default=None,
+        metavar="V_PER_S",
+        help="heater slew limit in V/s",
+    )
+    p.add_argument(
+        "--band",
+        type=values.number(0.0, exclusive_minimum=True, unit="C"),
+        default=0.5,
+        help="band to enter and stay in, +-C (0.5)",
+    )
+    p.add_argument(
+        "--dt", type=values.positive_seconds, default=None, help="sample time in s (default: the model's)"
+    )
+    p.add_argument(
+        "--tail", type=values.positive_seconds, default=16.0, help="how long to stay in the band, s (16)"
+    )
+    p.add_argument(
+        "--max-time", type=values.positive_seconds, default=30.0, help="longest transition searched, s (30)"
+    )
     p.add_argument("--no-continuous", action="store_true", help="skip the free-final-time (IPOPT) problems")
-    p.add_argument("--out", type=Path, default=Path("out/limits"), help="output folder (out/limits)")
+    p.add_argument("--out", type=values.folder, default=Path("out/limits"), help="output folder (out/limits)")
     p.set_defaults(func=_run)
 
 

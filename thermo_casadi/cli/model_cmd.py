@@ -9,10 +9,14 @@ from typing import Any
 
 import numpy as np
 
+from ..control.checks import check_model_for_control
 from ..dataset import Dataset, write_dataset
+from ..errors import ConfigError
 from ..model import HammersteinModel, default_model, load_model
 from ..plotting import new_figure, save_figure
 from ..serialize import to_plain, write_json
+from . import values
+from .codegen_cmd import DEFAULT_V_MAX
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -44,16 +48,27 @@ def register(sub: argparse._SubParsersAction) -> None:
     step.add_argument(
         "--volts",
         nargs=2,
-        type=float,
+        type=values.number(0.0, unit="V"),
         metavar=("V0", "V1"),
         default=(2.25, 3.0),
         help="voltage before and after the step (default: 2.25 3.0, i.e. "
         "from about 67.9 C on model 4 as in the paper)",
     )
-    step.add_argument("--duration", type=float, default=20.0, help="simulated time in s (20)")
-    step.add_argument("--step-at", type=float, default=2.0, help="time of the step in s (2)")
     step.add_argument(
-        "--out", type=Path, default=Path("out/model_step"), help="output folder (default: out/model_step)"
+        "--v-max",
+        type=values.positive_volts,
+        default=DEFAULT_V_MAX,
+        help=f"heater limit in V ({DEFAULT_V_MAX:g})",
+    )
+    step.add_argument(
+        "--duration", type=values.positive_seconds, default=20.0, help="simulated time in s (20)"
+    )
+    step.add_argument("--step-at", type=values.seconds, default=2.0, help="time of the step in s (2)")
+    step.add_argument(
+        "--out",
+        type=values.folder,
+        default=Path("out/model_step"),
+        help="output folder (default: out/model_step)",
     )
     step.set_defaults(func=_step)
 
@@ -76,6 +91,7 @@ def model_summary(model: HammersteinModel) -> dict[str, Any]:
         "poles_per_s": [complex(p) for p in poles],
         "zeros_per_s": [complex(z) for z in model.zeros()],
         "dc_gain_c_per_q": model.dc_gain(),
+        "stable": bool(all(complex(p).real < 0 for p in poles)),
         "modes": [
             {"pole_per_s": complex(p), "residue": complex(r), "dc_share_c_per_q": complex(-r / p)}
             for p, r in zip(poles, residues, strict=True)
@@ -106,6 +122,7 @@ def _show(args: argparse.Namespace) -> int:
     summary = model_summary(model)
     if args.json:
         print(json.dumps(_jsonable(summary), indent=2))
+        check_model_for_control(model, str(args.file or ""))  # shown, then refused for control: exit 2
         return 0
     s = model.structure
     print(f"model      {model.name}")
@@ -128,17 +145,26 @@ def _show(args: argparse.Namespace) -> int:
     print(f"DC gain    {model.dc_gain():.5g} {unit} (of q)")
     for mode in summary["modes"]:
         p = complex(mode["pole_per_s"])
-        tau = -1 / p.real if p.real < 0 else float("inf")
-        print(
-            f"mode       pole {_fmt(p)} 1/s (tau {tau:.3g} s): "
-            f"{_fmt(mode['dc_share_c_per_q'])} {unit} of the DC gain"
-        )
+        tau = f"tau {-1 / p.real:.3g} s" if p.real < 0 else "UNSTABLE: grows without bound"
+        share = _fmt(mode["dc_share_c_per_q"])
+        print(f"mode       pole {_fmt(p)} 1/s ({tau}): {share} {unit} of the DC gain")
+    check_model_for_control(model, str(args.file or ""))  # an unstable model is shown, then refused: exit 2
+    print("stable     yes (all poles negative)")
     return 0
 
 
 def _step(args: argparse.Namespace) -> int:
     model = resolve_model(args.file)
     v0, v1 = args.volts
+    for v in (v0, v1):
+        if v > args.v_max:
+            raise ConfigError(
+                f"--volts {v0:g} {v1:g}: {v:g} V is above the heater limit --v-max {args.v_max:g} V"
+            )
+    if args.step_at >= args.duration:
+        raise ConfigError(
+            f"--step-at {args.step_at:g}: expected before the end, --duration {args.duration:g} s"
+        )
     res = model.step_response(v0, v1, args.duration, step_at_s=args.step_at)
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)

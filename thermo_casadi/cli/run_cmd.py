@@ -8,14 +8,18 @@ import sys
 import threading
 from pathlib import Path
 
+from ..control.checks import check_model_for_control
 from ..model import load_model
 from ..pcr.program import load_program
 from ..pcr.progress import ProgressLine
+from ..pcr.runfolder import RunFolderLock, new_run_folder
 from ..pcr.runner import RunResult
 from ..pcr.sequencer import ProgramSequencer
 from ..runtime.loop import FAN_POLICIES
 from ..runtime.prepare import LAWS
+from ..runtime.safety import MAX_HOST_LIMIT_C, SafetyLimits
 from ..session import Session
+from . import values
 from .board_cmd import add_device_options
 
 #: Block cycler used for the comparison the run prints.
@@ -29,7 +33,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="run a PCR program on the simulated or a real board",
         description="Run a PCR program in the real-time loop with the compiled controller. "
         "On --device sim the board runs lock-step (as fast as possible) unless --realtime. "
-        "Writes log.csv, events.jsonl, run.yaml, metrics.json and report.png into --out.",
+        "Writes log.csv, events.jsonl, run.yaml, metrics.json and report.png into --out "
+        "(default: a new folder out/runs/<UTC time>_<program>); a folder another run is writing "
+        "into is refused.",
     )
     p.add_argument("program", type=Path, help="PCR program YAML (configs/pcr/)")
     add_device_options(p)
@@ -52,19 +58,40 @@ def register(sub: argparse._SubParsersAction) -> None:
     speed.add_argument("--fast", action="store_true", help="sim: lock-step, as fast as possible (default)")
     p.add_argument(
         "--final-hold",
-        type=float,
+        type=values.seconds,
         default=None,
         help="seconds to keep a final 'hold_s: 0' step (default: 10 s fast, until Ctrl-C real time)",
     )
     p.add_argument("--fan", choices=FAN_POLICIES, default="always_on", help="fan policy (always_on)")
-    p.add_argument("--out", type=Path, default=Path("out/run"), help="run folder (default out/run)")
+    p.add_argument(
+        "--max-c",
+        type=values.number(0.0, MAX_HOST_LIMIT_C, exclusive_minimum=True, unit="C"),
+        help="host over-temperature trip in C (default: the program's limits.max_temperature_c, else "
+        f"{SafetyLimits().max_temperature_c:g})",
+    )
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="run gains whose simulated closed loop overshoots > 50 %% or does not settle",
+    )
+    p.add_argument(
+        "--out",
+        type=values.folder,
+        help="run folder (default: a new out/runs/<UTC time>_<program>)",
+    )
     p.set_defaults(func=run, clock=None)
 
 
 def run(args: argparse.Namespace) -> int:
     """Run the program; exit 0 if it completed, 3 after a safety trip, 130 on Ctrl-C."""
     program = load_program(args.program)
+    # --max-c overrides the program's limits.max_temperature_c; checked before the board is opened
+    safety = None if args.max_c is None else program.safety.replace(max_temperature_c=args.max_c)
+    program.check_against(safety or program.safety, "--max-c" if args.max_c is not None else None)
     model = load_model(args.model) if args.model else None
+    if model is not None:
+        check_model_for_control(model, str(args.model))
+    out: Path = args.out or new_run_folder(args.program.stem)
     realtime = bool(args.realtime) or args.device != "sim" or args.clock == "realtime"
     # (--clock comes with the shared device options; --realtime / --fast say the same more plainly)
     final_hold = args.final_hold if args.final_hold is not None else (None if realtime else 10.0)
@@ -74,12 +101,17 @@ def run(args: argparse.Namespace) -> int:
         f"{program.name}: {len(program.flatten())} steps, about {chip / 60:.1f} min on the chip "
         f"({block / 60:.1f} min on a {COMMERCIAL_RATE_C_PER_S:g} C/s block cycler)"
     )
-    with Session.open(
-        args.device, plant=args.plant, faults=args.faults, realtime=realtime, calibration=args.calibration
-    ) as session:
+    with (
+        RunFolderLock(out),
+        Session.open(
+            args.device, plant=args.plant, faults=args.faults, realtime=realtime, calibration=args.calibration
+        ) as session,
+    ):
         interactive = sys.stdin is not None and sys.stdin.isatty()
         sequencer = ProgramSequencer(program, final_hold_s=final_hold, auto_resume=not interactive)
-        prepared = session.prepare(args.controller, law=args.law, model=model, workdir=args.out / "codegen")
+        prepared = session.prepare(
+            args.controller, law=args.law, model=model, workdir=out / "codegen", force=args.force
+        )
         print(
             f"controller: {prepared.description['name']} ({prepared.description['kind']}), "
             f"{prepared.description['backend']}"
@@ -94,9 +126,11 @@ def run(args: argparse.Namespace) -> int:
             result = session.run(
                 program,
                 prepared,
-                out_dir=args.out,
+                out_dir=out,
                 final_hold_s=final_hold,
                 fan_policy=args.fan,
+                safety=safety,
+                safety_from="--max-c" if args.max_c is not None else None,
                 on_sample=progress,
                 sequencer=sequencer,
             )

@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from ..config import ConfigReader
+from ..control.checks import check_model_for_control
 from ..control.margins import loop_margins
 from ..control.pi import DISCRETISATIONS
 from ..control.plots import plot_horizon, plot_tau_tradeoff, plot_tuning
@@ -14,6 +15,7 @@ from ..control.tuning import SOLVERS, SweepPoint, TuneOptions, sweep, tune_itse
 from ..errors import ConfigError
 from ..model import HammersteinModel, default_model, load_model
 from ..serialize import write_json
+from . import values
 
 TUNE_KEYS = (
     "model",
@@ -40,23 +42,35 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("config", nargs="?", type=Path, help="tune YAML (keys: " + ", ".join(TUNE_KEYS) + ")")
     p.add_argument("--model", type=Path, help="model YAML (default: paper model 4)")
-    p.add_argument("--tau", type=float, help="desired time constant tau in s (default 0.2)")
-    p.add_argument("--dt", type=float, help="sample time in s (default: the model's, 0.055)")
-    p.add_argument("--horizon", type=float, help="ITSE horizon in s (default 1.25: reproduces the paper)")
+    p.add_argument("--tau", type=values.positive_seconds, help="desired time constant tau in s (default 0.2)")
+    p.add_argument(
+        "--dt", type=values.positive_seconds, help="sample time in s (default: the model's, 0.055)"
+    )
+    p.add_argument(
+        "--horizon",
+        type=values.positive_seconds,
+        help="ITSE horizon in s (default 1.25: reproduces the paper)",
+    )
     p.add_argument("--discretisation", choices=DISCRETISATIONS, help="integral updated before/after output")
     p.add_argument("--solver", choices=SOLVERS, help="lm (default) or ipopt")
     p.add_argument("--start", nargs=2, type=float, metavar=("KC", "TI"), help="initial guess (0.1 0.5)")
     p.add_argument(
-        "--sweep-tau", nargs="+", type=float, metavar="TAU", help="also tune these taus: tradeoff.json/png"
+        "--sweep-tau",
+        nargs="+",
+        type=values.positive_seconds,
+        metavar="TAU",
+        help="also tune these taus: tradeoff.json/png",
     )
     p.add_argument(
         "--sweep-horizon",
         nargs="+",
-        type=float,
+        type=values.positive_seconds,
         metavar="H",
         help="also tune these horizons: horizon.json/png",
     )
-    p.add_argument("--out", type=Path, default=Path("out/tune"), help="output folder (default out/tune)")
+    p.add_argument(
+        "--out", type=values.folder, default=Path("out/tune"), help="output folder (default out/tune)"
+    )
     p.set_defaults(func=run)
 
 
@@ -65,6 +79,7 @@ def _options(args: argparse.Namespace) -> tuple[HammersteinModel, Path | None, T
     reader.check_keys(TUNE_KEYS)
     model_path = args.model or reader.path("model", None)
     model = load_model(model_path) if model_path else default_model()
+    check_model_for_control(model, str(model_path or ""))
     fields: dict[str, Any] = {
         "tau_s": reader.number("tau_s", 0.2, minimum=0, exclusive_minimum=True),
         "dt_s": reader.number("dt_s", model.dt_s, minimum=0, exclusive_minimum=True),
@@ -95,9 +110,9 @@ def _options(args: argparse.Namespace) -> tuple[HammersteinModel, Path | None, T
         "horizon": args.sweep_horizon
         or (reader.number_list("sweep_horizon_s") if reader.has("sweep_horizon_s") else None),
     }
-    for name, values in sweeps.items():
-        if values is not None and (not values or min(values) <= 0):
-            raise ConfigError(f"sweep of {name} = {values!r}: expected a list of numbers > 0")
+    for name, listed in sweeps.items():
+        if listed is not None and (not listed or min(listed) <= 0):
+            raise ConfigError(f"sweep of {name} = {listed!r}: expected a list of numbers > 0")
     return model, model_path, TuneOptions(**fields), sweeps
 
 

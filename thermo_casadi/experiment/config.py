@@ -221,7 +221,7 @@ def experiment_from_reader(reader: ConfigReader, name: str = "experiment") -> Ex
             f"{reader.where()}: give exactly one of 'input' (open loop on the heater voltage) "
             "or 'pi' (closed loop on set points)"
         )
-    return ExperimentConfig(
+    config = ExperimentConfig(
         name=reader.string("name", name),
         description=reader.string("description", ""),
         duration_s=reader.number("duration_s", minimum=0.0, exclusive_minimum=True),
@@ -232,6 +232,15 @@ def experiment_from_reader(reader: ConfigReader, name: str = "experiment") -> Ex
         pi=_pi(reader.section("pi")) if reader.has("pi") else None,
         source=str(reader.source or ""),
     )
+    if config.pi is not None:  # a set point at or over the software limit would only trip
+        pi = reader.section("pi")
+        for t, sp in config.pi.setpoints:
+            if not -273.15 < sp < config.max_temperature_c:
+                raise ConfigError(
+                    f"{pi.where('setpoints')}: set point {sp:g} C at {t:g} s: expected below "
+                    f"max_temperature_c = {config.max_temperature_c:g} C (and above -273.15 C)"
+                )
+    return config
 
 
 def load_experiment(path: str | Path) -> ExperimentConfig:

@@ -323,7 +323,8 @@ class App:
             parts.append(f"jitter {st['late_ms']:.2f} ms (worst {st['worst_late_ms']:.1f})")
         if st["overruns"] is not None:
             parts.append(f"overruns {st['overruns']}")
-        parts.append("safety OK" if not st["trip"] else "SAFETY TRIP")
+        limit = f"trip above {st['trip_above_c']:g} °C"
+        parts.append(f"safety OK ({limit})" if not st["trip"] else f"SAFETY TRIP ({limit})")
         if st["error"]:
             parts.append(st["error"])
         self.status_var.set(" | ".join(parts))

@@ -391,6 +391,7 @@ class LiveRun:
             "overruns": None,
             "jitter_p99_ms": None,
             "frozen": bool(self.sequencer and self.sequencer.frozen),
+            "trip_above_c": self.program.safety.max_temperature_c,  # the host limit runs use
         }
         if result is not None:
             if result.loop.trip_reason:

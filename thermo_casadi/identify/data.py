@@ -84,7 +84,7 @@ def check_dataset(dataset: Dataset, name: str | None = None) -> Experiment:
     if np.any(steps <= 0):
         k = int(np.flatnonzero(steps <= 0)[0])
         raise IdentificationError(
-            f"{label}: time does not increase at data row {k + 2}: t_s = {t[k]!r} then {t[k + 1]!r}"
+            f"{label}: time does not increase at data row {k + 2}: t_s = {t[k]:g} then {t[k + 1]:g}"
         )
     dt = float(np.median(steps))
     worst = int(np.argmax(np.abs(steps - dt)))
@@ -98,7 +98,7 @@ def check_dataset(dataset: Dataset, name: str | None = None) -> Experiment:
         meta_dt = float(dataset.meta["dt_s"])
         if not abs(meta_dt - dt) <= DT_TOLERANCE * dt:
             raise IdentificationError(
-                f"{label}: the sidecar says dt_s = {meta_dt!r} but the time column steps by {dt:.6g} s"
+                f"{label}: the sidecar says dt_s = {meta_dt:g} but the time column steps by {dt:.6g} s"
             )
     return Experiment(name=label, t_s=t, voltage_v=v, temperature_c=y, dt_s=dt)
 
@@ -155,7 +155,7 @@ def check_experiments(
 
 def _label(dataset: Dataset, i: int, count: int) -> str:
     if dataset.path:
-        return dataset.path.name
+        return str(dataset.path)  # the full path: a user with several folders of records must find it
     if "name" in dataset.meta:
         return str(dataset.meta["name"])
     return "<dataset>" if count == 1 else f"<dataset {i + 1}>"

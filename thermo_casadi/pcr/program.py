@@ -8,7 +8,7 @@ no lid (see ``docs/pcr.md``)::
 
     name: standard 3-step
     hold_band_c: 0.5            # the hold timer starts inside +-band of the target
-    limits: {min_c: 20, max_c: 100}
+    limits: {min_c: 20, max_c: 100, max_temperature_c: 105}   # set points; host trip
     stages:
       - name: initial denaturation
         steps: [{name: denature, temperature_c: 95, hold_s: 120}]
@@ -27,15 +27,17 @@ no lid (see ``docs/pcr.md``)::
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from ..config import ConfigReader
 from ..errors import ConfigError
+from ..runtime.safety import SAFETY_KEYS, SafetyLimits
 
 PROGRAM_KEYS = ("name", "description", "hold_band_c", "limits", "stages")
-LIMIT_KEYS = ("min_c", "max_c")
+#: ``limits:``: the set-point range, and the host interlocks (see :mod:`thermo_casadi.runtime.safety`).
+LIMIT_KEYS = ("min_c", "max_c", *SAFETY_KEYS)
 STAGE_KEYS = ("name", "cycles", "steps")
 STEP_KEYS = ("name", "temperature_c", "hold_s", "ramp_c_per_s", "touchdown", "pause")
 TOUCHDOWN_KEYS = ("delta_c", "delta_s", "start_cycle", "cycles")
@@ -138,6 +140,38 @@ class Program:
     max_c: float = DEFAULT_MAX_C
     description: str = ""
     source: str | None = None
+    safety: SafetyLimits = field(default_factory=SafetyLimits)
+
+    def check_against(self, safety: SafetyLimits, option: str | None = None) -> None:
+        """Refuse a step whose target is not below the host's trip limit by at least the hold band.
+
+        Called before the board is opened, so a program that would trip at
+        run time never switches the heater on.
+
+        Parameters
+        ----------
+        safety
+            The host limits the run will use.
+        option
+            The command-line option that set ``max_temperature_c`` (for the
+            message), or ``None`` if it came from the program or the default.
+
+        Raises
+        ------
+        ConfigError
+            Naming the file, the step, its target and the limit.
+        """
+        trip = safety.max_temperature_c
+        for step in self.flatten():
+            if step.temperature_c + self.hold_band_c >= trip:
+                from_program = self.safety != SafetyLimits() and self.safety.max_temperature_c == trip
+                origin = option or ("limits.max_temperature_c" if from_program else "the host default")
+                raise ConfigError(
+                    f"{self.source or self.name}: step {step.name!r} (stage {step.stage_name!r}) "
+                    f"temperature_c = {step.temperature_c:g}: expected below the host trip limit "
+                    f"{trip:g} C ({origin}) by at least hold_band_c = {self.hold_band_c:g} C; "
+                    "raise limits.max_temperature_c or run --max-c if the chip allows it"
+                )
 
     def flatten(self) -> list[FlatStep]:
         """The step sequence with cycles unrolled and touchdown applied."""
@@ -258,7 +292,7 @@ def program_to_dict(program: Program) -> dict[str, Any]:
         "name": program.name,
         "description": program.description,
         "hold_band_c": program.hold_band_c,
-        "limits": {"min_c": program.min_c, "max_c": program.max_c},
+        "limits": {"min_c": program.min_c, "max_c": program.max_c, **vars(program.safety)},
         "stages": [
             {"name": s.name, "cycles": s.cycles, "steps": [step_dict(k) for k in s.steps]}
             for s in program.stages
@@ -276,6 +310,9 @@ def _program(reader: ConfigReader, default_name: str) -> Program:
         max_c = limits.number("max_c", DEFAULT_MAX_C)
         if max_c <= min_c:
             raise limits.error("max_c", max_c, f"a number > min_c = {min_c:g}")
+        safety = SafetyLimits.from_reader(limits, check_keys=False)
+    else:
+        safety = SafetyLimits()
     band = reader.number("hold_band_c", 0.5, minimum=0.0, exclusive_minimum=True)
     raw_stages = reader.raw("stages")
     if not isinstance(raw_stages, list) or not raw_stages:
@@ -293,6 +330,7 @@ def _program(reader: ConfigReader, default_name: str) -> Program:
         min_c=min_c,
         max_c=max_c,
         source=reader.source,
+        safety=safety,
     )
     _check_holds(program, reader)
     return program

@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from ..config import ConfigReader
+from ..control.checks import check_closed_loop, check_model_for_control, simulate_check
 from ..control.codegen import build_and_load, load_controller
 from ..control.gainsfile import read_gains_json
 from ..control.law import Controller, ControllerOptions, Gains, build_controller
@@ -84,8 +85,14 @@ def prepare_controller(
     law: str = "default",
     model: HammersteinModel | None = None,
     v_max: float = 3.5,
+    force: bool = False,
 ) -> PreparedController:
     """Build, generate, compile and load the controller a user asked for.
+
+    The model must be stable (:func:`~thermo_casadi.control.checks.check_model_for_control`)
+    and gains from a file must give a closed loop on it that overshoots by no
+    more than half a step and calms down
+    (:func:`~thermo_casadi.control.checks.check_closed_loop`) unless ``force``.
 
     Parameters
     ----------
@@ -100,29 +107,54 @@ def prepare_controller(
         Model for the law (default: the model in ``gains.json``, else paper model 4).
     v_max
         Heater limit in V (the board's).
+    force
+        Run gains that fail the closed-loop check (``run --force``).
 
     Raises
     ------
     ConfigError
-        Unknown preset, unreadable gains file or codegen folder.
+        Unknown preset, unreadable gains file or codegen folder, an unstable
+        model, gains refused by the closed-loop check.
     """
     if law not in LAWS:
         raise ConfigError(f"controller = {law!r}: expected one of {', '.join(LAWS)}")
     workdir = Path(workdir)
     if spec is not None and Path(spec).is_dir():
-        return _from_codegen_dir(Path(spec))
+        return _from_codegen_dir(Path(spec), force)
     if law == "mpc":
         return _mpc(spec, workdir, model, v_max)
     if spec is not None:
         gains, gains_model = read_gains(Path(spec))
+        check_model_for_control(model or gains_model or default_model(), "" if model else str(spec))
         model = model or gains_model or default_model()
         source = {"gains_file": str(spec)}
     else:
         model = model or default_model()
+        check_model_for_control(model)
         gains = paper_tuned_gains(model)
         source = {"gains_file": None, "tuned": "ITSE, tau 0.2 s, horizon 1.25 s, integral before output"}
     controller = build_named(law, model, gains, v_max)
+    if spec is not None:
+        source["closed_loop_check"] = _loop_check(controller, str(spec), force)
     return compile_prepared(controller, workdir, law, source)
+
+
+def _loop_check(controller: Controller, where: str, force: bool) -> dict[str, Any]:
+    """The closed-loop check of gains from a file; ``force`` records a failure instead of raising."""
+    try:
+        check = check_closed_loop(controller, where)
+    except ConfigError as exc:
+        if not force:
+            raise
+        warnings.warn(f"{exc} -- running anyway (--force)", RuntimeWarning, stacklevel=3)
+        check = simulate_check(controller)
+    return {
+        "worst_overshoot_fraction": check.worst_overshoot_fraction,
+        "worst_step_c": list(check.worst_step),
+        "settled": check.settled,
+        "passed": check.ok,
+        "forced": force and not check.ok,
+    }
 
 
 def _mpc(
@@ -132,9 +164,12 @@ def _mpc(
     from ..mpc.controller import MpcController
     from ..mpc.settings import MpcSettings
 
+    where = ""
     if model is None and spec is not None:
         _, model = read_gains(Path(spec))
+        where = str(spec)
     model = model or default_model()
+    check_model_for_control(model, where)
     with warnings.catch_warnings():
         warnings.simplefilter("always")
         mpc = MpcController(
@@ -153,7 +188,7 @@ def read_gains(path: Path) -> tuple[Gains, HammersteinModel | None]:
     return Gains(float(data["kc"]), float(data["ti_s"])), model
 
 
-def _from_codegen_dir(folder: Path) -> PreparedController:
+def _from_codegen_dir(folder: Path, force: bool = False) -> PreparedController:
     """Load a codegen folder and rebuild the controller it was generated from."""
     manifest_path = folder / "codegen.json"
     try:
@@ -170,7 +205,9 @@ def _from_codegen_dir(folder: Path) -> PreparedController:
         raise ConfigError(f"{manifest_path}: incomplete or unreadable ({exc})") from None
     # the rebuilt controller gives the layout (kind, parameter and state names, model); the
     # numbers the library runs with are the manifest's (linear_v's gains there are already in V/C)
+    check_model_for_control(model, str(manifest_path))
     controller = build_controller(model, gains, v_max, options)
+    loop_check = _loop_check(controller, str(manifest_path), force)
     with warnings.catch_warnings():
         warnings.simplefilter("always")
         law = load_controller(folder, fallback=controller)
@@ -185,6 +222,7 @@ def _from_codegen_dir(folder: Path) -> PreparedController:
         "model": manifest["model"],
         "backend": backend,
         "codegen_dir": str(folder),
+        "closed_loop_check": loop_check,
     }
     loop = LoopController(law, controller, options.name, params=manifest.get("params"))
     return PreparedController(loop, description)

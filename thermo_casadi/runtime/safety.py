@@ -29,11 +29,15 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 from ..config import ConfigReader
 from ..errors import SafetyTrip
+
+#: The highest host trip limit accepted (C): above it the film and its bonding are at risk, and the
+#: default calibration no longer reads (its ADC range ends near 162 C).
+MAX_HOST_LIMIT_C = 160.0
 
 SAFETY_KEYS = (
     "max_temperature_c",
@@ -72,13 +76,28 @@ class SafetyLimits:
     min_rise_c: float = 2.0
     near_max_fraction: float = 0.9
 
+    def replace(self, **changes: Any) -> SafetyLimits:
+        """A copy with ``changes`` (e.g. ``max_temperature_c`` from ``run --max-c``)."""
+        return replace(self, **changes)
+
     @classmethod
-    def from_reader(cls, reader: ConfigReader) -> SafetyLimits:
-        """Read limits from a ``safety:`` mapping (all keys optional)."""
-        reader.check_keys(SAFETY_KEYS)
+    def from_reader(cls, reader: ConfigReader, *, check_keys: bool = True) -> SafetyLimits:
+        """Read limits from a mapping of :data:`SAFETY_KEYS` (all optional).
+
+        ``check_keys=False`` when the mapping also holds other keys (a
+        program's ``limits:`` has ``min_c`` and ``max_c`` too) checked by the caller.
+        """
+        if check_keys:
+            reader.check_keys(SAFETY_KEYS)
         d = cls()
         return cls(
-            max_temperature_c=reader.number("max_temperature_c", d.max_temperature_c),
+            max_temperature_c=reader.number(
+                "max_temperature_c",
+                d.max_temperature_c,
+                minimum=0,
+                maximum=MAX_HOST_LIMIT_C,
+                exclusive_minimum=True,
+            ),
             max_rate_c_per_s=reader.number(
                 "max_rate_c_per_s", d.max_rate_c_per_s, minimum=0, exclusive_minimum=True
             ),
