@@ -203,27 +203,30 @@ class Session:
         program.check_against(safety, safety_from)  # before anything is switched on
         self._safety_from = origin
         out = Path(out_dir) if out_dir is not None else new_run_folder(program.name)
-        with RunFolderLock(out):
-            return self._run_locked(
+        lock = RunFolderLock(out)
+        lock.acquire()  # one writer per folder, from the code generation on
+        try:
+            return self._prepare_and_run(
                 program,
                 controller,
-                law=law,
-                model=model,
-                out=out,
-                final_hold_s=final_hold_s,
-                fan_policy=fan_policy,
-                safety=safety,
-                on_sample=on_sample,
-                sequencer=sequencer,
-                report_limits=report_limits,
-                force=force,
+                law,
+                model,
+                out,
+                final_hold_s,
+                fan_policy,
+                safety,
+                on_sample,
+                sequencer,
+                report_limits,
+                force,
             )
+        finally:
+            lock.release()
 
-    def _run_locked(
+    def _prepare_and_run(
         self,
         program: Program,
         controller: PreparedController | str | Path | None,
-        *,
         law: str,
         model: HammersteinModel | None,
         out: Path,
@@ -235,6 +238,7 @@ class Session:
         report_limits: bool,
         force: bool,
     ) -> RunResult:
+        """The body of :meth:`run`, with the folder locked."""
         prepared = (
             controller
             if isinstance(controller, PreparedController)
