@@ -141,12 +141,11 @@ def test_faults_mid_run_end_safely(tmp_path: Path, prepared, faults: Faults, rea
     control = [r for r in rows if not r["record"]]
     if reason is not None:
         assert float(control[-1]["t_s"]) < 4.0 + 2.5  # log up to the fault, no further
-    if reason in ("sensor_fault", "lost_board", "board_fault"):
-        # the trip came within one sample of the fault
-        # (a slow reply: the board thread sleeps on the wall clock, so how many late replies still
-        # count depends on the machine's load; the 2.5 s bound above holds for it)
-        if not faults.delay_ms:
-            assert float(control[-1]["t_s"]) <= 4.0 + DT + 1e-9
+    # the trip came within one sample of the fault (not for slow replies: the board thread sleeps
+    # on the wall clock, so how many late replies still count depends on the machine's load; the
+    # 2.5 s bound above holds for them)
+    if reason in ("sensor_fault", "lost_board", "board_fault") and not faults.delay_ms:
+        assert float(control[-1]["t_s"]) <= 4.0 + DT + 1e-9
     if reason in ("sensor_fault", "board_fault"):  # the tripping sample is logged, with its flags
         trip = rows[-2]
         assert trip["record"] == "trip" and int(trip["flags"]) != 0
