@@ -12,6 +12,7 @@ import yaml
 
 from thermo_casadi.board.faults import Faults
 from thermo_casadi.cli import main
+from thermo_casadi.errors import ConfigError
 from thermo_casadi.pcr.program import program_from_dict
 from thermo_casadi.pcr.runlog import control_samples, read_run_log
 from thermo_casadi.session import Session
@@ -215,11 +216,16 @@ def test_over_temperature_trips_on_the_host_or_the_boards_own_cutoff(
     else:
         plant = plant.replace(overtemp_c=80.0)  # the board's own latch fires first
     with Session.open("sim", plant=plant) as s:
-        result = s.run(program, prepared, out_dir=tmp_path, safety=limits)
+        if source == "host":  # a target over the host limit is refused before the heater goes on ...
+            with pytest.raises(ConfigError, match=r"temperature_c = 95: expected below the host trip limit"):
+                s.run(program, prepared, out_dir=tmp_path, safety=limits)
+        # ... so to test the interlock itself, the check is skipped
+        result = s.run(program, prepared, out_dir=tmp_path, safety=limits, allow_targets_over_limit=True)
         assert result.status == "tripped" and result.loop.trip_reason == reason
         assert s.board.simulator.firmware.applied_dac() == 0
-    temps = read_run_log(tmp_path / "log.csv")["temperature_c"]
-    assert temps.max() < 80.0 + 3.0  # stopped on the way up, within a sample or two of the limit
+    log = read_run_log(tmp_path / "log.csv")
+    assert log["temperature_c"].max() < 80.0 + 3.0  # stopped on the way up, within a sample or two
+    assert list(log["record"][-2:]) == ["trip", "heater_off"] and log["voltage_v"][-1] == 0.0
 
 
 def test_bad_program_is_a_clear_error_and_no_run(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:

@@ -151,6 +151,7 @@ class Session:
         report_limits: bool = True,
         force: bool = False,
         safety_from: str | None = None,
+        allow_targets_over_limit: bool = False,
     ) -> RunResult:
         """Run ``program`` and write the run folder ``out_dir``.
 
@@ -188,6 +189,9 @@ class Session:
             Run gains that fail the closed-loop check (see :func:`prepare_controller`).
         safety_from
             Where ``safety`` came from (``"--max-c"``), recorded in run.yaml and named in messages.
+        allow_targets_over_limit
+            Skip the check of the targets against the trip limit: only to test
+            the over-temperature interlock itself.
 
         Raises
         ------
@@ -200,7 +204,8 @@ class Session:
         else:
             safety = program.safety
             origin = "program limits" if program.safety != SafetyLimits() else "defaults"
-        program.check_against(safety, safety_from)  # before anything is switched on
+        if not allow_targets_over_limit:
+            program.check_against(safety, safety_from)  # before anything is switched on
         self._safety_from = origin
         out = Path(out_dir) if out_dir is not None else new_run_folder(program.name)
         lock = RunFolderLock(out)
