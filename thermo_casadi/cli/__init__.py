@@ -63,7 +63,10 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``thermo-casadi``; returns the process exit status."""
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # --help, --version, or a value the parser refused (one line printed)
+        return int(exc.code or 0)
     try:
         return int(args.func(args) or 0)
     except SafetyTrip as exc:

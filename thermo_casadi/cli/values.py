@@ -18,6 +18,15 @@ WATCHDOG_MIN_S = 0.010
 WATCHDOG_MAX_S = 65.535
 
 
+def _parse_doc(summary: str, kind: str) -> str:
+    """The numpydoc docstring of a generated ``argparse`` type."""
+    return (
+        f"{summary}\n\n    Parameters\n    ----------\n    text\n        The option's value.\n\n"
+        f"    Returns\n    -------\n    {kind}\n"
+        "        The value; ``argparse.ArgumentTypeError`` if out of range.\n"
+    )
+
+
 def number(
     minimum: float | None = None,
     maximum: float | None = None,
@@ -25,7 +34,22 @@ def number(
     exclusive_minimum: bool = False,
     unit: str = "",
 ) -> Callable[[str], float]:
-    """An ``argparse`` type: a finite float within ``[minimum, maximum]`` (``> minimum`` if exclusive)."""
+    """An ``argparse`` type: a finite float within ``[minimum, maximum]`` (``> minimum`` if exclusive).
+
+    Parameters
+    ----------
+    minimum, maximum
+        Bounds (``None``: unbounded on that side).
+    exclusive_minimum
+        Require ``value > minimum`` instead of ``>=``.
+    unit
+        Named in the message (``s``, ``V``, ``C``).
+
+    Returns
+    -------
+    callable
+        ``str -> float``, raising ``argparse.ArgumentTypeError`` with the value and the range.
+    """
     bounds = []
     if minimum is not None:
         bounds.append(f"{'>' if exclusive_minimum else '>='} {minimum:g}")
@@ -46,11 +70,23 @@ def number(
         return value
 
     parse.__name__ = "number"  # argparse names the type in its own messages
+    parse.__doc__ = _parse_doc(f"``text`` as a float: {allowed}.", "float")
     return parse
 
 
 def integer(minimum: int) -> Callable[[str], int]:
-    """An ``argparse`` type: a whole number ``>= minimum``."""
+    """An ``argparse`` type: a whole number ``>= minimum``.
+
+    Parameters
+    ----------
+    minimum
+        Smallest value accepted.
+
+    Returns
+    -------
+    callable
+        ``str -> int``, raising ``argparse.ArgumentTypeError`` with the value.
+    """
 
     def parse(text: str) -> int:
         try:
@@ -62,6 +98,7 @@ def integer(minimum: int) -> Callable[[str], int]:
         return value
 
     parse.__name__ = "integer"
+    parse.__doc__ = _parse_doc(f"``text`` as a whole number >= {minimum}.", "int")
     return parse
 
 
@@ -78,7 +115,23 @@ celsius = number(-273.15, 1000.0, unit="C")
 
 
 def folder(text: str) -> Path:
-    """An ``argparse`` type: a path that is a folder or does not exist yet (not a file)."""
+    """An ``argparse`` type: a path that is a folder or does not exist yet (not a file).
+
+    Parameters
+    ----------
+    text
+        The option's value.
+
+    Returns
+    -------
+    Path
+        The path, unchanged.
+
+    Raises
+    ------
+    argparse.ArgumentTypeError
+        If the path, or a parent of it, is an existing file.
+    """
     path = Path(text)
     for p in (path, *path.parents):
         if p.exists() and not p.is_dir():
@@ -91,5 +144,11 @@ class OneLineParser(argparse.ArgumentParser):
     """An ``ArgumentParser`` whose errors are one line (no usage block) and exit with status 2."""
 
     def error(self, message: str) -> None:  # type: ignore[override]
-        """Print ``PROG: error: MESSAGE (see PROG --help)`` on stderr and exit 2."""
+        """Print ``PROG: error: MESSAGE (see PROG --help)`` on stderr and exit 2.
+
+        Parameters
+        ----------
+        message
+            What argparse found wrong.
+        """
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
