@@ -238,9 +238,9 @@ CASES: dict[str, tuple[dict[str, str | bytes], list[str], list[str]]] = {
         ["e.yaml", "v1_v", "9"],
     ),
     "experiment sample time too short": (
-        {"e.yaml": "duration_s: 5\nsample_time_s: 0.001\ninput: {kind: step, v0_v: 1, v1_v: 2, at_s: 1}\n"},
+        {"e.yaml": "duration_s: 5\ndt_s: 0.001\ninput: {kind: step, v0_v: 1, v1_v: 2, at_s: 1}\n"},
         ["experiment", "{d}/e.yaml", "--out", "{d}/x"],
-        ["e.yaml", "sample_time_s", "0.001"],
+        ["e.yaml", "dt_s", "0.001"],
     ),
     # ---- gains.json (run --controller) ----
     "gains kc 1e6 overshoot": (

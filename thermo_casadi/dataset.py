@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from .config import load_yaml
+from .deprecation import warn_user_renamed
 from .errors import ConfigError
 from .serialize import write_yaml
 
@@ -31,6 +32,8 @@ PLAUSIBLE = {
 }
 #: Longest piece of a bad cell repeated in a message (a binary file must not flood the terminal).
 MAX_CELL_SHOWN = 40
+#: Old column names, read under the new name with a warning (``docs/file-formats.md``).
+RENAMED_COLUMNS = {"voltage_cmd_v": "command_v"}
 
 
 @dataclass(frozen=True)
@@ -161,6 +164,10 @@ def read_dataset(path: str | Path) -> Dataset:
     if not rows:
         raise ConfigError(f"{path}: empty file; expected a header row with {', '.join(REQUIRED_COLUMNS)}")
     header = [h.strip() for h in rows[0]]
+    for j, name in enumerate(header):
+        if name in RENAMED_COLUMNS and RENAMED_COLUMNS[name] not in header:
+            warn_user_renamed(f"column {name}", RENAMED_COLUMNS[name], where=str(path))
+            header[j] = RENAMED_COLUMNS[name]
     missing = [c for c in REQUIRED_COLUMNS if c not in header]
     if missing:
         raise ConfigError(

@@ -11,6 +11,7 @@ from ..optimal.report import limits_table, plot_limits
 from ..serialize import write_json
 from . import values
 from .model_cmd import resolve_model
+from .options import DeprecatedFlag
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -31,7 +32,15 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--to", dest="to_c", type=values.celsius, default=95.0, help="target temperature in C (95)"
     )
     p.add_argument("--pcr", action="store_true", help="all six PCR transitions instead of --from/--to")
-    p.add_argument("--vmax", type=values.positive_volts, default=3.5, help="heater limit in V (3.5)")
+    p.add_argument("--v-max", type=values.positive_volts, default=3.5, help="heater limit in V (3.5)")
+    p.add_argument(
+        "--vmax",
+        dest="v_max",
+        type=values.positive_volts,
+        action=DeprecatedFlag,
+        new="--v-max",
+        help=argparse.SUPPRESS,
+    )
     p.add_argument(
         "--slew",
         type=values.number(0.0, exclusive_minimum=True, unit="V/s"),
@@ -62,7 +71,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 def _run(args: argparse.Namespace) -> int:
     model = resolve_model(args.file)
     options = LimitOptions(
-        v_max=args.vmax,
+        v_max=args.v_max,
         band_c=args.band,
         dt_s=model.dt_s if args.dt is None else args.dt,
         tail_s=args.tail,
@@ -86,7 +95,7 @@ def _run(args: argparse.Namespace) -> int:
     plot_limits(
         limits,
         out / "limits.png",
-        f"Minimum-time transitions: {model.name}, 0 <= v <= {args.vmax:g} V{slew}, "
+        f"Minimum-time transitions: {model.name}, 0 <= v <= {args.v_max:g} V{slew}, "
         f"dt {options.dt_s:g} s, +-{args.band:g} C for {args.tail:g} s",
     )
     print(limits_table(limits))

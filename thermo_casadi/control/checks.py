@@ -19,7 +19,7 @@ import numpy as np
 from ..errors import ConfigError
 from ..model import HammersteinModel
 from .closedloop import setpoint_steps, simulate_closed_loop, step_metrics
-from .law import Controller
+from .law import ControlLaw
 
 #: Largest overshoot accepted, as a fraction of the step.
 MAX_OVERSHOOT_FRACTION = 0.5
@@ -90,7 +90,7 @@ class LoopCheck:
         return self.settled and self.worst_overshoot_fraction <= MAX_OVERSHOOT_FRACTION
 
 
-def simulate_check(controller: Controller, delay_samples: int = 1) -> LoopCheck:
+def simulate_check(controller: ControlLaw, delay_samples: int = 1) -> LoopCheck:
     """Run the check's set-point steps on the controller's own model and summarise them."""
     model = controller.model
     dt = controller.dt_s
@@ -127,7 +127,7 @@ def _calms_down(error: np.ndarray, step: float) -> bool:
     return not (swings >= 2 and np.ptp(tail) > 1.0)
 
 
-def check_closed_loop(controller: Controller, where: str, delay_samples: int = 1) -> LoopCheck:
+def check_closed_loop(controller: ControlLaw, where: str, delay_samples: int = 1) -> LoopCheck:
     """Refuse gains whose loop on the controller's model overshoots > 50 % of a step or does not settle.
 
     Parameters

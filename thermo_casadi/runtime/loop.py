@@ -35,6 +35,7 @@ or re-raises.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import threading
 import time
@@ -44,7 +45,9 @@ from typing import Any, Literal, Protocol
 
 import numpy as np
 
+from ..board.driver import NO_CODE, Reading
 from ..errors import BoardError, BoardTimeout, SafetyTrip
+from ..interfaces import Controller, ControlOutput
 from .clock import Clock
 from .logger import CsvLog, EventLog
 from .safety import SafetyMonitor
@@ -84,8 +87,8 @@ UNCONFIRMED_RECORD = "heater_off_unconfirmed"  # the board did not confirm the h
 class BoardLike(Protocol):
     """What the loop needs of a board driver."""
 
-    def exchange(self, voltage_v: float) -> Any:
-        """Set the heater voltage and read one sample (attributes ``temperature_c`` etc.)."""
+    def exchange(self, voltage_v: float) -> Reading:
+        """Set the heater voltage and read one sample."""
         ...
 
     def heater_off(self) -> Any:
@@ -97,26 +100,8 @@ class BoardLike(Protocol):
         ...
 
 
-@dataclass(frozen=True)
-class ControlOutput:
-    """One controller step: the voltage to apply and what it knows about itself."""
-
-    voltage_v: float
-    q: float = math.nan
-    integral: float = math.nan
-    saturated: int = 0
-
-
-class ControllerLike(Protocol):
-    """A stateful controller wrapper (the law itself is a pure function)."""
-
-    def reset(self, temperature_c: float, setpoint_c: float) -> None:
-        """Bumpless start from the current temperature."""
-        ...
-
-    def step(self, setpoint_c: float, temperature_c: float) -> ControlOutput:
-        """Compute the voltage for the coming sample."""
-        ...
+#: The loop's controller Protocol (an old name of :class:`~thermo_casadi.interfaces.Controller`).
+ControllerLike = Controller
 
 
 @dataclass(frozen=True)
@@ -149,7 +134,7 @@ class Sample:
     temperature_c: float
     output: ControlOutput
     fan: bool
-    reading: Any
+    reading: Reading
 
 
 @dataclass(frozen=True)
@@ -185,33 +170,38 @@ def _sample_row(
     t_s: float,
     command: SetpointCommand | None,
     temperature_c: float,
-    reading: Any,
+    reading: Reading | None,
     command_v: float,
     out: ControlOutput,
     fan: bool | None,
     late_ms: float,
     record: str = "",
 ) -> tuple[Any, ...]:
-    """One log row in :data:`LOG_COLUMNS` order (``command`` ``None``: before the schedule spoke)."""
+    """One log row in :data:`LOG_COLUMNS` order.
+
+    ``command`` is ``None`` before the schedule spoke, ``reading`` when the
+    board gave none (a heater-off it did not answer).
+    """
     c = command or SetpointCommand(math.nan, math.nan, step_name="")
+    r = reading
     return (
         t_s,
         c.setpoint_c,
         c.target_c,
         temperature_c,
-        float(getattr(reading, "voltage_v", math.nan)),  # applied from t_k on
+        math.nan if r is None else r.voltage_v,  # applied from t_k on
         command_v,  # the command, applied from the next exchange on
         out.q,
         out.integral,
         out.saturated,
-        getattr(reading, "adc_code", None),
-        getattr(reading, "dac_code", None),
+        None if r is None or r.adc_code == NO_CODE else r.adc_code,
+        None if r is None or r.dac_code == NO_CODE else r.dac_code,
         fan,
         c.stage,
         c.cycle,
         c.step,
         c.step_name,
-        int(getattr(reading, "status", 0) or 0),
+        0 if r is None else int(r.status),
         late_ms,
         record,
     )
@@ -236,7 +226,7 @@ class ControlLoop:
     board
         Board driver (real or simulated); see :class:`BoardLike`.
     controller
-        See :class:`ControllerLike`.
+        See :class:`~thermo_casadi.interfaces.Controller`.
     safety
         Host interlocks.
     clock
@@ -255,7 +245,7 @@ class ControlLoop:
     def __init__(
         self,
         board: BoardLike,
-        controller: ControllerLike,
+        controller: Controller,
         safety: SafetyMonitor,
         clock: Clock,
         *,
@@ -316,7 +306,6 @@ class ControlLoop:
         wall0 = time.perf_counter()
         t_s = 0.0
         command: SetpointCommand | None = None
-        reading: Any = None
         next_row_t = 0.0
         t0 = self.clock.now()
         events.log("start", 0.0, realtime=self.realtime, dt_s=self.dt_s, fan_policy=self.fan_policy)
@@ -342,7 +331,7 @@ class ControlLoop:
                 work0 = time.perf_counter()
                 temperature = float(reading.temperature_c)
                 try:
-                    self.safety.check(temperature, v, getattr(reading, "flags", reading), setpoint)
+                    self.safety.check(temperature, v, reading, setpoint)
                 except SafetyTrip:
                     # the reading that tripped is data too: log it before the heater-off row
                     log.write(
@@ -429,7 +418,7 @@ class ControlLoop:
         heater off), a plain heater-off is tried; if the board confirms
         neither, the row says ``heater_off_unconfirmed``.
         """
-        reading: Any = None
+        reading: Reading | None = None
         temperature = math.nan
         silent = False  # the board timed out twice: a fan request would only wait out its retries
         try:
@@ -439,16 +428,17 @@ class ControlLoop:
             events.log("heater_off_exchange_failed", t_s, error=str(exc))
             try:  # a plain heater-off, in case only the reading is broken
                 code = self.board.heater_off()
-                reading = _OffReply(code) if isinstance(code, int) else None
+                if isinstance(code, int):  # the board's "set DAC" reply: the code, no temperature
+                    volts = 0.0 if code == 0 else math.nan
+                    reading = dataclasses.replace(Reading.of_model(math.nan, volts), dac_code=code)
             except Exception as exc2:
                 events.log("heater_off_failed", t_s, error=str(exc2))
                 silent = isinstance(exc, BoardTimeout) and isinstance(exc2, BoardTimeout)
-        dac = getattr(reading, "dac_code", None)
-        confirmed = reading is not None and dac == 0
-        if reading is not None and dac is None:  # a board that answers without codes (a test double)
-            confirmed = float(getattr(reading, "voltage_v", math.nan)) == 0.0
+        confirmed = reading is not None and (
+            reading.dac_code == 0 or (reading.dac_code == NO_CODE and reading.voltage_v == 0.0)
+        )  # a board without codes (a model-backed plant) confirms with the voltage it applies
         if not confirmed:
-            events.log("heater_off_unconfirmed", t_s, dac_code=dac)
+            events.log("heater_off_unconfirmed", t_s, dac_code=None if reading is None else reading.dac_code)
         if tripped and silent:
             events.log("fan_on_skipped", t_s, error="the board does not answer")
         elif tripped:
@@ -462,15 +452,3 @@ class ControlLoop:
 
 
 _NO_OUTPUT = ControlOutput(voltage_v=0.0)
-
-
-@dataclass(frozen=True)
-class _OffReply:
-    """What a plain "set DAC" reply tells: the applied code (no temperature)."""
-
-    dac_code: int
-
-    @property
-    def voltage_v(self) -> float:
-        """0 V for code 0; otherwise unknown here (the calibration is the driver's)."""
-        return 0.0 if self.dac_code == 0 else math.nan
