@@ -65,8 +65,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
-    except SystemExit as exc:  # --help, --version, or a value the parser refused (one line printed)
-        return int(exc.code or 0)
+    except SystemExit as exc:
+        if not exc.code:  # --help and --version end the process as argparse means them to
+            raise
+        return int(exc.code)  # a value the parser refused: its one line is printed, status 2
     try:
         return int(args.func(args) or 0)
     except SafetyTrip as exc:
