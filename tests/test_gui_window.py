@@ -76,8 +76,10 @@ def test_window_runs_screenshots_and_closes_mid_run_safely(tmp_path: Path, displ
     # closing the window mid-run: the run stopped, heater off, and its folder is complete
     (run_dir,) = [p for p in out.iterdir() if p.name != "codegen"]
     metrics = json.loads((run_dir / "metrics.json").read_text())
-    assert metrics["status"] == "stopped" and metrics["run"]["samples"] > 50
+    assert metrics["status"] == "stopped" and metrics["run"]["samples"] > 50, metrics["trip"]
     events = [json.loads(x) for x in (run_dir / "events.jsonl").read_text().splitlines()]
     assert events[-1]["event"] == "end" and not any(e["event"] == "heater_off_failed" for e in events)
     lines = (run_dir / "log.csv").read_text().splitlines()
-    assert len(lines) - 1 == metrics["run"]["samples"]
+    # every control sample, then the one the stop came on and the board's answer to the heater-off
+    assert len(lines) - 1 == metrics["run"]["samples"] + 2
+    assert lines[-2].endswith(",end") and lines[-1].endswith(",heater_off")

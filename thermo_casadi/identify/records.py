@@ -353,5 +353,5 @@ def _check_increasing(d: Dataset) -> None:
     if np.any(~np.isfinite(steps)) or np.any(steps <= 0):
         k = int(np.flatnonzero(~(steps > 0))[0])
         raise IdentificationError(
-            f"{d.label}: time does not increase at data row {k + 2}: t_s = {d.t_s[k]!r} then {d.t_s[k + 1]!r}"
+            f"{d.label}: time does not increase at data row {k + 2}: t_s = {d.t_s[k]:g} then {d.t_s[k + 1]:g}"
         )
