@@ -6,14 +6,8 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from ..config import ConfigReader
-from ..control.checks import check_model_for_control
-from ..control.codegen import build_and_load
-from ..control.gainsfile import read_gains_json
-from ..control.law import ANTI_WINDUPS, KINDS, PARAMETER_MODES, ControllerOptions, Gains, build_controller
-from ..control.presets import CONTROLLER_NAMES, preset_options
-from ..model import default_model, load_model
 from . import values
+from .choices import ANTI_WINDUPS, KINDS, PARAMETER_MODES, PI_PRESETS
 from .options import DeprecatedFlag
 
 CODEGEN_KEYS = (
@@ -58,7 +52,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--v-max", type=values.positive_volts, help=f"heater limit in V (default {DEFAULT_V_MAX})")
     p.add_argument(
         "--controller",
-        choices=CONTROLLER_NAMES,
+        choices=PI_PRESETS,
         help="a PI preset: default (model_following with the loop-delay compensation), paper "
         "(linearizing), paper_no_antiwindup, linear_pi (linear_v); the options below override it "
         "(without: model_following, conditional anti-windup, name thermo_pi, or the config's kind)",
@@ -91,12 +85,21 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Generate, compile, load and self-check; write the files and ``codegen.json``."""
+    from ..config import ConfigReader
+    from ..control.codegen import build_and_load
+    from ..control.gainsfile import read_gains_json
+    from ..control.law import ANTI_WINDUPS, KINDS, PARAMETER_MODES, ControllerOptions, Gains, build_controller
+    from ..control.presets import preset_options
+    from ..model import default_model, load_model
+
     reader = ConfigReader.from_file(args.config, "codegen") if args.config else ConfigReader({}, source=None)
     reader.check_keys(CODEGEN_KEYS)
     gains_path = args.gains or reader.path("gains", None)
     gains_data, gains_model = read_gains_json(gains_path) if gains_path else (PAPER_GAINS, None)
     model_path = args.model or reader.path("model", None)
     model = load_model(model_path) if model_path else (gains_model or default_model())
+    from ..control.checks import check_model_for_control
+
     check_model_for_control(model, str(model_path or gains_path or ""))
     if "dt_s" in gains_data and abs(float(gains_data["dt_s"]) - model.dt_s) > 1e-12:
         model = model.replace(dt_s=float(gains_data["dt_s"]))  # run at the sample time that was tuned

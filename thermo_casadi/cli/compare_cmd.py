@@ -8,9 +8,6 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import ConfigError
-from ..pcr.report import plot_comparison
-from ..pcr.runlog import read_run_log
-from ..serialize import write_json
 from . import values
 
 #: (metrics.json run key, column title, format)
@@ -44,6 +41,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def load_run(folder: Path) -> tuple[dict[str, Any], dict]:
     """``(metrics, log columns)`` of a run folder."""
+    from ..pcr.runlog import read_run_log
+
     metrics_path = folder / "metrics.json"
     if not metrics_path.exists():
         raise ConfigError(f"{folder}: not a run folder (no metrics.json)")
@@ -64,6 +63,9 @@ def format_table(rows: list[tuple[str, dict[str, Any]]]) -> str:
 
 
 def _compare(args: argparse.Namespace) -> int:
+    from ..pcr.report import plot_comparison
+    from ..serialize import write_json
+
     names = args.names or [p.name for p in args.runs]
     if len(names) != len(args.runs):
         raise ConfigError(f"--names: got {len(names)} names for {len(args.runs)} runs")

@@ -5,16 +5,13 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import numpy as np
+if TYPE_CHECKING:  # annotations only: the modules load when the command runs
+    from ..model import HammersteinModel
 
-from ..control.checks import check_model_for_control
-from ..dataset import Dataset, write_dataset
+
 from ..errors import ConfigError
-from ..model import HammersteinModel, default_model, load_model
-from ..plotting import new_figure, save_figure
-from ..serialize import to_plain, write_json
 from . import values
 from .codegen_cmd import DEFAULT_V_MAX
 
@@ -75,6 +72,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def resolve_model(path: Path | None) -> HammersteinModel:
     """The model in ``path``, or the default (paper model 4) when ``None``."""
+    from ..model import default_model, load_model
+
     return default_model() if path is None else load_model(path)
 
 
@@ -107,6 +106,8 @@ def _fmt(z: complex) -> str:
 
 
 def _jsonable(summary: dict[str, Any]) -> dict[str, Any]:
+    from ..serialize import to_plain
+
     def conv(x: Any) -> Any:
         if isinstance(x, complex):
             return x.real if abs(x.imag) < 1e-12 else [x.real, x.imag]
@@ -120,6 +121,8 @@ def _jsonable(summary: dict[str, Any]) -> dict[str, Any]:
 
 
 def _show(args: argparse.Namespace) -> int:
+    from ..control.checks import check_model_for_control
+
     model = resolve_model(args.file)
     summary = model_summary(model)
     if args.json:
@@ -158,6 +161,11 @@ def _show(args: argparse.Namespace) -> int:
 
 
 def _step(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from ..dataset import Dataset, write_dataset
+    from ..serialize import write_json
+
     model = resolve_model(args.file)
     v0, v1 = args.volts
     for v in (v0, v1):
@@ -215,6 +223,8 @@ def _step(args: argparse.Namespace) -> int:
 
 
 def _plot_step(model: HammersteinModel, res: Any, path: Path) -> None:
+    from ..plotting import new_figure, save_figure
+
     fig, (ax_v, ax_t) = new_figure(2, 1, width=8, height=6)
     ax_v.step(res.t_s, res.voltage_v, where="post", color="tab:red", label="heater voltage v")
     ax_v.set_ylabel("voltage v (V)")

@@ -7,21 +7,16 @@ import signal
 import sys
 import threading
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from ..control.checks import check_model_for_control
-from ..model import load_model
-from ..pcr.program import load_program
-from ..pcr.progress import ProgressLine
-from ..pcr.runfolder import RunFolderLock, new_run_folder
-from ..pcr.runner import RunResult
-from ..pcr.sequencer import ProgramSequencer
-from ..runtime.loop import FAN_POLICIES
-from ..runtime.prepare import CONTROLLERS
-from ..runtime.safety import MAX_HOST_LIMIT_C, SafetyLimits
-from ..session import Session
 from . import values
 from .board_cmd import add_device_options
+from .choices import CONTROLLERS, DEFAULT_HOST_LIMIT_C, FAN_POLICIES, MAX_HOST_LIMIT_C
 from .options import DeprecatedFlag
+
+if TYPE_CHECKING:  # annotations only: the modules load when the command runs
+    from ..pcr.runner import RunResult
+    from ..pcr.sequencer import ProgramSequencer
 
 #: Block cycler used for the comparison the run prints.
 COMMERCIAL_RATE_C_PER_S = 3.0
@@ -63,7 +58,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--max-c",
         type=values.number(0.0, MAX_HOST_LIMIT_C, exclusive_minimum=True, unit="C"),
         help="host over-temperature trip in C (default: the program's limits.max_temperature_c, else "
-        f"{SafetyLimits().max_temperature_c:g})",
+        f"{DEFAULT_HOST_LIMIT_C:g})",
     )
     p.add_argument(
         "--force",
@@ -80,6 +75,14 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the program; exit 0 if it completed, 3 after a safety trip, 130 on Ctrl-C."""
+    from ..control.checks import check_model_for_control
+    from ..model import load_model
+    from ..pcr.program import load_program
+    from ..pcr.progress import ProgressLine
+    from ..pcr.runfolder import RunFolderLock, new_run_folder
+    from ..pcr.sequencer import ProgramSequencer
+    from ..session import Session
+
     program = load_program(args.program)
     # --max-c overrides the program's limits.max_temperature_c; checked before the board is opened
     safety = None if args.max_c is None else program.safety.replace(max_temperature_c=args.max_c)

@@ -39,6 +39,8 @@ from ..errors import SafetyTrip
 #: The highest host trip limit accepted (C): above it the film and its bonding are at risk, and the
 #: default calibration no longer reads (its ADC range ends near 162 C).
 MAX_HOST_LIMIT_C = 160.0
+#: The host trip limit when nothing sets one (C).
+DEFAULT_MAX_TEMPERATURE_C = 105.0
 
 SAFETY_KEYS = (
     "max_temperature_c",
@@ -70,7 +72,7 @@ class SafetyLimits:
         Heater voltage counted as "at maximum", as a fraction of ``v_max``.
     """
 
-    max_temperature_c: float = 105.0
+    max_temperature_c: float = DEFAULT_MAX_TEMPERATURE_C
     max_rate_c_per_s: float = 300.0
     debounce_samples: int = 2
     runaway_window_s: float = 2.0
