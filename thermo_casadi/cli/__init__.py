@@ -25,6 +25,7 @@ from . import (
     identify_cmd,
     limits_cmd,
     model_cmd,
+    robustness_cmd,
     run_cmd,
     tune_cmd,
 )
@@ -44,6 +45,7 @@ COMMAND_MODULES = [
     demo_cmd,
     limits_cmd,
     configs_cmd,
+    robustness_cmd,
 ]
 
 
