@@ -177,6 +177,9 @@ def bench_run_loop(seconds: float, measures: bool, prepared, workdir: Path) -> d
         realtime.DEFAULT_SETTINGS, simulated.BOARD_THREAD_PRIORITY = saved
     late = read_run_log(workdir / "log.csv")["late_ms"][1:]  # sample 0 has no deadline
     return {
+        "status": result.status,
+        "trip": result.loop.trip_reason,
+        "overruns": result.loop.timing.get("overruns"),
         "samples": int(late.size),
         "p50": float(np.percentile(late, 50)),
         "p99": float(np.percentile(late, 99)),
@@ -216,7 +219,8 @@ def print_load(res: dict) -> None:
         r = res[key]
         print(
             f"    {key:16s} p50 {r['p50']:7.3f} ms   p99 {r['p99']:7.3f} ms   max {r['max']:7.3f} ms   "
-            f"> 2 ms: {r['over_2ms']} of {r['samples']}"
+            f"> 2 ms: {r['over_2ms']} of {r['samples']}, overruns {r['overruns']}, {r['status']}"
+            + (f" ({r['trip']})" if r["trip"] else "")
         )
     for load in ("idle", "loaded"):
         rt, base = res[f"{load}_realtime"], res[f"{load}_baseline"]

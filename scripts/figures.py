@@ -74,9 +74,13 @@ def machine() -> dict:
         "casadi": casadi.__version__,
         "numpy": numpy.__version__,
         "commit": commit.stdout.strip() or "unknown",
-        "started_utc": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
+        "started_utc": _now(),
         "load_at_start": os.getloadavg(),
     }
+
+
+def _now() -> str:
+    return _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
 
 
 def timed(
@@ -118,7 +122,7 @@ def step_benches(tmp: Path, figures: dict, skip: set[str]) -> None:
             continue
         argv = [PY, str(REPO / "scripts" / f"{name}.py"), *[a.format(tmp=tmp) for a in args]]
         wall, out, status = timed(argv, check=False)
-        outputs[name] = {"wall_s": wall, "output": out.rstrip(), "exit": status}
+        outputs[name] = {"wall_s": wall, "output": out.rstrip(), "exit": status, "at": _now()}
         save(figures)
         print(f"  {name}: done in {wall:.0f} s (exit {status})", flush=True)
     board = tmp / "bench_board.json"
@@ -181,7 +185,8 @@ def rewrite_benchmarks(figures: dict) -> None:
         f"Measured by `python scripts/figures.py` on {m['host']} ({m['cpu']}, {m['cores']} cores, "
         f"{m['os']}; Python {m['python']}, CasADi {m['casadi']}; commit {m['commit']}) at "
         f"{m['started_utc']}, load average {m['load_at_start'][0]:.1f} at the start and "
-        f"{m['load_at_end'][0]:.1f} at the end (a shared machine: timings are noisy).",
+        f"{m['load_at_end'][0]:.1f} at the end (a shared machine: timings are noisy). A step left out "
+        "with `--skip` keeps the figures of an earlier run (their times are in `docs/img/figures.json`).",
         "",
     ]
     if "demo_s" in figures:
@@ -204,9 +209,11 @@ def rewrite_benchmarks(figures: dict) -> None:
                 f"({r['over_2ms']} of {r['samples']} samples > 2 ms)"
             )
     for name, res in figures.get("bench_output", {}).items():
+        missed = ", a floor missed: exit 1" if res.get("exit") else ""
+        at = f", {res['at']}" if res.get("at") else ""
         lines += [
             "",
-            f"`python scripts/{name}.py` ({res['wall_s']:.0f} s):",
+            f"`python scripts/{name}.py` ({res['wall_s']:.0f} s{missed}{at}):",
             "",
             "```text",
             res["output"],
