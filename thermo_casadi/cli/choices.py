@@ -31,6 +31,9 @@ INITIAL_STATES: tuple[str, ...] = ("zero", "steady", "estimate")
 #: ``identify --resample`` (``identify.search_run.RESAMPLE_CHOICES``).
 RESAMPLE_CHOICES: tuple[str, ...] = ("auto", "none", "linear", "zoh")
 
+#: ``robustness --scheduler`` default: the environment variable (``robustness.execute.SCHEDULER_ENV``).
+SCHEDULER_ENV = "DASK_SCHEDULER_ADDRESS"
+
 #: (name here, module, name there): what the drift test compares.
 SOURCES: tuple[tuple[str, str, str], ...] = (
     ("CLOCKS", "thermo_casadi.board.clock", "CLOCKS"),
@@ -46,4 +49,5 @@ SOURCES: tuple[tuple[str, str, str], ...] = (
     ("IDENTIFY_SOLVERS", "thermo_casadi.identify.fit", "SOLVERS"),
     ("INITIAL_STATES", "thermo_casadi.identify.functions", "INITIAL_STATES"),
     ("RESAMPLE_CHOICES", "thermo_casadi.identify.search_run", "RESAMPLE_CHOICES"),
+    ("SCHEDULER_ENV", "thermo_casadi.robustness.execute", "SCHEDULER_ENV"),
 )

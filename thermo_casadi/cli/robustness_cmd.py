@@ -5,15 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from ..board.simconfig import load_sim_config
 from ..errors import ConfigError
-from ..model import load_model
-from ..pcr.program import load_program
-from ..robustness.controller import resolve_controller
-from ..robustness.evaluate import Spec, parse_spec
-from ..robustness.execute import SCHEDULER_ENV
-from ..robustness.spread import batch_from_identification, batch_from_spread, load_fitted_model, load_spread
-from ..robustness.study import StudySettings, run_study
+from .choices import SCHEDULER_ENV
 
 DEFAULT_PROGRAM = Path(__file__).resolve().parents[2] / "configs" / "pcr" / "paper_fig10.yaml"
 
@@ -85,6 +78,19 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Draw the batch, run it, write the folder; exit 0 (the fraction in spec is reported, not judged)."""
+    from ..board.simconfig import load_sim_config
+    from ..model import load_model
+    from ..pcr.program import load_program
+    from ..robustness.controller import resolve_controller
+    from ..robustness.evaluate import Spec, parse_spec
+    from ..robustness.spread import (
+        batch_from_identification,
+        batch_from_spread,
+        load_fitted_model,
+        load_spread,
+    )
+    from ..robustness.study import StudySettings, run_study
+
     if args.samples < 1:
         raise ConfigError(f"--samples = {args.samples}: expected an integer >= 1")
     if args.spread is None and args.from_identification is None:
@@ -125,6 +131,7 @@ def run(args: argparse.Namespace) -> int:
 
 def _tune(args: argparse.Namespace, recipe, program, spec, spread, base):
     """Robust gains on a training batch independent of the study's (seed + 1); writes tuned_gains.json."""
+    from ..robustness.spread import batch_from_identification, batch_from_spread, load_fitted_model
     from ..robustness.tuning import robust_gains, write_gains_file
 
     if args.tune_samples < 1:
