@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from ..errors import SafetyTrip
-from .board_cmd import add_device_options
+from .board_cmd import add_device_options, baudrate_kwargs
 
 if TYPE_CHECKING:  # annotations only: the modules load when the command runs
     from ..board.driver import Board, Reading
@@ -48,7 +48,7 @@ def _progress(k: int, n: int, r: Reading, setpoint: float, v_cmd: float, dt: flo
 
 
 def _experiment(args: argparse.Namespace) -> int:
-    from ..board.driver import open_board
+    from ..board.driver import SHORT_FORMS, open_board
     from ..board.simconfig import load_sim_config
     from ..experiment.config import load_experiment
     from ..experiment.runner import run_experiment, summary
@@ -56,14 +56,16 @@ def _experiment(args: argparse.Namespace) -> int:
 
     config = load_experiment(args.config)
     out: Path = args.out or Path("out") / "experiments" / config.name
-    plant = load_sim_config(args.plant) if args.device == "sim" else None
+    emulated = args.device in SHORT_FORMS
+    plant = load_sim_config(args.plant) if emulated else None
     with open_board(
         args.device,
-        plant=plant if args.device == "sim" else args.plant,  # a plant for a real port is refused there
+        plant=plant if emulated else args.plant,  # a plant for a real port is refused there
         faults=args.faults,
         clock=args.clock,
         calibration=args.calibration,
         watchdog_s=args.watchdog,
+        **baudrate_kwargs(args),
     ) as board:
         dt_hint = board.info.sample_period_s if board.info and board.info.lockstep else config.dt_s
         progress = None if args.quiet else (lambda *a: _progress(*a, dt=dt_hint))
