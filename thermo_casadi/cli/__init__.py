@@ -20,6 +20,7 @@ from . import (
     configs_cmd,
     demo_cmd,
     experiment_cmd,
+    firmware_cmd,
     gui_cmd,
     identify_cmd,
     limits_cmd,
@@ -44,6 +45,7 @@ COMMAND_MODULES = [
     limits_cmd,
     configs_cmd,
     robustness_cmd,
+    firmware_cmd,
 ]
 
 
