@@ -24,7 +24,7 @@ ROOT = PACKAGE_DIR.name
 LAYERS: list[tuple[str, ...]] = [
     ("errors", "config", "packaged", "serialize", "deprecation", "interfaces", "lm", "dataset", "plotting"),
     ("model",),
-    ("plant", "board"),
+    ("plant", "board", "firmware"),
     ("experiment", "identify", "control", "optimal", "mpc"),
     ("runtime",),
     ("pcr",),

@@ -20,7 +20,8 @@ def add_device_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--device",
         default="sim",
-        help="'sim' (simulated board, default), sim://?plant=FILE&clock=..., or a serial port / pyserial URL",
+        help="'sim' (simulated board, default), 'fw' (the board's C firmware compiled for the host), "
+        "sim:// or fw://?plant=FILE&clock=..., or a serial port / pyserial URL",
     )
     parser.add_argument("--plant", type=Path, help="sim only: plant file (default: paper model 4)")
     parser.add_argument("--faults", type=Path, help="sim only: faults file (replaces the plant's faults:)")
@@ -28,6 +29,17 @@ def add_device_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--calibration", type=Path, help="calibration YAML (default: built-in / the sim's chip)"
     )
+    parser.add_argument(
+        "--baudrate",
+        type=int,
+        help="line speed of a real port (default: the driver's 115200; the AT89C2051 board at "
+        "11.0592 MHz runs 57600, docs/firmware.md)",
+    )
+
+
+def baudrate_kwargs(args: argparse.Namespace) -> dict[str, int]:
+    """``{"baudrate": N}`` when ``--baudrate`` was given, else ``{}`` (the driver's default)."""
+    return {"baudrate": args.baudrate} if getattr(args, "baudrate", None) else {}
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -42,6 +54,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     sim.add_argument("--faults", type=Path, help="faults file (replaces the plant's faults:)")
     add_clock_option(sim, what="board clock")
     sim.add_argument("--json", type=Path, help="write the board's counters here when it stops")
+    sim.add_argument(
+        "--firmware",
+        action="store_true",
+        help="serve the board's C firmware compiled for the host (pin-level AD7715/DAC8043 models) "
+        "instead of the Python simulated board",
+    )
     sim.set_defaults(func=_board_sim)
 
     cal = sub.add_parser(
@@ -72,6 +90,7 @@ def _board_sim(args: argparse.Namespace) -> int:
     from ..board.faults import load_faults
     from ..board.simconfig import load_sim_config
     from ..board.simulated import SimulatedBoard
+    from ..firmware.hostboard import FirmwareBoard
     from ..serialize import write_json
 
     config = load_sim_config(args.plant)
@@ -84,8 +103,12 @@ def _board_sim(args: argparse.Namespace) -> int:
 
     old = signal.signal(signal.SIGTERM, on_signal)
     try:
-        with SimulatedBoard(config, args.clock) as board:
-            print(f"board-sim: port {board.port} (plant {config.name}, clock {args.clock})", flush=True)
+        board_class = FirmwareBoard if args.firmware else SimulatedBoard
+        kind = "host-compiled firmware" if args.firmware else "Python board"
+        with board_class(config, args.clock) as board:
+            print(
+                f"board-sim: port {board.port} ({kind}, plant {config.name}, clock {args.clock})", flush=True
+            )
             try:
                 while not stop.wait(0.2):
                     if board.error is not None:
@@ -129,7 +152,12 @@ def _calibrate(args: argparse.Namespace) -> int:
         )
     if to_measure:
         with open_board(
-            args.device, plant=args.plant, faults=args.faults, clock=args.clock, calibration=base
+            args.device,
+            plant=args.plant,
+            faults=args.faults,
+            clock=args.clock,
+            calibration=base,
+            **baudrate_kwargs(args),
         ) as b:
             for i in to_measure:
                 t = points[i][0]

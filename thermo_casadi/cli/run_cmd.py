@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from . import values
-from .board_cmd import add_device_options
+from .board_cmd import add_device_options, baudrate_kwargs
 from .choices import CONTROLLERS, DEFAULT_HOST_LIMIT_C, FAN_POLICIES, MAX_HOST_LIMIT_C
 from .options import DeprecatedFlag
 
@@ -106,6 +106,7 @@ def run(args: argparse.Namespace) -> int:
             faults=args.faults,
             realtime=args.clock == "realtime",
             calibration=args.calibration,
+            **baudrate_kwargs(args),
         ) as session,
     ):
         final_hold = args.final_hold if args.final_hold is not None else (None if session.realtime else 10.0)

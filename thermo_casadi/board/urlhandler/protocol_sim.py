@@ -28,13 +28,15 @@ from ..simulated import CLOCKS, Clock, SimulatedBoard
 URL_KEYS = ("plant", "faults", "clock")
 
 
-def parse_sim_url(url: str) -> dict[str, str]:
+def parse_sim_url(url: str, scheme: str = "sim") -> dict[str, str]:
     """The query of a ``sim://`` URL as ``{key: value}``, checked.
 
     Parameters
     ----------
     url
         ``sim://?plant=...&faults=...&clock=...``.
+    scheme
+        The scheme expected (``fw`` for the host-compiled firmware).
 
     Returns
     -------
@@ -47,10 +49,12 @@ def parse_sim_url(url: str) -> dict[str, str]:
         Another scheme, a host or path part, an unknown or repeated key, or an unknown clock.
     """
     parts = urllib.parse.urlsplit(url)
-    if parts.scheme.lower() != "sim":
-        raise ConfigError(f"{url}: expected a sim:// URL")
+    if parts.scheme.lower() != scheme:
+        raise ConfigError(f"{url}: expected a {scheme}:// URL")
     if parts.netloc or parts.path not in ("", "/"):
-        raise ConfigError(f"{url}: a sim:// URL takes only a query (sim://?plant=FILE&clock=lockstep)")
+        raise ConfigError(
+            f"{url}: a {scheme}:// URL takes only a query ({scheme}://?plant=FILE&clock=lockstep)"
+        )
     query = urllib.parse.parse_qs(parts.query, keep_blank_values=True, strict_parsing=False)
     options: dict[str, str] = {}
     for key, values in query.items():
@@ -92,6 +96,9 @@ class Serial(serial.Serial):
     in-memory plant (a :class:`SimConfig` or a :class:`HammersteinModel`)
     and faults; they replace the URL's.
     """
+
+    #: The URL scheme this class serves.
+    SCHEME = "sim"
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         #: The running simulated board while the port is open.
@@ -139,13 +146,13 @@ class Serial(serial.Serial):
     def open(self) -> None:
         """Start the simulated board and open its pseudo-terminal."""
         url = self.portstr
-        options = parse_sim_url(url)
+        options = parse_sim_url(url, self.SCHEME)
         config = _as_sim_config(self._plant if self._plant is not None else options.get("plant"))
         faults = _as_faults(self._faults if self._faults is not None else options.get("faults"))
         if faults is not None:
             config = config.replace(faults=faults)
         clock: Clock = self._clock or options.get("clock", "lockstep")  # type: ignore[assignment]
-        sim = SimulatedBoard(config, clock).start()
+        sim = self.start_board(config, clock)
         self.portstr = sim.port  # the POSIX open below opens the pseudo-terminal
         try:
             super().open()
@@ -155,6 +162,10 @@ class Serial(serial.Serial):
         finally:
             self.portstr = url
         self.emulator, self._config = sim, config
+
+    def start_board(self, config: SimConfig, clock: Clock) -> SimulatedBoard:
+        """Start the board behind the port (the Python simulated board here)."""
+        return SimulatedBoard(config, clock).start()
 
     def close(self) -> None:
         """Close the terminal and stop the simulated board (idempotent)."""
