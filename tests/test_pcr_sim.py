@@ -146,11 +146,20 @@ def test_run_reports_achieved_over_minimum_time_and_the_mpc_law(tmp_path: Path, 
     assert main(["run", str(program), "--law", "mpc", "--out", str(tmp_path / "mpc")]) == 0
     metrics = json.loads((tmp_path / "mpc" / "metrics.json").read_text())
     by_pair = {(t["from_c"], t["to_c"]): t for t in metrics["transitions"] if not t["warmup"]}
-    # the physical limit of model 4 at 3.5 V for entering +-0.5 C and staying (optimal.limits)
-    assert by_pair[(55.0, 95.0)]["min_time_s"] == pytest.approx(0.99, abs=0.06)
-    assert by_pair[(95.0, 55.0)]["min_time_s"] == pytest.approx(2.035, abs=0.06)
+    # the physical limit of the true plant (model 4 at 3.5 V) for entering +-0.5 C and staying, from
+    # its actual state at the change and with the MPC's preview (optimal.actual): after the 10 s hold
+    # at 95 C the slow mode is not charged, so 95 -> 55 C takes 1.65 s, not the 2.035 s from the
+    # steady state; the heater may start one sample early (preview), so 55 -> 95 C is 1.045 s
+    assert metrics["run"]["limits_basis"] == {
+        "kind": "true_plant",
+        "name": "paper_model4",
+        "preview_samples": 50,
+    }
+    assert by_pair[(55.0, 95.0)]["min_time_s"] == pytest.approx(1.045, abs=0.06)
+    assert by_pair[(95.0, 55.0)]["min_time_s"] == pytest.approx(1.65, abs=0.06)
     for t in by_pair.values():
         assert t["time_ratio"] == pytest.approx(t["settle_s"] / t["min_time_s"])
+        assert t["time_ratio"] >= 1.0 - 1e-9  # a true lower bound: nothing settles faster
     run = metrics["run"]
     assert run["worst_time_ratio"] <= 1.25  # the MPC within 1.25x of the limit on every transition
     assert run["worst_overshoot_c"] <= 0.3

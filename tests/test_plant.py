@@ -159,6 +159,7 @@ def test_alpha_keeps_r0_and_r100() -> None:
         **{k: 1e-3 for k in ("C1_j_per_k", "C2_j_per_k", "G12_w_per_k", "G1a_w_per_k", "G2a_w_per_k")},
         "alpha_per_k": 0.00392,
         "R0_ohm": 120.0,
+        "sensor": {"amp_gain": 20.0},  # a 120-ohm film needs a front end with more range than the default's
     }
     net = sim_config_from_reader(ConfigReader(data)).network
     assert net.resistance(0.0) == pytest.approx(120.0) and net.resistance(100.0) == pytest.approx(120 * 1.392)

@@ -103,8 +103,9 @@ SHORT_PCR_PROGRAM: dict[str, Any] = {
         {"name": "final", "steps": [{"name": "final extension", "temperature_c": 72, "hold_s": 30}]},
     ],
 }
-#: Structures the demo fits (the paper's models 3-5) and how it picks one.
+#: Structures the demo fits (heater power from the film's resistance, and the paper's models 3-5).
 DEMO_STRUCTURES = (
+    ("power_m1", Structure(n=2, m=1, input="power")),
     ("v2_m1", Structure(n=2, m=1, input="v2")),
     ("v2_m2", Structure(n=2, m=2, input="v2")),
     ("v2_m3", Structure(n=2, m=3, input="v2")),

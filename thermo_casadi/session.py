@@ -200,6 +200,7 @@ class Session:
             safety=safety or SafetyLimits(),
             heater_resistance_ohm=self._heater_resistance,
             limits_model=controller_model if report_limits else None,
+            limits_basis=self._limits_basis(ctl) if report_limits else None,
         )
         if not self.realtime:
             self.board.configure_watchdog(LOCKSTEP_WATCHDOG_S)
@@ -225,6 +226,18 @@ class Session:
 
             result = record_solve_stats(result, ctl)  # type: ignore[arg-type]
         return result
+
+    def _limits_basis(self, ctl: Any) -> Any:
+        """Simulated board: a run's minimum times on the true plant, with the controller's preview."""
+        simulator = getattr(self.board, "simulator", None)
+        if simulator is None:
+            return None  # a real chip: the controller's model (RunSettings.limits_model)
+        from .pcr.limits_basis import true_plant_basis
+
+        settings = getattr(ctl, "settings", None)
+        preview = int(settings.horizon) if hasattr(ctl, "set_preview") and settings is not None else 0
+        hold_tol = float(getattr(settings, "hold_tol_c", 0.01)) if settings is not None else 0.01
+        return true_plant_basis(simulator.config, self.v_max, self.dt_s, preview, hold_tol)
 
     def _heater_resistance(self, temperature_c: np.ndarray) -> np.ndarray:
         """The Pt film is the heater too: its resistance at each temperature (calibration's CVD)."""

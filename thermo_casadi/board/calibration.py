@@ -23,6 +23,10 @@ from ..errors import ConfigError
 from ..plant.platinum import IEC_A, IEC_B, cvd_resistance, cvd_temperature
 from ..serialize import write_yaml
 
+#: Temperatures every film must be readable over (C): the workbench's whole operating range.
+RANGE_LOW_C = 0.0
+RANGE_HIGH_C = 150.0
+
 CALIBRATION_KEYS = (
     "name",
     "r0_ohm",
@@ -116,6 +120,54 @@ class Calibration:
         """ADC code the board reads at temperature ``t_c``."""
         return self.ohm_to_code(cvd_resistance(t_c, self.r0_ohm, self.a_per_c, self.b_per_c2))
 
+    def check_range(
+        self, where: str = "calibration", low_c: float = RANGE_LOW_C, high_c: float = RANGE_HIGH_C
+    ) -> None:
+        """Refuse a film the front end cannot read over ``low_c .. high_c``.
+
+        The amplifier maps ``R`` to ``gain * (I R - offset)``; the ADC reads
+        ``0 .. vref``. Outside that the reading sits at a rail and looks like
+        an open or shorted sensor (and the over-temperature protection is blind).
+
+        Raises
+        ------
+        ConfigError
+            Naming R0, the front end's offset and gain, and the range it can read.
+        """
+        r_lo = cvd_resistance(low_c, self.r0_ohm, self.a_per_c, self.b_per_c2)
+        r_hi = cvd_resistance(high_c, self.r0_ohm, self.a_per_c, self.b_per_c2)
+        readable_lo = self.amp_offset_v / self.sense_current_a
+        readable_hi = (self.amp_offset_v + self.adc_vref_v / self.amp_gain) / self.sense_current_a
+        if readable_lo < r_lo and r_hi < readable_hi:
+            return
+        raise ConfigError(
+            f"{where}: the film (R0 = {self.r0_ohm:g} ohm, A = {self.a_per_c:g}/C) spans "
+            f"{r_lo:.1f} .. {r_hi:.1f} ohm over {low_c:g} .. {high_c:g} C, but the front end "
+            f"(amp_offset_v = {self.amp_offset_v:g} V, amp_gain = {self.amp_gain:g}, sense_current_a = "
+            f"{self.sense_current_a:g} A, adc_vref_v = {self.adc_vref_v:g} V) reads only "
+            f"{readable_lo:.1f} .. {readable_hi:.1f} ohm: the ADC would sit at a rail; give a front end "
+            f"for this film (e.g. amp_offset_v below {self.sense_current_a * r_lo:.3g} V and amp_gain "
+            f"at most {self.adc_vref_v / (self.sense_current_a * (r_hi - r_lo)):.3g})"
+        )
+
+    def rail_meaning(self, code: int) -> str:
+        """What an ADC code at a rail means for this front end (empty inside the range)."""
+        if 0 < code < self.adc_max:
+            return ""
+        offset_ohm = self.amp_offset_v / self.sense_current_a
+        top_ohm = (self.amp_offset_v + self.adc_vref_v / self.amp_gain) / self.sense_current_a
+        if code <= 0:
+            return (
+                f"ADC at the lower rail (code 0): the film reads below {offset_ohm:.1f} ohm, the front end's "
+                f"offset (amp_offset_v = {self.amp_offset_v:g} V): the sensor is shorted, or the chip's film "
+                f"(R0 = {self.r0_ohm:g} ohm in the calibration) is too low for this front end"
+            )
+        return (
+            f"ADC at the upper rail (code {code}): the film reads above {top_ohm:.1f} ohm, the top of the "
+            f"front end's range: the sensor is open (broken wire), or the film is too hot or too high in "
+            f"resistance for this front end (R0 = {self.r0_ohm:g} ohm in the calibration)"
+        )
+
     # -- DAC side ------------------------------------------------------------
     @property
     def dac_max(self) -> int:
@@ -172,9 +224,11 @@ def calibration_from_reader(reader: ConfigReader, base: Calibration | None = Non
         else:
             kw[key] = reader.number(key, minimum=0.0, exclusive_minimum=True)
     try:
-        return base.replace(**kw)
+        cal = base.replace(**kw)
     except ConfigError as exc:
         raise ConfigError(f"{reader.where()}: {exc}") from None
+    cal.check_range(reader.where())
+    return cal
 
 
 def load_calibration(path: str | Path) -> Calibration:

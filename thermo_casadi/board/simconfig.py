@@ -171,6 +171,9 @@ def sim_config_from_reader(reader: ConfigReader, name: str = "plant") -> SimConf
         if reader.has("sensor")
         else sensor_base
     )
+    where = reader.where()
+    label = reader.string("name", name)
+    sensor.check_range(f"{where} (plant {label})" if where else f"plant {label}")
     faults = faults_from_reader(reader.section("faults")) if reader.has("faults") else Faults()
     v_max = reader.number("v_max_v", 3.5, minimum=0.0, exclusive_minimum=True)
     if v_max > sensor.dac_full_scale_v:

@@ -20,6 +20,7 @@ import casadi as ca
 import numpy as np
 
 from ..model import HammersteinModel
+from ..model.film import MW_PER_W
 from .law import DIAGNOSTIC_NAMES, Controller
 
 
@@ -82,7 +83,12 @@ def _loop_function(
     # with a delay the heater gets the voltage computed one sample earlier
     v_pending = ca.SX.sym("v_pending")
     v_heater = v_pending if delay_samples else v
-    q = plant.structure.q_of_u(plant.structure.u_of_v(v_heater), theta)
+    if plant.structure.input == "power":
+        # the film heats with 1000 v^2 / R(T) at the temperature of the sample's start
+        u = MW_PER_W * v_heater * v_heater / plant.require_film().resistance(y)
+    else:
+        u = plant.structure.u_of_v(v_heater)
+    q = plant.structure.q_of_u(u, theta)
     x_next = ca.mtimes(Ad, xp) + Bd * q
     step = ca.Function(
         "loop_step",
@@ -177,6 +183,8 @@ def simulate_closed_loop(
         raise ValueError(f"delay_samples = {delay_samples!r}: expected 0 or 1")
     q0 = (y0 - plant.ambient_c) / plant.dc_gain()
     v0 = _voltage_for_q(plant, q0)
+    if plant.structure.input == "power":  # the bisection found the power; the heater needs volts
+        v0 = float(plant.require_film().voltage_for(v0, y0))
     run = _loop_function(controller, plant, r.size, delay_samples)
     X, S, _, Y, V, Q, D = run(x_init, s_init, v0, r.reshape(1, -1), p, plant.theta, Ad, Bd, plant.ambient_c)
     D = np.array(D)

@@ -15,7 +15,10 @@ Controllers
 ``linearizing`` (paper Fig. 9a)
     PI on ``e = r - y`` gives a demand ``q``; it is clipped to the reachable range
     ``[0, q(u(v_max))]``, inverted to ``u`` (:func:`.inversion.invert_q`), turned
-    into ``v = sqrt(u)`` (``input: v2``) or ``v = u`` (``input: v``), saturated to
+    into ``v = sqrt(u)`` (``input: v2``), ``v = u`` (``input: v``) or, for
+    ``input: power``, the exact ``v = sqrt(P R(y) / 1000)`` with the film
+    resistance ``R(y)`` the board measures now (``u_max = 1000 v_max^2 / R(y)``
+    then depends on the temperature too; the film law is baked in), saturated to
     ``[0, v_max]`` in volts, and mapped back to the ``q`` actually applied, which
     is what the anti-windup sees.
 ``linear_v`` (paper Fig. 12 baseline)
@@ -70,6 +73,7 @@ import numpy as np
 
 from ..errors import ConfigError
 from ..model import HammersteinModel
+from ..model.film import MW_PER_W
 from .inversion import DEFAULT_ITERATIONS, increasing_range, invert_q, poly_dq, poly_q
 from .pi import DISCRETISATIONS, Discretisation, pi_function
 
@@ -281,19 +285,38 @@ def _check_gains(gains: Gains | Mapping[str, float]) -> Gains:
     raise ConfigError(f"gains = {gains!r}: expected Gains(kc, ti_s) or a mapping with kc and ti_s")
 
 
-def _u_of_v(structure_input: str, v):
+def _u_of_v(structure_input: str, v, r_ohm=None):
+    """Model input for heater voltage ``v``; ``input: power`` needs the film resistance ``r_ohm`` now."""
+    if structure_input == "power":
+        return MW_PER_W * v * v / r_ohm
     return v * v if structure_input == "v2" else v
 
 
-def _v_of_u(structure_input: str, u):
+def _v_of_u(structure_input: str, u, r_ohm=None):
+    """Heater voltage for model input ``u``: for ``input: power`` the exact ``sqrt(P R / 1000)``."""
+    if structure_input == "power":
+        return ca.sqrt(ca.fmax(u, 0) * r_ohm / MW_PER_W)
     return ca.sqrt(u) if structure_input == "v2" else u
+
+
+def _film_ohm(model: HammersteinModel, y):
+    """The film resistance at the measured temperature ``y`` (``input: power``; else ``None``).
+
+    The board reads the film's resistance and converts it to ``y`` with the
+    same law, so ``R(y)`` is the resistance it measured.
+    """
+    if model.structure.input != "power":
+        return None
+    return ca.fmax(model.require_film().resistance(y), 1e-6)
 
 
 def _check_v_max(model: HammersteinModel, v_max: float) -> float:
     if isinstance(v_max, bool) or not isinstance(v_max, int | float) or not (0 < v_max < math.inf):
         raise ConfigError(f"v_max = {v_max!r}: expected a finite number of volts > 0")
     _, _, p = model.structure.split(model.theta)
-    u_max = float(_u_of_v(model.structure.input, float(v_max)))
+    # power: the most the heater can deliver is at the film's lowest resistance (0 C)
+    r_low = model.require_film().r0_ohm if model.structure.input == "power" else None
+    u_max = float(_u_of_v(model.structure.input, float(v_max), r_low))
     u_top = increasing_range([float(c) for c in p])
     if u_max >= u_top:
         raise ConfigError(
@@ -350,7 +373,8 @@ def _law(model: HammersteinModel, options: ControllerOptions, r, y, z, P) -> tup
     p = [P[6 + i] for i in range(structure.m - 1)]
     following = options.kind == "model_following"
     linearizing = options.kind in ("linearizing", "model_following")
-    u_max = _u_of_v(structure.input, vmax)
+    r_now = _film_ohm(model, y)
+    u_max = _u_of_v(structure.input, vmax, r_now)
     upper = poly_q(u_max, p) if linearizing else vmax
     e = r - y
     zi = z[0]
@@ -372,11 +396,11 @@ def _law(model: HammersteinModel, options: ControllerOptions, r, y, z, P) -> tup
     clipped = ca.fmin(ca.fmax(demand, 0), upper)
     if linearizing:
         u = invert_q(clipped, p, u_max, options.newton_iterations)
-        v = _v_of_u(structure.input, u)
+        v = _v_of_u(structure.input, u, r_now)
     else:
         v = clipped
     v = ca.fmin(ca.fmax(v, 0), vmax)  # the saturation in volts ...
-    u = _u_of_v(structure.input, v)
+    u = _u_of_v(structure.input, v, r_now)
     applied = poly_q(u, p) if linearizing else v  # ... mapped back to what the PI drives
     if options.anti_windup == "back_calculation":
         z_next = z_cand + model.dt_s / tt * (applied - demand)
@@ -400,7 +424,8 @@ def _init(model: HammersteinModel, options: ControllerOptions, r, y, P):
     kc, ti, vmax = P[0], P[1], P[2]
     ambient, dc = P[4], P[5]
     p = [P[6 + i] for i in range(structure.m - 1)]
-    u_max = _u_of_v(structure.input, vmax)
+    r_now = _film_ohm(model, y)
+    u_max = _u_of_v(structure.input, vmax, r_now)
     q_max = poly_q(u_max, p)
     q_ss = ca.fmin(ca.fmax((y - ambient) / dc, 0), q_max)
     if options.kind == "model_following":
@@ -412,7 +437,7 @@ def _init(model: HammersteinModel, options: ControllerOptions, r, y, P):
     if options.kind == "linearizing":
         target = q_ss
     else:
-        target = _v_of_u(structure.input, invert_q(q_ss, p, u_max, options.newton_iterations))
+        target = _v_of_u(structure.input, invert_q(q_ss, p, u_max, options.newton_iterations), r_now)
     e = r - y
     z0 = target - kc * e
     if options.discretisation == "before":
@@ -460,8 +485,14 @@ def build_controller(
     if options.kind == "linear_v":
         q_op = (options.operating_point_c - model.ambient_c) / model.dc_gain()
         u_op = float(ca.DM(invert_q(ca.SX(max(q_op, 0.0)), p, 1e6, options.newton_iterations)))
-        v_op = math.sqrt(u_op) if structure.input == "v2" else u_op
-        local = float(poly_dq(u_op, p)) * (2 * v_op if structure.input == "v2" else 1.0)  # dq/dv
+        if structure.input == "power":  # P = 1000 v^2 / R(T_op): dP/dv = 2000 v / R
+            r_op = model.require_film().resistance(options.operating_point_c)
+            v_op = math.sqrt(u_op * r_op / MW_PER_W)
+            du_dv = 2 * MW_PER_W * v_op / r_op
+        else:
+            v_op = math.sqrt(u_op) if structure.input == "v2" else u_op
+            du_dv = 2 * v_op if structure.input == "v2" else 1.0
+        local = float(poly_dq(u_op, p)) * du_dv  # dq/dv
         if not local > 0:
             raise ConfigError(
                 f"operating_point_c = {options.operating_point_c!r}: the model has no local gain there "

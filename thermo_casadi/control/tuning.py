@@ -38,6 +38,8 @@ Solver = Literal["lm", "ipopt"]
 SOLVERS: tuple[str, ...] = ("lm", "ipopt")
 #: Damping of the desired trajectory: 1.414 tau s, i.e. zeta = 0.707 (paper eq. 24).
 DESIRED_DAMPING_COEFF = 1.414
+#: DC gain of the paper's model 4 (C/V^2), the scale the default start ``kc`` is meant for.
+PAPER_DC_GAIN = 7.96
 
 
 class TuningError(ThermoCasadiError):
@@ -273,6 +275,12 @@ def tune_itse(model: HammersteinModel, options: TuneOptions | None = None) -> Tu
         If the solver fails or the optimum is not finite.
     """
     options = options or TuneOptions()
+    if model.structure.input == "power" and options.start == TuneOptions.start:
+        # the default start is in q per C of a v^2 model (DC gain ~8 C/V^2); a power model's q is
+        # in mW (~0.9 C/mW): scale kc so the loop gain starts where it does for v^2, else LM finds
+        # a far more aggressive local optimum that the board's one-sample delay makes oscillate
+        scale = PAPER_DC_GAIN / model.dc_gain()
+        options = replace(options, start=(options.start[0] * scale, options.start[1]))
     t0 = time.perf_counter()
     res, res_log = _functions_for(model, options)
     if options.solver == "lm":

@@ -127,6 +127,8 @@ def run_experiment(
         "status",
         "seq",
         "t_host_s",
+        "film_ohm",
+        "power_mw",
     )
     rows: list[tuple[float, ...]] = []
     flags = {"retries": 0, "watchdog_tripped": 0, "reset_detected": 0}
@@ -163,6 +165,7 @@ def run_experiment(
                     int(r.status),
                     r.seq,
                     r.t_s,
+                    *_film_power(board.calibration, r.adc_code, r.voltage_v),
                 )
             )
             last_t = r.temperature_c
@@ -204,6 +207,19 @@ def run_experiment(
         max_jitter_s=max_late,
         flags_seen=flags,
     )
+
+
+def _film_power(calibration: Any, adc_code: int, voltage_v: float) -> tuple[float, float]:
+    """Film resistance at this sample (ohm) and the heater power it gives with ``voltage_v`` (mW).
+
+    The film is heater and sensor: the same ADC code that gives the temperature
+    gives its resistance, so the power ``1000 v^2 / R`` is known at every sample
+    (NaN at an ADC rail, where the resistance is not).
+    """
+    if adc_code <= 0 or adc_code >= calibration.adc_max:
+        return math.nan, math.nan
+    ohm = calibration.code_to_ohm(adc_code)
+    return ohm, 1000.0 * voltage_v * voltage_v / ohm
 
 
 #: Under PI, "cooling" means the chip is this much above its set point.

@@ -36,6 +36,9 @@ class Experiment:
         Equal-length arrays (s, V, C).
     dt_s
         Sample time (s).
+    power_mw, film_ohm
+        The heater power the board measured per sample (``1000 v^2 / R``) and the
+        film resistance, when the dataset has these columns (else ``None``).
     """
 
     name: str
@@ -43,9 +46,30 @@ class Experiment:
     voltage_v: np.ndarray
     temperature_c: np.ndarray
     dt_s: float
+    power_mw: np.ndarray | None = None
+    film_ohm: np.ndarray | None = None
 
     def __len__(self) -> int:
         return int(self.t_s.size)
+
+    def drive(self, input_kind: str) -> np.ndarray:
+        """The sequence a structure's ``u_of_v`` takes: the voltage, or the power for ``input: power``."""
+        if input_kind != "power":
+            return self.voltage_v
+        if self.power_mw is None:
+            raise IdentificationError(
+                f"{self.name}: input: power needs a power_mw column (heater power per sample, mW); "
+                f"record the dataset with this version of thermo-casadi experiment, or use input: v2"
+            )
+        return self.power_mw
+
+    def head(self, k: int) -> Experiment:
+        """The first ``k`` samples."""
+        cut = None if self.power_mw is None else self.power_mw[:k]
+        ohm = None if self.film_ohm is None else self.film_ohm[:k]
+        return Experiment(
+            self.name, self.t_s[:k], self.voltage_v[:k], self.temperature_c[:k], self.dt_s, cut, ohm
+        )
 
 
 def check_dataset(dataset: Dataset, name: str | None = None) -> Experiment:
@@ -100,7 +124,18 @@ def check_dataset(dataset: Dataset, name: str | None = None) -> Experiment:
             raise IdentificationError(
                 f"{label}: the sidecar says dt_s = {meta_dt!r} but the time column steps by {dt:.6g} s"
             )
-    return Experiment(name=label, t_s=t, voltage_v=v, temperature_c=y, dt_s=dt)
+    extra = {}
+    for column in ("power_mw", "film_ohm"):
+        if column in dataset.columns:
+            arr = np.asarray(dataset.columns[column], dtype=float)
+            bad = np.flatnonzero(~np.isfinite(arr))
+            if bad.size:
+                raise IdentificationError(
+                    f"{label}: column {column} has {bad.size} NaN/infinite value(s), first at data row "
+                    f"{bad[0] + 1}; remove or interpolate them before fitting"
+                )
+            extra[column] = arr
+    return Experiment(name=label, t_s=t, voltage_v=v, temperature_c=y, dt_s=dt, **extra)
 
 
 def check_experiments(
@@ -115,7 +150,7 @@ def check_experiments(
     n_free
         Number of free parameters of the fit (sets the minimum sample count).
     input_kind
-        ``"v2"`` or ``"v"``: the model input whose variation is checked.
+        ``"v2"``, ``"v"`` or ``"power"``: the model input whose variation is checked.
 
     Raises
     ------
@@ -143,7 +178,7 @@ def check_experiments(
             f"too few samples: {total} in {len(exps)} experiment(s) for {n_free} free parameters; "
             f"need at least {need}"
         )
-    u = np.concatenate([e.voltage_v**2 if input_kind == "v2" else e.voltage_v for e in exps])
+    u = np.concatenate([e.voltage_v**2 if input_kind == "v2" else e.drive(input_kind) for e in exps])
     if np.ptp(u) <= 1e-9 * max(1.0, float(np.max(np.abs(u)))):
         raise IdentificationError(
             f"the input voltage is constant ({exps[0].voltage_v[0]:g} V) in every experiment: the "

@@ -15,6 +15,7 @@ from ..errors import IdentificationError
 from ..lm import LMOptions, levenberg_marquardt
 from ..model import HammersteinModel, Structure
 from ..model.discretize import squarings_for
+from ..model.film import Film, film_from_columns
 from .data import Experiment, check_dataset, check_experiments
 from .functions import INITIAL_STATES, phi_names, prediction_function
 from .ipopt import solve_ipopt
@@ -203,13 +204,14 @@ def fit(
         name=name,
         source=f"identified by thermo_casadi ({report.solver}, output error) from "
         f"{', '.join(e.name for e in experiments)}",
+        film=_film(structure, experiments),
     )
     x0s = _initial_states(problem, phi)
     traces = [
         Trace(e.name, "estimation", e.t_s, e.voltage_v, e.temperature_c, yh)
         for e, yh in zip(experiments, problem.split(yhat), strict=True)
     ]
-    inputs = [structure.u_of_v(e.voltage_v) for e in experiments]
+    inputs = [structure.u_of_v(e.drive(structure.input)) for e in experiments]
     tests = residual_tests(problem.split(r), inputs)
     val_metrics, val_traces = _validate(model, validation, opt, n_free)
 
@@ -253,6 +255,21 @@ def fit(
     )
 
 
+def _film(structure: Structure, experiments: Sequence[Experiment]) -> Film | None:
+    """The film law of a power model, from the records' ``film_ohm`` and temperature columns."""
+    if structure.input != "power":
+        return None
+    have = [e for e in experiments if e.film_ohm is not None]
+    if not have:
+        raise IdentificationError(
+            f"{experiments[0].name}: input: power needs a film_ohm column (the film resistance per "
+            "sample) to learn the film's R(T); record the dataset with this version of thermo-casadi"
+        )
+    t = np.concatenate([e.temperature_c for e in have])
+    r = np.concatenate([e.film_ohm for e in have])
+    return film_from_columns(t, r)
+
+
 def simulate_experiment(
     model: HammersteinModel, experiment: Experiment, initial_state: str
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -274,11 +291,11 @@ def simulate_experiment(
         x0 = phi[-n:]
     else:
         x0 = (
-            model.steady_state(experiment.voltage_v[0])
+            model.steady_state(experiment.drive(model.structure.input)[0])
             if initial_state == "steady"
             else np.zeros(model.structure.n)
         )
-    sim = model.replace(dt_s=experiment.dt_s).simulate(experiment.voltage_v, x0=x0)
+    sim = model.replace(dt_s=experiment.dt_s).simulate(experiment.drive(model.structure.input), x0=x0)
     return sim.temperature_c, np.asarray(x0)
 
 
@@ -362,7 +379,7 @@ def _start(structure: Structure, experiments: Sequence[Experiment], opt: FitOpti
         return theta, float(amb), {"method": "given"}
     mode = "steady" if opt.initial_state == "estimate" else opt.initial_state
     lengths = tuple(len(e) for e in experiments)
-    v = np.concatenate([e.voltage_v for e in experiments]).reshape(1, -1)
+    v = np.concatenate([e.drive(structure.input) for e in experiments]).reshape(1, -1)
     y = np.concatenate([e.temperature_c for e in experiments])
     dt = experiments[0].dt_s
 
@@ -391,7 +408,7 @@ def _x0_start(structure, experiments, theta, amb, opt: FitOptions) -> np.ndarray
     model = HammersteinModel.from_theta(structure, theta, ambient_c=amb)
     out = []
     for e in experiments:
-        x = model.steady_state(float(e.voltage_v[0]))
+        x = model.steady_state(float(e.drive(structure.input)[0]))
         dev = float(e.temperature_c[0]) - amb
         x = x * (dev / x[-1]) if abs(x[-1]) > 1e-9 else np.r_[x[:-1], dev]
         out.append(np.where(np.isfinite(x), x, 0.0))
@@ -409,7 +426,7 @@ def _initial_states(problem: PredictionErrorProblem, phi: np.ndarray) -> list[np
             start = structure.n_params + 1 + i * n
             out.append(phi[start : start + n])
         elif problem.initial_state == "steady":
-            out.append(model.steady_state(float(e.voltage_v[0])))
+            out.append(model.steady_state(float(e.drive(structure.input)[0])))
         else:
             out.append(np.zeros(n))
     return out

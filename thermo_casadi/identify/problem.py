@@ -72,7 +72,7 @@ class PredictionErrorProblem:
         self.dt_s = float(self.experiments[0].dt_s)
         self.lengths = tuple(len(e) for e in self.experiments)
         self.names = phi_names(structure, len(self.experiments), initial_state)
-        self.v = np.concatenate([e.voltage_v for e in self.experiments]).reshape(1, -1)
+        self.v = np.concatenate([e.drive(structure.input) for e in self.experiments]).reshape(1, -1)
         self.y = np.concatenate([e.temperature_c for e in self.experiments])
         self.n_samples = self.y.size
         self.phi_base = np.asarray(phi_start, dtype=float).copy()

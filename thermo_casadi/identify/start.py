@@ -147,7 +147,7 @@ def equation_error_fit(
     b_orders = list(range(n)) if structure.zero else [n - 1]  # b_i multiplies q^(n-i); index i-1
     rows_x, rows_y = [], []
     for e in experiments:
-        u = structure.u_of_v(e.voltage_v)
+        u = structure.u_of_v(e.drive(structure.input))
         y = e.temperature_c - (0.0 if ambient_c is None else ambient_c)
         sig = np.vstack([y] + [u ** (j + 1) for j in range(m)])
         F = filter_signals(sig, n, lam, e.dt_s, ramp=[True] + [False] * m)
@@ -249,5 +249,5 @@ def _subset(experiments: Sequence[Experiment]) -> list[Experiment]:
     out = []
     for e in experiments:
         k = max(50, int(len(e) * MAX_START_SAMPLES / total))
-        out.append(Experiment(e.name, e.t_s[:k], e.voltage_v[:k], e.temperature_c[:k], e.dt_s))
+        out.append(e.head(k))
     return out

@@ -20,6 +20,7 @@ import numpy as np
 
 from ..errors import ConfigError
 from .discretize import augmented_norm, squarings_for
+from .film import Film
 from .simulate import discretisation_function, simulation_function, steady_state_function
 from .structure import Structure
 
@@ -109,6 +110,9 @@ class HammersteinModel:
         Short identifier.
     source
         Free text: where the numbers came from.
+    film
+        The heater film's resistance law; required for ``input: power`` (the
+        controller turns a power demand into ``v = sqrt(P R(T) / 1000)``).
     """
 
     structure: Structure
@@ -117,6 +121,7 @@ class HammersteinModel:
     dt_s: float = 0.055
     name: str = "model"
     source: str = ""
+    film: Film | None = None
     _theta: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -154,6 +159,21 @@ class HammersteinModel:
     def theta(self) -> np.ndarray:
         """Parameter vector in ``structure.param_names`` order (read-only)."""
         return self._theta
+
+    def require_film(self) -> Film:
+        """The film law of an ``input: power`` model.
+
+        Raises
+        ------
+        ConfigError
+            If the model has none (its YAML needs ``film: {r0_ohm, a_per_c, b_per_c2}``).
+        """
+        if self.film is None:
+            raise ConfigError(
+                f"model {self.name!r}: input: power needs the film's resistance law "
+                "(film: {r0_ohm, a_per_c, b_per_c2}) to turn a power into a heater voltage"
+            )
+        return self.film
 
     # -- numbers of the linear part -----------------------------------------
     def state_space(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -211,7 +231,7 @@ class HammersteinModel:
 
     # -- the static nonlinearity ---------------------------------------------
     def q_of_v(self, v: Any) -> np.ndarray:
-        """``q(u(v))`` for heater voltages ``v`` (numpy, element-wise)."""
+        """``q(u(v))`` for drives ``v`` (element-wise): voltages, or powers in mW for ``input: power``."""
         v = np.asarray(v, dtype=float)
         return np.asarray(self.structure.q_of_u(self.structure.u_of_v(v), self._theta), dtype=float)
 
@@ -284,7 +304,7 @@ class HammersteinModel:
     # -- YAML form -------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
         """The YAML mapping (see ``docs/file-formats.md``)."""
-        return {
+        out: dict[str, Any] = {
             "name": self.name,
             "source": self.source,
             "structure": self.structure.as_dict(),
@@ -292,3 +312,6 @@ class HammersteinModel:
             "ambient_c": float(self.ambient_c),
             "dt_s": float(self.dt_s),
         }
+        if self.film is not None:
+            out["film"] = self.film.as_dict()
+        return out

@@ -8,6 +8,7 @@ Layout (see ``docs/file-formats.md``)::
     params: {a1: 2.657, a2: 0.281, b1: 9.781, b2: 2.236, p1: 0.0129}
     ambient_c: 25.0
     dt_s: 0.055
+    film: {r0_ohm: 100.0, a_per_c: 3.9083e-3, b_per_c2: -5.775e-7}   # input: power only
 """
 
 from __future__ import annotations
@@ -18,10 +19,12 @@ import yaml
 
 from ..config import ConfigReader
 from ..errors import ConfigError
+from .film import Film
 from .hammerstein import HammersteinModel, check_params
 from .structure import INPUT_KINDS, Structure
 
-MODEL_KEYS = ("name", "source", "structure", "params", "ambient_c", "dt_s")
+MODEL_KEYS = ("name", "source", "structure", "params", "ambient_c", "dt_s", "film")
+FILM_KEYS = ("r0_ohm", "a_per_c", "b_per_c2")
 STRUCTURE_KEYS = ("n", "m", "input", "zero")
 
 
@@ -41,6 +44,11 @@ def model_from_reader(reader: ConfigReader, default_name: str = "model") -> Hamm
     reader.check_keys(MODEL_KEYS, required=("structure", "params"))
     structure = structure_from_reader(reader.section("structure"))
     params = check_params(structure, reader.raw("params"), where=reader.where("params"))
+    film = None
+    if reader.has("film"):
+        sub = reader.section("film")
+        sub.check_keys(FILM_KEYS, required=FILM_KEYS)
+        film = Film(sub.number("r0_ohm"), sub.number("a_per_c"), sub.number("b_per_c2"))
     return HammersteinModel(
         structure=structure,
         params=params,
@@ -48,6 +56,7 @@ def model_from_reader(reader: ConfigReader, default_name: str = "model") -> Hamm
         dt_s=reader.number("dt_s", 0.055, minimum=0.0, exclusive_minimum=True),
         name=reader.string("name", default_name),
         source=reader.string("source", ""),
+        film=film,
     )
 
 

@@ -2,7 +2,9 @@
 
 The structure follows eqs. (7)-(13) of the paper:
 
-* ``u = v**2`` (``input: v2``, heater power is v^2/R) or ``u = v`` (``input: v``);
+* ``u = v**2`` (``input: v2``, heater power is v^2/R), ``u = v`` (``input: v``) or
+  ``u = P``, the heater power in mW that the board measures (``input: power``,
+  ``P = 1000 v^2 / R(T)`` from the film's resistance, see :mod:`.film`);
 * ``q = u + p1 u^2 + ... + p_{m-1} u^m`` (static input nonlinearity, order ``m``);
 * ``dx/dt = A x + B q``, ``y = C x`` with the observer-canonical
 
@@ -24,8 +26,10 @@ import casadi as ca
 
 from ..errors import ConfigError
 
-InputKind = Literal["v2", "v"]
-INPUT_KINDS: tuple[str, ...] = ("v2", "v")
+InputKind = Literal["v2", "v", "power"]
+INPUT_KINDS: tuple[str, ...] = ("v2", "v", "power")
+#: How each input kind is written in labels and reports.
+INPUT_LABELS: dict[str, str] = {"v2": "v^2", "v": "v", "power": "P"}
 
 
 @dataclass(frozen=True)
@@ -39,7 +43,9 @@ class Structure:
     m
         Order of the input polynomial, ``m >= 1`` (``m = 1`` is linear in u).
     input
-        ``"v2"`` for ``u = v**2`` (the paper's choice) or ``"v"`` for ``u = v``.
+        ``"v2"`` for ``u = v**2`` (the paper's choice), ``"v"`` for ``u = v``, or
+        ``"power"`` for ``u = P`` in mW (the model is then driven by the power
+        sequence itself: its "voltage" argument in simulation is ``P``).
     zero
         ``True`` keeps ``b1 .. b_{n-1}`` free (zeros allowed); ``False`` fixes
         them at zero.
@@ -95,7 +101,7 @@ class Structure:
 
     def label(self) -> str:
         """Short text such as ``n=2, m=2, u=v^2, zero``."""
-        u = "v^2" if self.input == "v2" else "v"
+        u = INPUT_LABELS[self.input]
         return f"n={self.n}, m={self.m}, u={u}, {'zero' if self.zero else 'no zero'}"
 
     def as_dict(self) -> dict[str, object]:
@@ -137,7 +143,7 @@ class Structure:
         return A, B, C
 
     def u_of_v(self, v):
-        """The model input ``u`` for heater voltage ``v``."""
+        """The model input ``u`` for the drive ``v`` (a voltage; the power itself for ``input: power``)."""
         return v * v if self.input == "v2" else v
 
     def q_of_u(self, u, theta):

@@ -31,7 +31,7 @@ import numpy as np
 
 from ..errors import CodegenError
 from ..model import HammersteinModel
-from ..optimal.inverse import v_of_q
+from ..optimal.inverse import q_max, v_of_q
 from ..runtime.loop import ControlOutput
 from .codegen import CompiledFunction, compile_function
 from .estimator import DisturbanceKalmanFilter
@@ -92,6 +92,7 @@ class MpcController:
         on_notice: Callable[[str], None] | None = None,
     ) -> None:
         self.model = model
+        self._power = model.structure.input == "power"
         self.settings = settings or MpcSettings()
         s = self.settings
         self.qp = MpcQp(model, s)
@@ -198,7 +199,9 @@ class MpcController:
         r0 = r_now if self._r1 is None else self._r1
         lo, hi = self._bands(r0, r, y_next)
         w = np.ones(r.size)
-        params = self.qp.layout.pack(x, d, scale * self.q_pending, scale * self.qp.q_max, r, w, lo, hi)
+        # a power model's heater limit falls as the film heats: the limit at the predicted temperature
+        q_top = self.qp.q_max if not self._power else q_max(self.model, self.settings.v_max, y_next)
+        params = self.qp.layout.pack(x, d, scale * self.q_pending, scale * q_top, r, w, lo, hi)
         # warm start: last plan shifted by one sample
         x0 = np.concatenate([self._z[1:-1], self._z[-2:-1], [0.0]])
         t0 = time.perf_counter()
@@ -215,14 +218,18 @@ class MpcController:
             lam_x, lam_a = np.zeros_like(self._lam_x), np.zeros_like(self._lam_a)
         self._z, self._lam_x, self._lam_a = z, lam_x, lam_a
         self.max_slack_c = max(self.max_slack_c, float(z[-1]))
-        q = min(max(float(z[0]) / scale, 0.0), self.qp.q_max)
-        v = v_of_q(self.model, q, self.settings.v_max)
-        q_new = float(self.model.q_of_v(v))
+        q = min(max(float(z[0]) / scale, 0.0), q_top)
+        if self._power:  # exact: v = sqrt(P R(T) / 1000) at the temperature the command will act at
+            v = v_of_q(self.model, q, self.settings.v_max, y_next)
+            q_new = float(self.model.q_of_v(self.model.require_film().power_mw(v, y_next)))
+        else:
+            v = v_of_q(self.model, q, self.settings.v_max)
+            q_new = float(self.model.q_of_v(v))
         self.filter.predict(self.q_pending)  # the command in flight acts over [k, k+1]
         self.q_prev, self.q_pending = self.q_pending, q_new
         self.last_prediction = self.qp.predict(x, d, z[:-1])
-        tol = 1e-6 * max(1.0, self.qp.q_max)
-        saturated = 1 if q >= self.qp.q_max - tol else (-1 if q <= tol else 0)
+        tol = 1e-6 * max(1.0, q_top)
+        saturated = 1 if q >= q_top - tol else (-1 if q <= tol else 0)
         return ControlOutput(voltage_v=v, q=q_new, integral=delta, saturated=saturated)
 
     # -- statistics ---------------------------------------------------------------------

@@ -15,9 +15,25 @@ import numpy as np
 from ..model import HammersteinModel
 
 
-def q_max(model: HammersteinModel, v_max: float) -> float:
-    """``q`` at full heater voltage ``v_max``."""
-    return float(model.q_of_v(v_max))
+def u_max_of(model: HammersteinModel, v_max: float, temperature_c: float | None = None) -> float:
+    """Model input at full heater voltage; for ``input: power`` at the film temperature given.
+
+    Without a temperature, a power model gets its largest value (at 0 C, where
+    the film's resistance is ``R0``).
+    """
+    if model.structure.input == "power":
+        film = model.require_film()
+        return float(film.power_mw(v_max, 0.0 if temperature_c is None else temperature_c))
+    return float(model.structure.u_of_v(v_max))
+
+
+def q_max(model: HammersteinModel, v_max: float, temperature_c: float | None = None) -> float:
+    """``q`` at full heater voltage ``v_max`` (power models: at ``temperature_c``, see :func:`u_max_of`)."""
+    return float(
+        model.q_of_v(u_max_of(model, v_max, temperature_c))
+        if model.structure.input == "power"
+        else model.q_of_v(v_max)
+    )
 
 
 def u_of_q(model: HammersteinModel, q: float, u_max: float) -> float:
@@ -64,11 +80,28 @@ def _dacc(p: list[float], u: float) -> float:
     return sum(i * c * u ** (i - 1) for i, c in enumerate(p, start=1))
 
 
-def v_of_q(model: HammersteinModel, q: float, v_max: float) -> float:
-    """Heater voltage in ``[0, v_max]`` that produces ``q`` (saturating outside the range)."""
-    u_max = float(model.structure.u_of_v(v_max))
+def v_of_q(model: HammersteinModel, q: float, v_max: float, temperature_c: float | None = None) -> float:
+    """Heater voltage in ``[0, v_max]`` that produces ``q`` (saturating outside the range).
+
+    Parameters
+    ----------
+    model
+        The model (its polynomial; for ``input: power`` its film).
+    q
+        Demanded ``q``.
+    v_max
+        Heater limit in V.
+    temperature_c
+        Film temperature over the sample, for a power model (``v = sqrt(P R(T) / 1000)``);
+        without one it uses 0 C.
+    """
+    u_max = u_max_of(model, v_max, temperature_c)
     u = u_of_q(model, q, u_max)
-    v = math.sqrt(u) if model.structure.input == "v2" else u
+    if model.structure.input == "power":
+        t = 0.0 if temperature_c is None else temperature_c
+        v = float(model.require_film().voltage_for(u, t))
+    else:
+        v = math.sqrt(u) if model.structure.input == "v2" else u
     return min(max(v, 0.0), v_max)
 
 

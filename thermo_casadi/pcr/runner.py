@@ -15,6 +15,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from .. import __version__
 from ..model import HammersteinModel
 from ..runtime.clock import Clock, MonotonicClock, SimulatedClock
@@ -30,6 +32,7 @@ from ..runtime.loop import (
 )
 from ..runtime.safety import SafetyLimits, SafetyMonitor
 from ..serialize import write_json, write_yaml
+from .limits_basis import LimitsBasis, model_basis
 from .metrics import run_metrics
 from .program import Program, program_to_dict
 from .report import plot_run
@@ -59,9 +62,12 @@ class RunSettings:
         For the energy metric: ohms, or a function of the temperature array
         (the Pt film heats and senses); ``None`` if unknown.
     limits_model
-        If given, every transition's settling time is compared with the
-        minimum time this model allows with ``0 <= v <= v_max``
-        (:func:`~thermo_casadi.optimal.limits.minimum_times`, same band).
+        If given (and no ``limits_basis``), every transition's settling time is
+        compared with the minimum time this model allows with ``0 <= v <= v_max``
+        from the model's state at the change (replayed from the log).
+    limits_basis
+        What the minimum times are computed on (:mod:`.limits_basis`): the true
+        plant on the simulated board, with the controller's preview.
     """
 
     dt_s: float = 0.055
@@ -72,6 +78,7 @@ class RunSettings:
     safety: SafetyLimits = field(default_factory=SafetyLimits)
     heater_resistance_ohm: float | Callable[[Any], Any] | None = None
     limits_model: HammersteinModel | None = None
+    limits_basis: LimitsBasis | None = None
 
 
 @dataclass(frozen=True)
@@ -195,8 +202,11 @@ def write_run_outputs(
             "wall_s": result.timing.get("wall_s"),
         },
     )
-    if settings.limits_model is not None:
-        add_limit_ratios(metrics, settings.limits_model, settings.v_max, settings.dt_s)
+    basis = settings.limits_basis
+    if basis is None and settings.limits_model is not None:
+        basis = model_basis(settings.limits_model, settings.v_max, settings.dt_s)
+    if basis is not None:
+        add_limit_ratios(metrics, basis, log)
     metrics["status"] = result.status
     metrics["trip"] = (
         {"reason": result.trip_reason, "detail": result.trip_detail} if result.trip_reason else None
@@ -209,29 +219,69 @@ def write_run_outputs(
     return metrics
 
 
-def add_limit_ratios(metrics: dict[str, Any], model: HammersteinModel, v_max: float, dt_s: float) -> None:
-    """Per transition: ``min_time_s`` (the physical limit on ``model``) and ``time_ratio`` = settle / min.
+def add_limit_ratios(metrics: dict[str, Any], basis: LimitsBasis, log: Mapping[str, Any]) -> None:
+    """Per transition: ``min_time_s`` (the physical limit) and ``time_ratio`` = settle / min.
 
-    The warm-up and transitions smaller than the band get ``None``; the run
-    gets ``worst_time_ratio`` and ``mean_time_ratio`` over the program's
-    transitions (the warm-up left out).
+    The limit is solved on ``basis`` from the plant's state when the
+    controller could first act on the change (``preview`` samples before it)
+    and with that preview (:func:`~thermo_casadi.optimal.actual.minimum_time_from`).
+    With the true plant known (simulated board), every transition also gets
+    the noise-free figures ``true_overshoot_c`` and ``true_error_after_min_1s_c``
+    (largest error from the minimum time + 1 s to the end of the hold). The
+    warm-up and transitions smaller than the band get ``None``; the run gets
+    worst / mean ratios and worst true figures over the program's transitions.
     """
-    from ..optimal.limits import minimum_times
+    from ..errors import ThermoCasadiError
+    from ..optimal.actual import minimum_time_from
 
     band = metrics["run"]["band_c"]
-    pairs = {
-        (t["from_c"], t["to_c"])
-        for t in metrics["transitions"]
-        if not t["warmup"] and abs(t["to_c"] - t["from_c"]) > band
-    }
-    limits = minimum_times(model.replace(dt_s=dt_s), sorted(pairs), v_max=v_max, band_c=band, dt_s=dt_s)
-    ratios = []
-    for t in metrics["transitions"]:
-        t_min = limits.get((t["from_c"], t["to_c"]))
-        t["min_time_s"] = t_min
-        t["time_ratio"] = t["settle_s"] / t_min if t_min and t["settle_s"] is not None else None
-        if t["time_ratio"] is not None and not t["warmup"]:
-            ratios.append(t["time_ratio"])
-    metrics["run"]["worst_time_ratio"] = max(ratios) if ratios else None
-    metrics["run"]["mean_time_ratio"] = sum(ratios) / len(ratios) if ratios else None
-    metrics["run"]["limits_model"] = model.name
+    t = np.asarray(log["t_s"], dtype=float)
+    states, true_c = basis.states(log)
+    fan = np.asarray(log["fan"], dtype=float) > 0.5 if "fan" in log else np.ones(t.size, dtype=bool)
+    ratios, true_err, true_over = [], [], []
+    segments = metrics["transitions"]
+    for i, tr in enumerate(segments):
+        tr["min_time_s"] = tr["time_ratio"] = None
+        if tr["warmup"] or abs(tr["to_c"] - tr["from_c"]) <= band:
+            continue
+        k = int(np.searchsorted(t, tr["t_start_s"] - 1e-9))
+        k0 = max(0, k - basis.preview)
+        try:
+            limit = minimum_time_from(
+                basis.plants[bool(fan[k])],
+                states[k0],
+                tr["from_c"],
+                tr["to_c"],
+                band_c=band,
+                preview=k - k0,
+                hold_tol_c=basis.hold_tol_c,
+            )
+        except ThermoCasadiError:
+            continue
+        t_min = limit.time_s
+        tr["min_time_s"] = t_min
+        tr["time_ratio"] = tr["settle_s"] / t_min if t_min and tr["settle_s"] is not None else None
+        if tr["time_ratio"] is not None:
+            ratios.append(tr["time_ratio"])
+        if true_c is not None:
+            end = (
+                int(np.searchsorted(t, segments[i + 1]["t_start_s"] - 1e-9))
+                if i + 1 < len(segments)
+                else t.size
+            )
+            seg_t, seg_y = t[k:end] - t[k], true_c[k:end] - tr["to_c"]
+            rising = tr["to_c"] > tr["from_c"]
+            tr["true_overshoot_c"] = float(max(0.0, np.max(seg_y if rising else -seg_y)))
+            late = seg_t >= t_min + 1.0 - 1e-9
+            tr["true_error_after_min_1s_c"] = float(np.max(np.abs(seg_y[late]))) if late.any() else None
+            true_over.append(tr["true_overshoot_c"])
+            if tr["true_error_after_min_1s_c"] is not None:
+                true_err.append(tr["true_error_after_min_1s_c"])
+    run = metrics["run"]
+    run["worst_time_ratio"] = max(ratios) if ratios else None
+    run["mean_time_ratio"] = sum(ratios) / len(ratios) if ratios else None
+    run["limits_model"] = basis.name
+    run["limits_basis"] = {"kind": basis.kind, "name": basis.name, "preview_samples": basis.preview}
+    if true_c is not None:
+        run["worst_true_overshoot_c"] = max(true_over) if true_over else None
+        run["worst_true_error_after_min_1s_c"] = max(true_err) if true_err else None
