@@ -27,10 +27,12 @@ from .control.law import Gains
 from .control.presets import build_named
 from .control.tuning import TuneOptions, tune_itse
 from .dataset import Dataset, write_dataset
+from .errors import IdentificationError
 from .experiment.config import ExperimentConfig, experiment_from_reader
 from .identify import FitOptions, Job, ModelSpec, Selection, run_job
 from .identify.board_data import experiment_dataset
-from .model import HammersteinModel, Structure, save_model
+from .identify.network_fit import fit_network, write_network_outputs
+from .model import Structure, save_model
 from .pcr.program import Program, program_from_dict
 from .pcr.report import plot_comparison
 from .pcr.runlog import read_run_log
@@ -65,6 +67,15 @@ VALIDATION_EXPERIMENT: dict[str, Any] = {
         "setpoints": [[0, 60], [20, 90], [40, 50], [60, 75]],
         "dither": {"amplitude_v2": 0.4, "bit_s": 0.22, "seed": 11},
     },
+}
+#: A record with the fan off, for the thermal network: with the fan in one state only, T1 alone
+#: cannot separate C1, C2, G12, G1a, G2a (four transfer-function coefficients for five unknowns).
+FAN_OFF_EXPERIMENT: dict[str, Any] = {
+    **IDENTIFICATION_EXPERIMENT,
+    "name": "pi_fan_off",
+    "description": "the estimation PI and set points with the fan off (for the network fan factor)",
+    "duration_s": 60,
+    "fan": "off",
 }
 #: The set points of the paper's Figs. 10-12 (configs/pcr/paper_fig10.yaml).
 FIG10_PROGRAM: dict[str, Any] = {
@@ -143,6 +154,7 @@ def run_demo(
     experiment_s: float | None = None,
     pcr_cycles: int | None = None,
     compare: bool = True,
+    network: bool = True,
     say: Callable[[str], None] = print,
 ) -> DemoResult:
     """Run the whole pipeline on the simulated board and write every step's artefacts.
@@ -159,6 +171,8 @@ def run_demo(
         Cycles of the short PCR program (default 10).
     compare
         Also run the paper's PI, without anti-windup, and the linear PI on Fig. 10.
+    network
+        Also record with the fan off and fit the gray-box thermal network.
     say
         Where progress lines go.
     """
@@ -176,8 +190,14 @@ def run_demo(
     est = _record(plant_config, _experiment(IDENTIFICATION_EXPERIMENT, "pi_identification", experiment_s), 0)
     val_s = None if experiment_s is None else max(20.0, 0.7 * experiment_s)
     val = _record(plant_config, _experiment(VALIDATION_EXPERIMENT, "pi_validation", val_s), 1)
+    fan_s = None if experiment_s is None else max(20.0, 0.5 * experiment_s)
+    fan_off = (
+        _record(plant_config, _experiment(FAN_OFF_EXPERIMENT, "pi_fan_off", fan_s), 2) if network else None
+    )
     write_dataset(est, out / "01_experiment" / "estimation.csv")
     write_dataset(val, out / "01_experiment" / "validation.csv")
+    if fan_off is not None:
+        write_dataset(fan_off, out / "01_experiment" / "fan_off.csv")
     stage("experiment", t0)
 
     # 2. identification (the records start at ambient: initial state zero, ambient estimated)
@@ -193,9 +213,26 @@ def run_demo(
     )
     job_result = run_job(job, out / "02_identify")
     chosen = next(r for r in job_result.results if r.name == job_result.selected)
-    model: HammersteinModel = chosen.model.replace(dt_s=est.dt_s, name=f"demo_{chosen.name}")
-    save_model(model, out / "02_identify" / "selected_model.yaml")
     say(job_result.table)
+    selected, model = job_result.selected, chosen.model
+    net_result, net_error = None, None
+    if fan_off is not None:
+        say("      gray-box thermal network (CasADi RK4 integrator under mapaccum), fan on + fan off records")
+        power = next((r.model for r in job_result.results if r.structure.input == "power"), None)
+        try:
+            net_result = fit_network([est, fan_off], validation=[val], start_model=power, name="network")
+            write_network_outputs(net_result, out / "02_identify" / "network")
+        except IdentificationError as exc:
+            net_error = str(exc)
+            say(f"      network: not fitted ({exc})")
+        if net_result is not None:
+            say("      " + _network_line(net_result))
+            # the network has 7 free parameters: selected only if clearly better on validation (5 %)
+            if net_result.validation[0]["ise_c2s"] < 0.95 * chosen.validation[0]["ise_c2s"]:
+                selected, model = "network", net_result.power_model()
+    model = model.replace(dt_s=est.dt_s, name=f"demo_{selected}")
+    save_model(model, out / "02_identify" / "selected_model.yaml")
+    say(f"      selected: {selected}")
     stage("identify", t0)
 
     # 3. ITSE tuning on the identified model
@@ -268,6 +305,18 @@ def run_demo(
     stage("compare", t0)
 
     truth = plant_config.model if plant_config.kind == "hammerstein" else None
+    network_summary: dict[str, Any] | None = None
+    if net_result is not None:
+        network_summary = {
+            "estimated": net_result.estimated,
+            "std": net_result.std,
+            "validation_ise_c2s": net_result.validation[0]["ise_c2s"],
+            "validation_rmse_c": net_result.validation[0]["rmse_c"],
+        }
+        if plant_config.network is not None:  # looked up only now, for the comparison
+            network_summary["truth"] = network_truth(plant_config.network)
+    elif net_error:
+        network_summary = {"error": net_error}
     summary = {
         "plant": plant_config.name,
         "identified": {
@@ -277,8 +326,14 @@ def run_demo(
             "poles_per_s": [float(p.real) for p in model.poles()],
             "zeros_per_s": [float(z.real) for z in model.zeros()],
             "dc_gain": model.dc_gain(),
-            "selected": job_result.selected,
+            "selected": selected,
+            "validation_rmse_c": (
+                net_result.validation[0]["rmse_c"]
+                if selected == "network" and net_result
+                else chosen.validation[0]["rmse_c"]
+            ),
         },
+        "network": network_summary,
         "truth": None
         if truth is None
         else {
@@ -298,6 +353,25 @@ def run_demo(
     (out / "summary.txt").write_text(text + "\n", encoding="utf-8")
     say(text)
     return DemoResult(out, summary, text)
+
+
+def network_truth(params: Any) -> dict[str, float]:
+    """The plant's network parameters under the names the fit uses (summary only)."""
+    return {
+        "C1_j_per_k": params.C1_j_per_k,
+        "C2_j_per_k": params.C2_j_per_k,
+        "G12_w_per_k": params.G12_w_per_k,
+        "G1a_w_per_k": params.G1a_w_per_k,
+        "G2a_w_per_k": params.G2a_w_per_k,
+        "fan_factor": params.fan_factor,
+        "ambient_c": params.ambient_c,
+    }
+
+
+def _network_line(result: Any) -> str:
+    est = ", ".join(f"{k}={v:.4g}+-{result.std[k]:.2g}" for k, v in result.estimated.items())
+    val = result.validation[0] if result.validation else {}
+    return f"network: {est}; validation RMSE {val.get('rmse_c', float('nan')):.4f} C"
 
 
 def _rates(run: dict[str, Any]) -> str:
@@ -352,6 +426,17 @@ def format_summary(summary: dict[str, Any]) -> str:
         + ", ".join(f"{p:.3f}" for p in ident["poles_per_s"])
         + f" 1/s; DC gain {ident['dc_gain']:.3f}"
     )
+    net = summary.get("network")
+    if net and "estimated" in net:
+        truth_net = net.get("truth") or {}
+        lines.append(
+            "network:    "
+            + ", ".join(
+                f"{k}={v:.4g}+-{net['std'][k]:.2g}"
+                + (f" (truth {truth_net[k]:.4g})" if k in truth_net else "")
+                for k, v in net["estimated"].items()
+            )
+        )
     if truth:
         lines.append(
             "truth:      "

@@ -16,7 +16,8 @@ A: 3.9083e-3
 B: -5.775e-7
 ambient_c: 20.0
 noise_std_c: 0.02
-v_max_v: 2.8             # 2.8^2 / R(25 C) = 143 mW: the headroom chip_network has at 4 V with 100 ohm
+v_max_v: 3.3             # 3.3^2 / R(95 C) = 160 mW, 2x what 95 C needs: the heavy frame charges slowly, so
+                         # the heater needs more headroom than chip_network.yaml (1.46x at 4 V) to heat fast
 seed: 0
 sensor:
   sense_current_a: 0.002   # 2 mA through 50..79 ohm (0..150 C): 100..157 mV, the default's window

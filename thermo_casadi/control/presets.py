@@ -3,7 +3,8 @@
 ``default``
     ``model_following``: reference filter + model-inverse feedforward +
     linearizing PI with conditional anti-windup, compensating the loop's
-    one-sample delay (meets the PCR targets).
+    one-sample delay (meets the PCR targets). On an ``input: power`` model the
+    reference is faster (:data:`POWER_REFERENCE_TAU_S`).
 ``paper``
     The paper's linearizing PI with conditional integration (Fig. 10),
     as published: it assumes the output acts at once.
@@ -32,6 +33,10 @@ PRESETS: dict[str, ControllerOptions] = {
     "linear_pi": ControllerOptions(kind="linear_v", operating_point_c=55.0, name="thermo_linear_pi"),
 }
 CONTROLLER_NAMES: tuple[str, ...] = tuple(PRESETS)
+#: ``default`` on an ``input: power`` model: the exact inversion lets the reference be ~3x faster
+#: than the v^2 default's 0.1 s without overshoot (on chip_network.yaml: 55 -> 72 C settles in
+#: 1.25x its minimum time instead of 2.5x, true overshoot 0.14 C; docs/control.md)
+POWER_REFERENCE_TAU_S = 0.03
 
 
 def preset_options(name: str, **overrides: Any) -> ControllerOptions:
@@ -73,4 +78,6 @@ def build_named(
     -------
     Controller
     """
+    if name == "default" and model.structure.input == "power" and "reference_tau_s" not in overrides:
+        overrides = {**overrides, "reference_tau_s": POWER_REFERENCE_TAU_S}
     return build_controller(model, gains, v_max, preset_options(name, **overrides))

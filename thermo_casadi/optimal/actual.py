@@ -253,12 +253,18 @@ def minimum_time_from(
             guess["y"] = (free + G @ q)[:H]
         return q
 
-    best = feasible(n_max)
-    if best is None:
-        raise ThermoCasadiError(
-            f"{from_c} -> {to_c} C within +-{band_c} C: not reachable within {max_s} s from the actual state"
-        )
-    lo_n, hi_n = -1, n_max
+    # doubling search from a few samples (small LPs for the short transitions), then bisection
+    lo_n, hi_n, best = -1, 4, None
+    while best is None:
+        hi_n = min(hi_n, n_max)
+        best = feasible(hi_n)
+        if best is None:
+            if hi_n == n_max:
+                raise ThermoCasadiError(
+                    f"{from_c} -> {to_c} C within +-{band_c} C: not reachable within {max_s} s "
+                    "from the actual state"
+                )
+            lo_n, hi_n = hi_n, 2 * hi_n
     while hi_n - lo_n > 1:
         mid = (lo_n + hi_n) // 2
         sol = feasible(mid)

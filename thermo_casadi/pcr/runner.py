@@ -239,6 +239,7 @@ def add_limit_ratios(metrics: dict[str, Any], basis: LimitsBasis, log: Mapping[s
     states, true_c = basis.states(log)
     fan = np.asarray(log["fan"], dtype=float) > 0.5 if "fan" in log else np.ones(t.size, dtype=bool)
     ratios, true_err, true_over = [], [], []
+    solved: dict[tuple, float | None] = {}
     segments = metrics["transitions"]
     for i, tr in enumerate(segments):
         tr["min_time_s"] = tr["time_ratio"] = None
@@ -246,19 +247,24 @@ def add_limit_ratios(metrics: dict[str, Any], basis: LimitsBasis, log: Mapping[s
             continue
         k = int(np.searchsorted(t, tr["t_start_s"] - 1e-9))
         k0 = max(0, k - basis.preview)
-        try:
-            limit = minimum_time_from(
-                basis.plants[bool(fan[k])],
-                states[k0],
-                tr["from_c"],
-                tr["to_c"],
-                band_c=band,
-                preview=k - k0,
-                hold_tol_c=basis.hold_tol_c,
-            )
-        except ThermoCasadiError:
+        # PCR cycles meet nearly the same state again: one solve per state to 0.01 C
+        key = (bool(fan[k]), tuple(np.round(states[k0], 2)), tr["from_c"], tr["to_c"], k - k0)
+        if key not in solved:
+            try:
+                solved[key] = minimum_time_from(
+                    basis.plants[bool(fan[k])],
+                    states[k0],
+                    tr["from_c"],
+                    tr["to_c"],
+                    band_c=band,
+                    preview=k - k0,
+                    hold_tol_c=basis.hold_tol_c,
+                ).time_s
+            except ThermoCasadiError:
+                solved[key] = None
+        t_min = solved[key]
+        if t_min is None:
             continue
-        t_min = limit.time_s
         tr["min_time_s"] = t_min
         tr["time_ratio"] = tr["settle_s"] / t_min if t_min and tr["settle_s"] is not None else None
         if tr["time_ratio"] is not None:
