@@ -48,7 +48,7 @@ def measure(log_path: Path, plant_file: str, preview: int) -> dict:
     sim = load_sim_config(REPO / plant_file)
     log = read_run_log(log_path)
     metrics = run_metrics(log)
-    add_limit_ratios(metrics, true_plant_basis(sim, sim.v_max_v, sim.sample_time_s, preview, 0.01), log)
+    add_limit_ratios(metrics, true_plant_basis(sim, sim.v_max_v, sim.dt_s, preview, 0.01), log)
     return metrics
 
 

@@ -22,7 +22,7 @@ from typing import Any
 
 from ..errors import ConfigError
 from ..model import HammersteinModel
-from .law import Controller, ControllerOptions, Gains, build_controller
+from .law import ControlLaw, ControllerOptions, Gains, build_controller
 
 PRESETS: dict[str, ControllerOptions] = {
     "default": ControllerOptions(
@@ -58,7 +58,7 @@ def build_named(
     gains: Gains | Mapping[str, float],
     v_max: float,
     **overrides: Any,
-) -> Controller:
+) -> ControlLaw:
     """Build the named controller for ``model`` (see the module docstring).
 
     Parameters
@@ -76,7 +76,7 @@ def build_named(
 
     Returns
     -------
-    Controller
+    ControlLaw
     """
     if name == "default" and model.structure.input == "power" and "reference_tau_s" not in overrides:
         overrides = {**overrides, "reference_tau_s": POWER_REFERENCE_TAU_S}

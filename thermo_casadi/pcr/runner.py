@@ -18,13 +18,14 @@ from typing import Any
 import numpy as np
 
 from .. import __version__
+from ..deprecation import renamed_kwargs, warn_renamed
+from ..interfaces import Controller
 from ..model import HammersteinModel
 from ..runtime.clock import Clock, MonotonicClock, SimulatedClock
 from ..runtime.logger import CsvLog, EventLog
 from ..runtime.loop import (
     LOG_COLUMNS,
     BoardLike,
-    ControllerLike,
     ControlLoop,
     FanPolicy,
     LoopResult,
@@ -37,7 +38,7 @@ from .metrics import run_metrics
 from .program import Program, program_to_dict
 from .report import plot_run
 from .runlog import read_run_log
-from .sequencer import ProgramSequencer
+from .sequencer import ProgramSequencer, sequencer_preview
 
 
 @dataclass(frozen=True)
@@ -48,8 +49,8 @@ class RunSettings:
     ----------
     dt_s
         Sample time in s.
-    v_max
-        Heater limit in V (for the safety checks).
+    v_max_v
+        Heater limit in V (for the safety checks; ``v_max=`` is its deprecated spelling).
     realtime
         Real time on the monotonic clock, or lock-step as fast as possible.
     fan_policy
@@ -71,7 +72,7 @@ class RunSettings:
     """
 
     dt_s: float = 0.055
-    v_max: float = 3.5
+    v_max_v: float = 3.5
     realtime: bool = False
     fan_policy: FanPolicy = "always_on"
     final_hold_s: float | None = 10.0
@@ -79,6 +80,15 @@ class RunSettings:
     heater_resistance_ohm: float | Callable[[Any], Any] | None = None
     limits_model: HammersteinModel | None = None
     limits_basis: LimitsBasis | None = None
+
+    @property
+    def v_max(self) -> float:
+        """Deprecated name of :attr:`v_max_v`."""
+        warn_renamed("RunSettings.v_max", "RunSettings.v_max_v")
+        return self.v_max_v
+
+
+RunSettings.__init__ = renamed_kwargs({"v_max": "v_max_v"})(RunSettings.__init__)  # type: ignore[method-assign]
 
 
 @dataclass(frozen=True)
@@ -103,7 +113,7 @@ class RunResult:
 def run_program(
     program: Program,
     board: BoardLike,
-    controller: ControllerLike,
+    controller: Controller,
     out_dir: str | Path,
     settings: RunSettings | None = None,
     *,
@@ -121,7 +131,9 @@ def run_program(
     program
         A validated program.
     board, controller
-        The board driver and a stateful controller (see :mod:`thermo_casadi.runtime.loop`).
+        The board driver and a controller (:class:`~thermo_casadi.interfaces.Controller`);
+        the controller is given the program's preview, and its ``run_stats()`` (if not
+        ``None``) go into ``metrics["controller"]``.
     out_dir
         Folder for the run's files (created).
     settings
@@ -145,6 +157,7 @@ def run_program(
     events = EventLog(out / "events.jsonl")
     seq = sequencer or ProgramSequencer(program, final_hold_s=settings.final_hold_s)
     seq.attach_events(lambda kind, t, **f: events.log(kind, t, **f))
+    controller.set_preview(sequencer_preview(seq, settings.dt_s))
     started = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
     write_yaml(
         out / "run.yaml",
@@ -154,7 +167,7 @@ def run_program(
             "program": program_to_dict(program),
             "settings": {
                 "dt_s": settings.dt_s,
-                "v_max_v": settings.v_max,
+                "v_max_v": settings.v_max_v,
                 "realtime": settings.realtime,
                 "fan_policy": settings.fan_policy,
                 "final_hold_s": settings.final_hold_s,
@@ -167,7 +180,7 @@ def run_program(
     loop = ControlLoop(
         board,
         controller,
-        SafetyMonitor(settings.safety, settings.v_max, settings.dt_s),
+        SafetyMonitor(settings.safety, settings.v_max_v, settings.dt_s),
         clock,
         dt_s=settings.dt_s,
         realtime=settings.realtime,
@@ -182,14 +195,43 @@ def run_program(
     finally:
         log.close()
         events.close()
-    metrics = write_run_outputs(out, program.name, result, settings, events.events)
+    metrics = write_run_outputs(
+        out, program.name, result, settings, events.events, controller_stats=controller.run_stats()
+    )
     return RunResult(out, result, metrics)
 
 
 def write_run_outputs(
-    out: Path, title: str, result: LoopResult, settings: RunSettings, events: list[dict[str, Any]]
+    out: Path,
+    title: str,
+    result: LoopResult,
+    settings: RunSettings,
+    events: list[dict[str, Any]],
+    *,
+    controller_stats: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """Compute ``metrics.json`` from ``log.csv`` as written and draw ``report.png``."""
+    """Compute ``metrics.json`` from ``log.csv`` as written and draw ``report.png``.
+
+    Parameters
+    ----------
+    out
+        The run folder.
+    title
+        Title of ``report.png``.
+    result
+        How the loop ended.
+    settings
+        The run's settings.
+    events
+        The event log's entries.
+    controller_stats
+        The controller's ``run_stats()`` (``metrics["controller"]``), if any.
+
+    Returns
+    -------
+    dict
+        The metrics as written.
+    """
     log = read_run_log(out / "log.csv")
     metrics = run_metrics(
         log,
@@ -204,7 +246,7 @@ def write_run_outputs(
     )
     basis = settings.limits_basis
     if basis is None and settings.limits_model is not None:
-        basis = model_basis(settings.limits_model, settings.v_max, settings.dt_s)
+        basis = model_basis(settings.limits_model, settings.v_max_v, settings.dt_s)
     if basis is not None:
         add_limit_ratios(metrics, basis, log)
     metrics["status"] = result.status
@@ -212,6 +254,8 @@ def write_run_outputs(
         {"reason": result.trip_reason, "detail": result.trip_detail} if result.trip_reason else None
     )
     metrics["hold_starts"] = [e for e in events if e["event"] == "hold_start"]
+    if controller_stats is not None:
+        metrics["controller"] = controller_stats
     write_json(out / "metrics.json", metrics)
     if log["t_s"].size:
         suffix = "" if result.ok else f"  [{result.status}: {result.trip_reason or ''}]"
@@ -230,6 +274,15 @@ def add_limit_ratios(metrics: dict[str, Any], basis: LimitsBasis, log: Mapping[s
     (largest error from the minimum time + 1 s to the end of the hold). The
     warm-up and transitions smaller than the band get ``None``; the run gets
     worst / mean ratios and worst true figures over the program's transitions.
+
+    Parameters
+    ----------
+    metrics
+        The run's metrics (changed in place).
+    basis
+        Plant, state replay and preview (:mod:`.limits_basis`).
+    log
+        The run's log columns (``t_s``, ``temperature_c``, ``voltage_v``, ``fan``).
     """
     from ..errors import ThermoCasadiError
     from ..optimal.actual import minimum_time_from
