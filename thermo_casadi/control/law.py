@@ -18,7 +18,9 @@ Controllers
     into ``v = sqrt(u)`` (``input: v2``), ``v = u`` (``input: v``) or, for
     ``input: power``, the exact ``v = sqrt(P R(y) / 1000)`` with the film
     resistance ``R(y)`` the board measures now (``u_max = 1000 v_max^2 / R(y)``
-    then depends on the temperature too; the film law is baked in), saturated to
+    then depends on the temperature too; the film law is baked in;
+    ``model_following`` with ``delay_samples: 1`` uses ``y`` plus the model
+    copy's predicted rise until the command acts), saturated to
     ``[0, v_max]`` in volts, and mapped back to the ``q`` actually applied, which
     is what the anti-windup sees.
 ``linear_v`` (paper Fig. 12 baseline)
@@ -370,6 +372,24 @@ def _model_copy(model: HammersteinModel, delay: int, z, r, ambient, tau, q_max) 
     return q_ff, xm[n - 1] + ambient, copy_next
 
 
+def _acting_temperature(model: HammersteinModel, options: ControllerOptions, y, z):
+    """Film temperature whose resistance turns the power demand into volts.
+
+    The measured one, unless ``model_following`` compensates a one-sample
+    delay: then the command acts from the next sample, and during fast
+    heating the film is several degrees hotter by then (2 % of resistance at
+    85 C/s), so the law uses the measurement plus the model copy's predicted
+    rise until the command starts to act.
+    """
+    if model.structure.input != "power" or options.kind != "model_following" or not options.delay_samples:
+        return y
+    Ad, Bd = (ca.DM(a) for a in model.discretise())
+    n = model.structure.n
+    xm = z[3 : 3 + n]
+    x_start = ca.mtimes(Ad, xm) + Bd * z[3 + n]
+    return y + (x_start[n - 1] - xm[n - 1])
+
+
 def _law(model: HammersteinModel, options: ControllerOptions, r, y, z, P) -> tuple:
     """Symbolic law: returns ``(v, z_next, diag)`` as SX expressions."""
     structure = model.structure
@@ -377,7 +397,7 @@ def _law(model: HammersteinModel, options: ControllerOptions, r, y, z, P) -> tup
     p = [P[6 + i] for i in range(structure.m - 1)]
     following = options.kind == "model_following"
     linearizing = options.kind in ("linearizing", "model_following")
-    r_now = _film_ohm(model, y)
+    r_now = _film_ohm(model, _acting_temperature(model, options, y, z))
     u_max = _u_of_v(structure.input, vmax, r_now)
     upper = poly_q(u_max, p) if linearizing else vmax
     e = r - y
