@@ -150,3 +150,18 @@ def test_rail_meaning_names_the_rail() -> None:
     assert "lower rail" in cal.rail_meaning(0) and "90.0 ohm" in cal.rail_meaning(0)
     assert "upper rail" in cal.rail_meaning(cal.adc_max) and "open" in cal.rail_meaning(cal.adc_max)
     assert cal.rail_meaning(1000) == ""
+
+
+@pytest.mark.parametrize(
+    ("fault", "rail"), [("sensor_short_at_s", "lower rail"), ("sensor_open_at_s", "upper rail")]
+)
+def test_a_first_reading_at_a_rail_says_which_rail_and_what_it_means(
+    tmp_path: Path, capsys: pytest.CaptureFixture, fault: str, rail: str
+) -> None:
+    faults = tmp_path / "f.yaml"
+    faults.write_text(f"{fault}: 0.0\n")
+    cfg = CONFIGS / "experiments" / "step_model4.yaml"
+    assert main(["experiment", str(cfg), "--faults", str(faults), "--out", str(tmp_path), "--quiet"]) == 3
+    err = capsys.readouterr().err
+    assert "sensor_fault" in err and f"first reading: ADC at the {rail}" in err
+    assert ("90.0 ohm" in err and "shorted" in err) if rail == "lower rail" else "open" in err

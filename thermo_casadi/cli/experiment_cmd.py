@@ -77,10 +77,15 @@ def _experiment(args: argparse.Namespace) -> int:
     info["experiment"] = config.name
     info["fan_policy"] = config.fan
     write_json(csv.with_suffix(".json"), info)
+    t_range = info["temperature_c"]
+    span = (
+        f"T {t_range['min']:.2f} .. {t_range['max']:.2f} C"
+        if t_range["min"] is not None
+        else "no finite temperature (sensor at a rail)"
+    )
     print(
-        f"{config.name}: {result.stop_reason}, {result.samples} samples, T {info['temperature_c']['min']:.2f}"
-        f" .. {info['temperature_c']['max']:.2f} C; wrote {csv}, {csv.with_suffix('.yaml').name}, "
-        f"{csv.with_suffix('.json').name}, {csv.with_suffix('.png').name}"
+        f"{config.name}: {result.stop_reason}, {result.samples} samples, {span}; wrote {csv}, "
+        f"{csv.with_suffix('.yaml').name}, {csv.with_suffix('.json').name}, {csv.with_suffix('.png').name}"
         if result.samples
         else f"{config.name}: {result.stop_reason}, no samples"
     )
@@ -90,8 +95,9 @@ def _experiment(args: argparse.Namespace) -> int:
         print("thermo-casadi: interrupted; heater off, data saved", file=sys.stderr)
         return 130
     if result.stop_reason in SAFETY_STOPS:
+        detail = f"{result.stop_detail}; " if result.stop_detail else ""
         raise SafetyTrip(
-            result.stop_reason, f"after {result.samples} samples; heater off, data saved in {csv}"
+            result.stop_reason, f"{detail}after {result.samples} samples; heater off, data saved in {csv}"
         )
     return 0
 

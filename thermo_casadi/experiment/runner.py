@@ -42,6 +42,9 @@ class ExperimentResult:
         ``"watchdog"``, ``"board_reset"`` or ``"board_error"``.
     error
         The board error that ended the run, if any (re-raised by the caller after saving).
+    stop_detail
+        What a stop means, when there is more to say (a reading at an ADC rail:
+        which rail, and what that means for this front end).
     """
 
     columns: dict[str, np.ndarray]
@@ -52,6 +55,7 @@ class ExperimentResult:
     error: BoardError | None = None
     max_jitter_s: float = 0.0
     flags_seen: dict[str, int] = field(default_factory=dict)
+    stop_detail: str = ""
 
     @property
     def samples(self) -> int:
@@ -137,6 +141,7 @@ def run_experiment(
     integral = 0.0
     v_cmd = 0.0 if v_plan is None else float(v_plan[0])
     stop_reason = "completed"
+    stop_detail = ""
     error: BoardError | None = None
     max_late = 0.0
     every = max(1, n // 10) if lockstep else max(1, round(2.0 / dt))
@@ -177,6 +182,9 @@ def run_experiment(
             reason = _stop_reason(r, config.max_temperature_c)
             if reason:
                 stop_reason = reason
+                meaning = board.calibration.rail_meaning(r.adc_code) if reason == "sensor_fault" else ""
+                if meaning:
+                    stop_detail = ("first reading: " if k == 0 else f"sample {k}: ") + meaning
                 break
             if k + 1 < n:
                 if config.pi is None:
@@ -206,6 +214,7 @@ def run_experiment(
         error=error,
         max_jitter_s=max_late,
         flags_seen=flags,
+        stop_detail=stop_detail,
     )
 
 
