@@ -10,14 +10,7 @@ import pytest
 
 from thermo_casadi.board.simconfig import load_sim_config
 from thermo_casadi.dataset import Dataset
-from thermo_casadi.demo import (
-    FAN_OFF_EXPERIMENT,
-    IDENTIFICATION_EXPERIMENT,
-    VALIDATION_EXPERIMENT,
-    _experiment,
-    _record,
-    network_truth,
-)
+from thermo_casadi.demo import _experiment, _record, network_truth
 from thermo_casadi.errors import IdentificationError
 from thermo_casadi.identify.network_fit import NetworkSpec, fit_network, write_network_outputs
 from thermo_casadi.model.network import NetworkModel
@@ -35,9 +28,9 @@ def _truth_model(plant_file: str) -> NetworkModel:
 def _demo_records(plant_file: str) -> tuple[Dataset, Dataset, Dataset]:
     """The demo's three experiments, shortened: PI fan on (40 s), fan off (20 s), validation (28 s)."""
     plant = load_sim_config(CONFIGS / "plants" / plant_file)
-    est = _record(plant, _experiment(IDENTIFICATION_EXPERIMENT, "pi_identification", 40.0), 0)
-    off = _record(plant, _experiment(FAN_OFF_EXPERIMENT, "pi_fan_off", 20.0), 2)
-    val = _record(plant, _experiment(VALIDATION_EXPERIMENT, "pi_validation", 28.0), 1)
+    est = _record(plant, _experiment("estimation", 40.0), 0, "estimation.csv")
+    off = _record(plant, _experiment("fan_off", 20.0), 2, "fan_off.csv")
+    val = _record(plant, _experiment("validation", 28.0), 1, "validation.csv")
     return est, off, val
 
 

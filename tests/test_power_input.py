@@ -16,7 +16,7 @@ from thermo_casadi.board.simconfig import load_sim_config
 from thermo_casadi.cli import main
 from thermo_casadi.control.law import Gains, linearizing_pi, model_following_pi
 from thermo_casadi.dataset import Dataset
-from thermo_casadi.demo import IDENTIFICATION_EXPERIMENT, VALIDATION_EXPERIMENT, _experiment, _record
+from thermo_casadi.demo import _experiment, _record
 from thermo_casadi.errors import ConfigError
 from thermo_casadi.identify import FitOptions
 from thermo_casadi.identify.fit import fit
@@ -38,8 +38,8 @@ POWER_MODEL = HammersteinModel(
 def _network_records() -> tuple[Dataset, Dataset]:
     """Shortened demo experiments on the thermal-network plant (40 s estimation, 30 s validation)."""
     plant = load_sim_config(CONFIGS / "plants" / "chip_network.yaml")
-    est = _record(plant, _experiment(IDENTIFICATION_EXPERIMENT, "pi_identification", 40.0), 0)
-    val = _record(plant, _experiment(VALIDATION_EXPERIMENT, "pi_validation", 30.0), 1)
+    est = _record(plant, _experiment("estimation", 40.0), 0, "estimation.csv")
+    val = _record(plant, _experiment("validation", 30.0), 1, "validation.csv")
     return est, val
 
 
