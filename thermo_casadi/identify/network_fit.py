@@ -427,13 +427,38 @@ def _figures(y: np.ndarray, yhat: np.ndarray, dt: float) -> dict[str, float]:
     }
 
 
+def plot_network_fit(result: NetworkFitResult, path: str | Path) -> Path:
+    """Measured vs simulated temperature and the residual, per experiment (estimation and validation)."""
+    from ..plotting import new_figure, save_figure
+
+    traces = result.traces
+    fig, axes = new_figure(2, len(traces), width=max(9.0, 6.5 * len(traces)), height=6.5, sharex=False)
+    top, bottom = axes[: len(traces)], axes[len(traces) :]
+    for ax, axr, tr in zip(top, bottom, traces, strict=True):
+        ax.plot(tr.t_s, tr.measured_c, color="0.25", lw=1.0, label="measured")
+        ax.plot(tr.t_s, tr.predicted_c, color="tab:red", lw=1.0, ls="--", label="network (simulated)")
+        ise = float(np.sum(tr.residual_c**2) * (tr.t_s[1] - tr.t_s[0]))
+        ax.set_title(f"{tr.role}: {tr.name} -- ISE {ise:.3g} C$^2$s")
+        ax.set_ylabel("temperature (C)")
+        ax.legend(loc="upper right", fontsize=8)
+        axr.plot(tr.t_s, tr.residual_c, color="tab:blue", lw=0.8)
+        axr.axhline(0.0, color="0.4", lw=0.8)
+        axr.set_ylabel("measured - model (C)")
+        axr.set_xlabel("time (s)")
+        axr.sharex(ax)
+    fig.suptitle(
+        f"{result.name}: {result.structure.label()}  (fit {result.metrics['fit_percent']:.2f} %, "
+        f"RMSE {result.metrics['rmse_c']:.3f} C)"
+    )
+    return save_figure(fig, path)
+
+
 def write_network_outputs(result: NetworkFitResult, out_dir: str | Path) -> Path:
     """``network.json``, ``network_model.yaml`` and ``network_fit.png`` in ``out_dir``."""
     from ..serialize import write_json, write_yaml
-    from .report import plot_fit
 
     out = Path(out_dir)
     write_json(out / "network.json", result.summary())
     write_yaml(out / "network_model.yaml", result.model.to_dict())
-    plot_fit(result, out / "network_fit.png")  # type: ignore[arg-type]
+    plot_network_fit(result, out / "network_fit.png")
     return out
