@@ -55,7 +55,7 @@ from .urlhandler import register as _register_url_handlers
 
 _register_url_handlers()  # sim:// (the driver never imports the simulator itself)
 #: Device short forms: ``--device sim`` is ``sim://`` (paper model 4, lock-step).
-SHORT_FORMS: dict[str, str] = {"sim": "sim://"}
+SHORT_FORMS: dict[str, str] = {"sim": "sim://", "fw": "fw://"}
 
 DEFAULT_TIMEOUT_S = 0.2
 DEFAULT_RETRIES = 3

@@ -9,7 +9,7 @@ import threading
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from .board_cmd import add_device_options
+from .board_cmd import add_device_options, baudrate_kwargs
 from .choices import CONTROLLERS, FAN_POLICIES
 from .options import DeprecatedFlag
 
@@ -78,6 +78,7 @@ def run(args: argparse.Namespace) -> int:
         faults=args.faults,
         realtime=args.clock == "realtime",
         calibration=args.calibration,
+        **baudrate_kwargs(args),
     ) as session:
         final_hold = args.final_hold if args.final_hold is not None else (None if session.realtime else 10.0)
         interactive = sys.stdin is not None and sys.stdin.isatty()

@@ -24,9 +24,13 @@ from __future__ import annotations
 import serial
 
 PACKAGE = __name__
+#: Handler packages listed by name only: pyserial imports them when their scheme is opened
+#: (``fw://``, the host-compiled firmware, lives a package beside this layer's).
+PACKAGES = (PACKAGE, "thermo_casadi.firmware.urlhandler")
 
 
 def register() -> None:
-    """Make this package's schemes (``sim://``) known to :func:`serial.serial_for_url` (idempotent)."""
-    if PACKAGE not in serial.protocol_handler_packages:
-        serial.protocol_handler_packages.append(PACKAGE)
+    """Make ``sim://`` and ``fw://`` known to :func:`serial.serial_for_url` (idempotent)."""
+    for package in PACKAGES:
+        if package not in serial.protocol_handler_packages:
+            serial.protocol_handler_packages.append(package)
