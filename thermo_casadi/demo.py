@@ -26,10 +26,12 @@ from .control.law import Gains
 from .control.presets import build_named
 from .control.tuning import TuneOptions, tune_itse
 from .dataset import Dataset, write_dataset
+from .errors import IdentificationError
 from .experiment.config import ExperimentConfig, experiment_from_reader
 from .identify import FitOptions, Job, ModelSpec, Selection, run_job
 from .identify.board_data import experiment_dataset
-from .model import HammersteinModel, Structure, save_model
+from .identify.network_fit import fit_network, write_network_outputs
+from .model import Structure, save_model
 from .packaged import find_config
 from .pcr.program import Program, program_from_dict
 from .pcr.report import plot_comparison
@@ -40,15 +42,18 @@ from .session import Session
 
 #: The shipped configs the demo runs, by role: the estimation and validation
 #: records (a rough PI on v^2 with set-point steps and a PRBS dither), the
-#: paper's Figs. 10-12 set points, and a short PCR (10 cycles).
+#: paper's Figs. 10-12 set points, and a short PCR (10 cycles); with the fan off, a third record
+#: for the thermal network (fan on alone cannot separate C1, C2, G12, G1a, G2a).
 DEMO_CONFIGS: dict[str, str] = {
     "estimation": "experiments/pi_identification",
     "validation": "experiments/pi_validation",
+    "fan_off": "experiments/pi_fan_off",
     "fig10": "pcr/paper_fig10",
     "short_pcr": "pcr/short_pcr",
 }
-#: Structures the demo fits (the paper's models 3-5) and how it picks one.
+#: Structures the demo fits (heater power from the film's resistance, and the paper's models 3-5).
 DEMO_STRUCTURES = (
+    ("power_m1", Structure(n=2, m=1, input="power")),
     ("v2_m1", Structure(n=2, m=1, input="v2")),
     ("v2_m2", Structure(n=2, m=2, input="v2")),
     ("v2_m3", Structure(n=2, m=3, input="v2")),
@@ -92,6 +97,7 @@ def run_demo(
     experiment_s: float | None = None,
     pcr_cycles: int | None = None,
     compare: bool = True,
+    network: bool = True,
     say: Callable[[str], None] = print,
 ) -> DemoResult:
     """Run the whole pipeline on the simulated board and write every step's artefacts.
@@ -108,6 +114,8 @@ def run_demo(
         Cycles of the short PCR program (default 10).
     compare
         Also run the paper's PI, without anti-windup, and the linear PI on Fig. 10.
+    network
+        Also record with the fan off and fit the gray-box thermal network.
     say
         Where progress lines go.
     """
@@ -125,8 +133,12 @@ def run_demo(
     est = _record(plant_config, _experiment("estimation", experiment_s), 0, "estimation.csv")
     val_s = None if experiment_s is None else max(20.0, 0.7 * experiment_s)
     val = _record(plant_config, _experiment("validation", val_s), 1, "validation.csv")
+    fan_s = None if experiment_s is None else max(20.0, 0.5 * experiment_s)
+    fan_off = _record(plant_config, _experiment("fan_off", fan_s), 2, "fan_off.csv") if network else None
     write_dataset(est, out / "01_experiment" / "estimation.csv")
     write_dataset(val, out / "01_experiment" / "validation.csv")
+    if fan_off is not None:
+        write_dataset(fan_off, out / "01_experiment" / "fan_off.csv")
     stage("experiment", t0)
 
     # 2. identification (the records start at ambient: initial state zero, ambient estimated)
@@ -142,9 +154,26 @@ def run_demo(
     )
     job_result = run_job(job, out / "02_identify")
     chosen = next(r for r in job_result.results if r.name == job_result.selected)
-    model: HammersteinModel = chosen.model.replace(dt_s=est.dt_s, name=f"demo_{chosen.name}")
-    save_model(model, out / "02_identify" / "selected_model.yaml")
     say(job_result.table)
+    selected, model = job_result.selected, chosen.model
+    net_result, net_error = None, None
+    if fan_off is not None:
+        say("      gray-box thermal network (CasADi RK4 integrator under mapaccum), fan on + fan off records")
+        power = next((r.model for r in job_result.results if r.structure.input == "power"), None)
+        try:
+            net_result = fit_network([est, fan_off], validation=[val], start_model=power, name="network")
+            write_network_outputs(net_result, out / "02_identify" / "network")
+        except IdentificationError as exc:
+            net_error = str(exc)
+            say(f"      network: not fitted ({exc})")
+        if net_result is not None:
+            say("      " + _network_line(net_result))
+            # the network has 7 free parameters: selected only if clearly better on validation (5 %)
+            if net_result.validation[0]["ise_c2s"] < 0.95 * chosen.validation[0]["ise_c2s"]:
+                selected, model = "network", net_result.power_model()
+    model = model.replace(dt_s=est.dt_s, name=f"demo_{selected}")
+    save_model(model, out / "02_identify" / "selected_model.yaml")
+    say(f"      selected: {selected}")
     stage("identify", t0)
 
     # 3. ITSE tuning on the identified model
@@ -217,6 +246,18 @@ def run_demo(
     stage("compare", t0)
 
     truth = plant_config.model if plant_config.kind == "hammerstein" else None
+    network_summary: dict[str, Any] | None = None
+    if net_result is not None:
+        network_summary = {
+            "estimated": net_result.estimated,
+            "std": net_result.std,
+            "validation_ise_c2s": net_result.validation[0]["ise_c2s"],
+            "validation_rmse_c": net_result.validation[0]["rmse_c"],
+        }
+        if plant_config.network is not None:  # looked up only now, for the comparison
+            network_summary["truth"] = network_truth(plant_config.network)
+    elif net_error:
+        network_summary = {"error": net_error}
     summary = {
         "plant": plant_config.name,
         "configs": {role: str(find_config(name).path) for role, name in DEMO_CONFIGS.items()},
@@ -227,8 +268,14 @@ def run_demo(
             "poles_per_s": [float(p.real) for p in model.poles()],
             "zeros_per_s": [float(z.real) for z in model.zeros()],
             "dc_gain": model.dc_gain(),
-            "selected": job_result.selected,
+            "selected": selected,
+            "validation_rmse_c": (
+                net_result.validation[0]["rmse_c"]
+                if selected == "network" and net_result
+                else chosen.validation[0]["rmse_c"]
+            ),
         },
+        "network": network_summary,
         "truth": None
         if truth is None
         else {
@@ -248,6 +295,25 @@ def run_demo(
     (out / "summary.txt").write_text(text + "\n", encoding="utf-8")
     say(text)
     return DemoResult(out, summary, text)
+
+
+def network_truth(params: Any) -> dict[str, float]:
+    """The plant's network parameters under the names the fit uses (summary only)."""
+    return {
+        "C1_j_per_k": params.C1_j_per_k,
+        "C2_j_per_k": params.C2_j_per_k,
+        "G12_w_per_k": params.G12_w_per_k,
+        "G1a_w_per_k": params.G1a_w_per_k,
+        "G2a_w_per_k": params.G2a_w_per_k,
+        "fan_factor": params.fan_factor,
+        "ambient_c": params.ambient_c,
+    }
+
+
+def _network_line(result: Any) -> str:
+    est = ", ".join(f"{k}={v:.4g}+-{result.std[k]:.2g}" for k, v in result.estimated.items())
+    val = result.validation[0] if result.validation else {}
+    return f"network: {est}; validation RMSE {val.get('rmse_c', float('nan')):.4f} C"
 
 
 def _rates(run: dict[str, Any]) -> str:
@@ -302,6 +368,17 @@ def format_summary(summary: dict[str, Any]) -> str:
         + ", ".join(f"{p:.3f}" for p in ident["poles_per_s"])
         + f" 1/s; DC gain {ident['dc_gain']:.3f}"
     )
+    net = summary.get("network")
+    if net and "estimated" in net:
+        truth_net = net.get("truth") or {}
+        lines.append(
+            "network:    "
+            + ", ".join(
+                f"{k}={v:.4g}+-{net['std'][k]:.2g}"
+                + (f" (truth {truth_net[k]:.4g})" if k in truth_net else "")
+                for k, v in net["estimated"].items()
+            )
+        )
     if truth:
         lines.append(
             "truth:      "

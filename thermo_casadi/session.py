@@ -288,6 +288,7 @@ class Session:
             safety=safety,
             heater_resistance_ohm=self._heater_resistance,
             limits_model=ctl.model if report_limits else None,
+            limits_basis=self._limits_basis(ctl) if report_limits else None,
         )
         if not self.realtime:
             self.board.configure_watchdog(LOCKSTEP_WATCHDOG_S)
@@ -310,6 +311,20 @@ class Session:
             loop_hook=self._keep_loop,
         )
         return result
+
+    def _limits_basis(self, ctl: Any) -> Any:
+        """Simulated board: a run's minimum times on the true plant, with the controller's preview."""
+        simulator = getattr(self.board, "simulator", None)
+        if simulator is None:
+            return None  # a real chip: the controller's model (RunSettings.limits_model)
+        from .mpc.controller import MpcController
+        from .pcr.limits_basis import true_plant_basis
+
+        if isinstance(ctl, MpcController):  # it sees `horizon` samples of the program ahead
+            preview, hold_tol = int(ctl.settings.horizon), float(ctl.settings.hold_tol_c)
+        else:
+            preview, hold_tol = 0, 0.01
+        return true_plant_basis(simulator.config, self.v_max, self.dt_s, preview, hold_tol)
 
     def _heater_resistance(self, temperature_c: np.ndarray) -> np.ndarray:
         """The Pt film is the heater too: its resistance at each temperature (calibration's CVD)."""

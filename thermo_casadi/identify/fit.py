@@ -15,6 +15,7 @@ from ..errors import IdentificationError
 from ..lm import LMOptions, levenberg_marquardt
 from ..model import HammersteinModel, Structure
 from ..model.discretize import squarings_for
+from ..model.film import Film, film_from_columns
 from .data import Experiment, check_dataset, check_experiments
 from .diagnose import (
     bound_hits,
@@ -214,6 +215,7 @@ def fit(
         name=name,
         source=f"identified by thermo_casadi ({report.solver}, output error) from "
         f"{', '.join(e.name for e in experiments)}",
+        film=_film(structure, experiments),
     )
     x0s = _initial_states(problem, phi)
     traces = [
@@ -270,6 +272,21 @@ def fit(
     )
 
 
+def _film(structure: Structure, experiments: Sequence[Experiment]) -> Film | None:
+    """The film law of a power model, from the records' ``film_ohm`` and temperature columns."""
+    if structure.input != "power":
+        return None
+    have = [e for e in experiments if e.film_ohm is not None]
+    if not have:
+        raise IdentificationError(
+            f"{experiments[0].name}: input: power needs a film_ohm column (the film resistance per "
+            "sample) to learn the film's R(T); record the dataset with this version of thermo-casadi"
+        )
+    t = np.concatenate([e.temperature_c for e in have])
+    r = np.concatenate([e.film_ohm for e in have])
+    return film_from_columns(t, r)
+
+
 def simulate_experiment(
     model: HammersteinModel, experiment: Experiment, initial_state: str
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -292,11 +309,11 @@ def simulate_experiment(
         x0 = phi[-n:]
     else:
         x0 = (
-            model.steady_state(experiment.voltage_v[0])
+            model.steady_state(experiment.drive(model.structure.input)[0])
             if initial_state == "steady"
             else np.zeros(model.structure.n)
         )
-    sim = model.replace(dt_s=experiment.dt_s).simulate(experiment.voltage_v, x0=x0)
+    sim = model.replace(dt_s=experiment.dt_s).simulate(experiment.drive(model.structure.input), x0=x0)
     return sim.temperature_c, np.asarray(x0)
 
 
@@ -344,7 +361,13 @@ def linear_inputs(structure: Structure, experiments: Sequence[Experiment]) -> li
     no delay), so that the built functions do not depend on ``input`` or ``delay``.
     """
     return [
-        Experiment(e.name, e.t_s, structure.delayed(structure.u_of_v(e.voltage_v)), e.temperature_c, e.dt_s)
+        Experiment(
+            e.name,
+            e.t_s,
+            structure.delayed(structure.u_of_v(e.drive(structure.input))),
+            e.temperature_c,
+            e.dt_s,
+        )
         for e in experiments
     ]
 
@@ -443,7 +466,7 @@ def _start(structure: Structure, experiments: Sequence[Experiment], opt: FitOpti
         return theta, float(amb), {"method": "given"}
     mode = "steady" if opt.initial_state == "estimate" else opt.initial_state
     lengths = tuple(len(e) for e in experiments)
-    v = np.concatenate([e.voltage_v for e in experiments]).reshape(1, -1)
+    v = np.concatenate([e.drive(structure.input) for e in experiments]).reshape(1, -1)
     y = np.concatenate([e.temperature_c for e in experiments])
     dt = experiments[0].dt_s
 
@@ -472,7 +495,7 @@ def _x0_start(structure, experiments, theta, amb, opt: FitOptions) -> np.ndarray
     model = HammersteinModel.from_theta(structure, theta, ambient_c=amb)
     out = []
     for e in experiments:
-        x = model.steady_state(float(e.voltage_v[0]))
+        x = model.steady_state(float(e.drive(structure.input)[0]))
         dev = float(e.temperature_c[0]) - amb
         x = x * (dev / x[-1]) if abs(x[-1]) > 1e-9 else np.r_[x[:-1], dev]
         out.append(np.where(np.isfinite(x), x, 0.0))
@@ -490,7 +513,7 @@ def _initial_states(problem: PredictionErrorProblem, phi: np.ndarray) -> list[np
             start = structure.n_params + 1 + i * n
             out.append(phi[start : start + n])
         elif problem.initial_state == "steady":
-            out.append(model.steady_state(float(e.voltage_v[0])))
+            out.append(model.steady_state(float(e.drive(structure.input)[0])))
         else:
             out.append(np.zeros(n))
     return out
