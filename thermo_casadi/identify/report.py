@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 
 from ..model import save_model
+from ..model.structure import INPUT_LABELS
 from ..plotting import new_figure, save_figure
 from ..serialize import write_json
 from .result import IdentificationResult
@@ -127,7 +128,7 @@ def plot_residual_tests(result: IdentificationResult, path: str | Path) -> Path:
     a1.set_xlabel("lag (samples)")
     a1.set_ylabel("normalised R_ee")
     a2.bar(t["cross_lags"], t["cross_correlation"], width=0.6, color="tab:orange")
-    input_name = "v^2" if result.structure.input == "v2" else "v"
+    input_name = INPUT_LABELS[result.structure.input]
     a2.set_title(
         f"residual vs input u = {input_name} ({t['cross_outside']} of {len(t['cross_lags'])} "
         f"lags outside; lags < 0: feedback)"
