@@ -209,3 +209,11 @@ def test_robust_gains_take_the_grid_point_with_the_most_chips_in_spec():
     assert weak.fraction_in_spec < strong.fraction_in_spec
     assert tuned.gains == {"kc": strong.kc, "ti_s": strong.ti_s}
     assert score_gains(tuned, chips, program, Spec(), strong.kc, strong.ti_s) == strong
+
+
+def test_a_programs_spec_is_the_base_the_command_line_overrides():
+    program = program_from_dict({**SHORT, "spec": {"max_overshoot_c": 0.5, "hold_after_s": 4}})
+    spec = parse_spec("hold=0.2", Spec(**dict(program.spec)))
+    assert spec == Spec(max_overshoot_c=0.5, max_hold_error_c=0.2, hold_after_s=4.0)
+    with pytest.raises(ConfigError, match=r"spec\.overshoot"):
+        program_from_dict({**SHORT, "spec": {"overshoot": 0.5}})

@@ -11,8 +11,6 @@ if TYPE_CHECKING:  # annotations only: the modules load when the command runs
     from ..model import HammersteinModel
 
 
-
-
 def register(sub: argparse._SubParsersAction) -> None:
     """Add the ``model`` command group."""
     parser = sub.add_parser(

@@ -60,7 +60,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--spec",
         default="",
-        help="overshoot=C,hold=C,after=S (default: the paper's overshoot=0.8,hold=0.1,after=3)",
+        help="overshoot=C,hold=C,after=S, over the program's 'spec:' (default: the paper's "
+        "overshoot=0.8,hold=0.1,after=3)",
     )
     p.add_argument(
         "--scheduler",
@@ -69,7 +70,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--workers", type=int, help="LocalCluster worker processes (default: one per core; 1 = no Dask)"
     )
-    p.add_argument("--chunk-size", type=int, help="chips per chunk (default: ~4 chunks per worker, <= 250)")
+    p.add_argument("--chunk-size", type=int, help="chips per chunk (default: 2 chunks per worker, <= 500)")
     p.add_argument("--final-hold", type=float, default=10.0, help="seconds of a final 'hold_s: 0' step (10)")
     p.add_argument(
         "--tune",
@@ -90,7 +91,7 @@ def run(args: argparse.Namespace) -> int:
     if args.spread is None and args.from_identification is None:
         raise ConfigError("robustness: give --spread FILE and / or --from-identification result.json")
     program = load_program(args.program or DEFAULT_PROGRAM)
-    spec = parse_spec(args.spec, Spec())
+    spec = parse_spec(args.spec, Spec(**dict(program.spec)))  # the program's spec, then --spec
     base = load_sim_config(args.plant) if args.plant else None
     spread = load_spread(args.spread, base) if args.spread else None
     if args.from_identification:

@@ -92,9 +92,7 @@ def linear_matrices(
     return A, B, C_aug, names + [f"q_delayed_{i + 1}" for i in range(d)]
 
 
-def to_control(
-    model: HammersteinModel, *, form: Literal["ss", "tf"] = "ss", discrete: bool = False
-) -> Any:
+def to_control(model: HammersteinModel, *, form: Literal["ss", "tf"] = "ss", discrete: bool = False) -> Any:
     """The linear part as a python-control ``StateSpace`` (or ``TransferFunction``).
 
     Parameters

@@ -34,8 +34,10 @@ from typing import Any
 from ..config import ConfigReader
 from ..errors import ConfigError
 
-PROGRAM_KEYS = ("name", "description", "hold_band_c", "limits", "stages")
+PROGRAM_KEYS = ("name", "description", "hold_band_c", "limits", "spec", "stages")
 LIMIT_KEYS = ("min_c", "max_c")
+#: What a run must meet (``thermo-casadi robustness`` judges chips by it; see docs/robustness.md).
+SPEC_KEYS = ("max_overshoot_c", "max_hold_error_c", "hold_after_s")
 STAGE_KEYS = ("name", "cycles", "steps")
 STEP_KEYS = ("name", "temperature_c", "hold_s", "ramp_c_per_s", "touchdown", "pause")
 TOUCHDOWN_KEYS = ("delta_c", "delta_s", "start_cycle", "cycles")
@@ -138,6 +140,7 @@ class Program:
     max_c: float = DEFAULT_MAX_C
     description: str = ""
     source: str | None = None
+    spec: tuple[tuple[str, float], ...] = ()  # (key, value) of SPEC_KEYS given in the file
 
     def flatten(self) -> list[FlatStep]:
         """The step sequence with cycles unrolled and touchdown applied."""
@@ -254,7 +257,7 @@ def program_to_dict(program: Program) -> dict[str, Any]:
                 d["touchdown"]["cycles"] = td.cycles
         return d
 
-    return {
+    out = {
         "name": program.name,
         "description": program.description,
         "hold_band_c": program.hold_band_c,
@@ -264,6 +267,9 @@ def program_to_dict(program: Program) -> dict[str, Any]:
             for s in program.stages
         ],
     }
+    if program.spec:
+        out["spec"] = dict(program.spec)
+    return out
 
 
 def _program(reader: ConfigReader, default_name: str) -> Program:
@@ -277,6 +283,11 @@ def _program(reader: ConfigReader, default_name: str) -> Program:
         if max_c <= min_c:
             raise limits.error("max_c", max_c, f"a number > min_c = {min_c:g}")
     band = reader.number("hold_band_c", 0.5, minimum=0.0, exclusive_minimum=True)
+    spec: tuple[tuple[str, float], ...] = ()
+    if reader.has("spec"):
+        section = reader.section("spec")
+        section.check_keys(SPEC_KEYS)
+        spec = tuple((k, section.number(k, minimum=0.0)) for k in SPEC_KEYS if section.has(k))
     raw_stages = reader.raw("stages")
     if not isinstance(raw_stages, list) or not raw_stages:
         raise reader.error("stages", raw_stages, "a non-empty list of stages")
@@ -293,6 +304,7 @@ def _program(reader: ConfigReader, default_name: str) -> Program:
         min_c=min_c,
         max_c=max_c,
         source=reader.source,
+        spec=spec,
     )
     _check_holds(program, reader)
     return program

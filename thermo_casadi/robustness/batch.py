@@ -241,7 +241,8 @@ class _Board:
         v = applied * self.sensor.volts_per_code
         v = v + self.quad * v * v
         self.plant.step(np.minimum(np.maximum(v, 0.0), self.v_max), self.dt, self.fan)
-        self._check_temperature()
+        # (the firmware checks the cutoff again after the step; the next exchange's first check sees
+        # the same temperature before anything acts on the latch, so it is done once, there)
         return adc, applied, latched
 
 

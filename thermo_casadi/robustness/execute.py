@@ -185,8 +185,12 @@ class Execution:
 
 
 def default_chunk_size(n_chips: int, workers: int) -> int:
-    """About four chunks per worker (load balance, streaming), at most 250 chips per chunk."""
-    return max(1, min(250, math.ceil(n_chips / max(1, 4 * workers))))
+    """Two chunks per worker (streaming, some balance), at most 500 chips per chunk.
+
+    A sample of a batch costs a fixed ~100 numpy calls however many chips it
+    holds, so big chunks are cheaper per chip.
+    """
+    return max(1, min(500, math.ceil(n_chips / max(1, 2 * workers))))
 
 
 def dask_available() -> bool:

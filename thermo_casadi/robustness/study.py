@@ -47,7 +47,7 @@ class StudySettings:
     workers
         LocalCluster worker processes (default: one per core; 1 runs here, without Dask).
     chunk_size
-        Chips per chunk (default: about four chunks per worker, at most 250).
+        Chips per chunk (default: two chunks per worker, at most 500).
     plots
         Write ``robustness.png``.
     """
