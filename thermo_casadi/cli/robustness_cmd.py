@@ -5,17 +5,12 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from ..board.simconfig import load_sim_config
 from ..errors import ConfigError
-from ..model import load_model
-from ..pcr.program import load_program
-from ..robustness.controller import resolve_controller
-from ..robustness.evaluate import Spec, parse_spec
-from ..robustness.execute import SCHEDULER_ENV
-from ..robustness.spread import batch_from_identification, batch_from_spread, load_fitted_model, load_spread
-from ..robustness.study import StudySettings, run_study
 
-DEFAULT_PROGRAM = Path(__file__).resolve().parents[2] / "configs" / "pcr" / "paper_fig10.yaml"
+#: The program when none is given (a shipped config, found by name).
+DEFAULT_PROGRAM = "paper_fig10"
+#: As ``robustness.execute.SCHEDULER_ENV`` (not imported: ``--help`` loads nothing heavy).
+SCHEDULER_ENV = "DASK_SCHEDULER_ADDRESS"
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -29,7 +24,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "robustness.png and worst_plant.yaml (replay it with: run --plant worst_plant.yaml).",
     )
     p.add_argument(
-        "--program", type=Path, default=None, help="PCR program YAML (default configs/pcr/paper_fig10.yaml)"
+        "--program", type=Path, default=None, help="PCR program YAML or shipped name (default paper_fig10)"
     )
     p.add_argument(
         "--controller",
@@ -86,6 +81,19 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Draw the batch, run it, write the folder; exit 0 (the fraction in spec is reported, not judged)."""
+    from ..board.simconfig import load_sim_config
+    from ..model import load_model
+    from ..pcr.program import load_program
+    from ..robustness.controller import resolve_controller
+    from ..robustness.evaluate import Spec, parse_spec
+    from ..robustness.spread import (
+        batch_from_identification,
+        batch_from_spread,
+        load_fitted_model,
+        load_spread,
+    )
+    from ..robustness.study import StudySettings, run_study
+
     if args.samples < 1:
         raise ConfigError(f"--samples = {args.samples}: expected an integer >= 1")
     if args.spread is None and args.from_identification is None:
@@ -126,6 +134,7 @@ def run(args: argparse.Namespace) -> int:
 
 def _tune(args: argparse.Namespace, recipe, program, spec, spread, base):
     """Robust gains on a training batch independent of the study's (seed + 1); writes tuned_gains.json."""
+    from ..robustness.spread import batch_from_identification, batch_from_spread, load_fitted_model
     from ..robustness.tuning import robust_gains, write_gains_file
 
     if args.tune_samples < 1:
