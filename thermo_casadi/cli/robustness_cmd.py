@@ -6,11 +6,10 @@ import argparse
 from pathlib import Path
 
 from ..errors import ConfigError
+from .choices import SCHEDULER_ENV
 
 #: The program when none is given (a shipped config, found by name).
 DEFAULT_PROGRAM = "paper_fig10"
-#: As ``robustness.execute.SCHEDULER_ENV`` (not imported: ``--help`` loads nothing heavy).
-SCHEDULER_ENV = "DASK_SCHEDULER_ADDRESS"
 
 
 def register(sub: argparse._SubParsersAction) -> None:
