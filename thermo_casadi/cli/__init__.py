@@ -2,8 +2,9 @@
 
 Each sub-command lives in its own module with a ``register(subparsers)``
 function that adds its parser and sets ``func``; this file only assembles them.
-Errors the user can fix (:class:`ThermoCasadiError`) print one clear line and
-exit with status 2; nothing else is caught.
+Errors the user can fix (:class:`ThermoCasadiError`, and a value the
+parser refuses, see :mod:`.values`) print one clear line and exit with
+status 2; nothing else is caught.
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ from . import (
     run_cmd,
     tune_cmd,
 )
+from .values import OneLineParser
 
 #: Modules that contribute sub-commands, in the order ``--help`` lists them.
 COMMAND_MODULES = [
@@ -64,7 +66,7 @@ class _VersionAction(argparse.Action):
 
 def build_parser() -> argparse.ArgumentParser:
     """The full argument parser (exposed for tests and documentation)."""
-    parser = argparse.ArgumentParser(
+    parser = OneLineParser(
         prog="thermo-casadi",
         description="Model, identify, tune and run fast thermal microsystems on CasADi.",
     )
@@ -79,7 +81,12 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``thermo-casadi``; returns the process exit status."""
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:
+        if not exc.code:  # --help and --version end the process as argparse means them to
+            raise
+        return int(exc.code)  # a value the parser refused: its one line is printed, status 2
     try:
         return int(args.func(args) or 0)
     except SafetyTrip as exc:

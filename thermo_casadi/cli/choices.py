@@ -31,12 +31,17 @@ INITIAL_STATES: tuple[str, ...] = ("zero", "steady", "estimate")
 #: ``identify --resample`` (``identify.search_run.RESAMPLE_CHOICES``).
 RESAMPLE_CHOICES: tuple[str, ...] = ("auto", "none", "linear", "zoh")
 
+#: ``run --max-c`` (``runtime.safety``): the host trip limit's ceiling and its default, in C.
+MAX_HOST_LIMIT_C = 160.0
+DEFAULT_HOST_LIMIT_C = 105.0
 #: ``robustness --scheduler`` default: the environment variable (``robustness.execute.SCHEDULER_ENV``).
 SCHEDULER_ENV = "DASK_SCHEDULER_ADDRESS"
 
 #: (name here, module, name there): what the drift test compares.
 SOURCES: tuple[tuple[str, str, str], ...] = (
     ("CLOCKS", "thermo_casadi.board.clock", "CLOCKS"),
+    ("MAX_HOST_LIMIT_C", "thermo_casadi.runtime.safety", "MAX_HOST_LIMIT_C"),
+    ("DEFAULT_HOST_LIMIT_C", "thermo_casadi.runtime.safety", "DEFAULT_MAX_TEMPERATURE_C"),
     ("DEFAULT_CLOCK", "thermo_casadi.board.clock", "DEFAULT_CLOCK"),
     ("CONTROLLERS", "thermo_casadi.runtime.prepare", "CONTROLLERS"),
     ("PI_PRESETS", "thermo_casadi.control.presets", "CONTROLLER_NAMES"),

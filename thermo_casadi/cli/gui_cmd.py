@@ -7,6 +7,7 @@ import os
 from pathlib import Path
 
 from ..errors import ThermoCasadiError
+from . import values
 from .options import add_clock_option
 
 
@@ -25,20 +26,20 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--faults", type=Path, help="sim only: faults file")
     p.add_argument("--program", type=Path, help="PCR program to load (default: hold 55 C)")
     p.add_argument("--model", type=Path, help="model for the controllers (default: paper model 4)")
-    p.add_argument("--out", type=Path, default=Path("out/gui"), help="run folders go here (out/gui)")
+    p.add_argument("--out", type=values.folder, default=Path("out/gui"), help="run folders go here (out/gui)")
     # the one exception to the lock-step default: a window is there to be watched
     add_clock_option(p, default="realtime", what="sim")
     p.add_argument("--autostart", action="store_true", help="start the schedule when the window opens")
     p.add_argument("--screenshot", type=Path, help="save a PNG of the window after --screenshot-after s")
     p.add_argument(
         "--screenshot-after",
-        type=float,
+        type=values.seconds,
         default=5.0,
         help="seconds, from the start of the run with --autostart (5)",
     )
     p.add_argument(
         "--quit-after",
-        type=float,
+        type=values.positive_seconds,
         help="close the window after this many seconds (counted the same; after the screenshot)",
     )
     p.add_argument("--no-dialogs", action="store_true", help="no message boxes (for automation)")

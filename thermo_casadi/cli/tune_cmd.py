@@ -12,6 +12,7 @@ from .choices import DISCRETISATIONS, TUNE_SOLVERS
 if TYPE_CHECKING:  # annotations only: the modules load when the command runs
     from ..control.tuning import SweepPoint, TuneOptions
     from ..model import HammersteinModel
+from . import values
 
 TUNE_KEYS = (
     "model",
@@ -38,28 +39,41 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("config", nargs="?", type=Path, help="tune YAML (keys: " + ", ".join(TUNE_KEYS) + ")")
     p.add_argument("--model", type=Path, help="model YAML (default: paper model 4)")
-    p.add_argument("--tau", type=float, help="desired time constant tau in s (default 0.2)")
-    p.add_argument("--dt", type=float, help="sample time in s (default: the model's, 0.055)")
-    p.add_argument("--horizon", type=float, help="ITSE horizon in s (default 1.25: reproduces the paper)")
+    p.add_argument("--tau", type=values.positive_seconds, help="desired time constant tau in s (default 0.2)")
+    p.add_argument(
+        "--dt", type=values.positive_seconds, help="sample time in s (default: the model's, 0.055)"
+    )
+    p.add_argument(
+        "--horizon",
+        type=values.positive_seconds,
+        help="ITSE horizon in s (default 1.25: reproduces the paper)",
+    )
     p.add_argument("--discretisation", choices=DISCRETISATIONS, help="integral updated before/after output")
     p.add_argument("--solver", choices=TUNE_SOLVERS, help="lm (default) or ipopt")
     p.add_argument("--start", nargs=2, type=float, metavar=("KC", "TI"), help="initial guess (0.1 0.5)")
     p.add_argument(
-        "--sweep-tau", nargs="+", type=float, metavar="TAU", help="also tune these taus: tradeoff.json/png"
+        "--sweep-tau",
+        nargs="+",
+        type=values.positive_seconds,
+        metavar="TAU",
+        help="also tune these taus: tradeoff.json/png",
     )
     p.add_argument(
         "--sweep-horizon",
         nargs="+",
-        type=float,
+        type=values.positive_seconds,
         metavar="H",
         help="also tune these horizons: horizon.json/png",
     )
-    p.add_argument("--out", type=Path, default=Path("out/tune"), help="output folder (default out/tune)")
+    p.add_argument(
+        "--out", type=values.folder, default=Path("out/tune"), help="output folder (default out/tune)"
+    )
     p.set_defaults(func=run)
 
 
 def _options(args: argparse.Namespace) -> tuple[HammersteinModel, Path | None, TuneOptions, dict[str, Any]]:
     from ..config import ConfigReader
+    from ..control.checks import check_model_for_control
     from ..control.pi import DISCRETISATIONS
     from ..control.tuning import SOLVERS, TuneOptions
     from ..model import default_model, load_model
@@ -68,6 +82,7 @@ def _options(args: argparse.Namespace) -> tuple[HammersteinModel, Path | None, T
     reader.check_keys(TUNE_KEYS)
     model_path = args.model or reader.path("model", None)
     model = load_model(model_path) if model_path else default_model()
+    check_model_for_control(model, str(model_path or ""))
     fields: dict[str, Any] = {
         "tau_s": reader.number("tau_s", 0.2, minimum=0, exclusive_minimum=True),
         "dt_s": reader.number("dt_s", model.dt_s, minimum=0, exclusive_minimum=True),
@@ -98,9 +113,9 @@ def _options(args: argparse.Namespace) -> tuple[HammersteinModel, Path | None, T
         "horizon": args.sweep_horizon
         or (reader.number_list("sweep_horizon_s") if reader.has("sweep_horizon_s") else None),
     }
-    for name, values in sweeps.items():
-        if values is not None and (not values or min(values) <= 0):
-            raise ConfigError(f"sweep of {name} = {values!r}: expected a list of numbers > 0")
+    for name, listed in sweeps.items():
+        if listed is not None and (not listed or min(listed) <= 0):
+            raise ConfigError(f"sweep of {name} = {listed!r}: expected a list of numbers > 0")
     return model, model_path, TuneOptions(**fields), sweeps
 
 

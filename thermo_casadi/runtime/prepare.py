@@ -29,6 +29,7 @@ from pathlib import Path
 from typing import Any
 
 from ..config import ConfigReader
+from ..control.checks import check_closed_loop, check_model_for_control, simulate_check
 from ..control.codegen import announce_fallback, build_and_load, load_controller
 from ..control.gainsfile import read_gains_json
 from ..control.law import ControlLaw, ControllerOptions, Gains, build_controller
@@ -160,8 +161,14 @@ def prepare_controller(
     law: str | None = None,
     model: HammersteinModel | None = None,
     v_max: float = 3.5,
+    force: bool = False,
 ) -> PreparedController:
     """Build, generate, compile and load the controller a user asked for.
+
+    The model must be stable (:func:`~thermo_casadi.control.checks.check_model_for_control`)
+    and gains from a file must give a closed loop on it that overshoots by no
+    more than half a step and calms down
+    (:func:`~thermo_casadi.control.checks.check_closed_loop`) unless ``force``.
 
     Parameters
     ----------
@@ -176,11 +183,14 @@ def prepare_controller(
         Model for the law (default: the model in ``gains.json``, else paper model 4).
     v_max
         Heater limit in V (the board's).
+    force
+        Run gains that fail the closed-loop check (``run --force``).
 
     Raises
     ------
     ConfigError
-        Unknown name, unreadable gains file or codegen folder.
+        Unknown name, unreadable gains file or codegen folder, an unstable model, gains
+        refused by the closed-loop check.
     """
     name, path = parse_controller_spec(spec)
     if law is not None:
@@ -190,29 +200,54 @@ def prepare_controller(
         name = law
     workdir = Path(workdir)
     if path is not None and path.is_dir():
-        return _from_codegen_dir(path)
+        return _from_codegen_dir(path, force)
     spec = path
     if name == "mpc":
         return _mpc(spec, workdir, model, v_max)
     if spec is not None:
         gains, gains_model = read_gains(Path(spec))
+        check_model_for_control(model or gains_model or default_model(), "" if model else str(spec))
         model = model or gains_model or default_model()
         source = {"gains_file": str(spec)}
     else:
         model = model or default_model()
+        check_model_for_control(model)
         gains = paper_tuned_gains(model)
         source = {"gains_file": None, "tuned": "ITSE, tau 0.2 s, horizon 1.25 s, integral before output"}
     controller = build_named(name, model, gains, v_max)
+    if spec is not None:
+        source["closed_loop_check"] = _loop_check(controller, str(spec), force)
     return compile_prepared(controller, workdir, name, source)
+
+
+def _loop_check(controller: ControlLaw, where: str, force: bool) -> dict[str, Any]:
+    """The closed-loop check of gains from a file; ``force`` records a failure instead of raising."""
+    try:
+        check = check_closed_loop(controller, where)
+    except ConfigError as exc:
+        if not force:
+            raise
+        warnings.warn(f"{exc} -- running anyway (--force)", RuntimeWarning, stacklevel=3)
+        check = simulate_check(controller)
+    return {
+        "worst_overshoot_fraction": check.worst_overshoot_fraction,
+        "worst_step_c": list(check.worst_step),
+        "settled": check.settled,
+        "passed": check.ok,
+        "forced": force and not check.ok,
+    }
 
 
 def _mpc(
     spec: str | Path | None, workdir: Path, model: HammersteinModel | None, v_max: float
 ) -> PreparedController:
     """The model predictive controller on ``model`` (or the one in ``gains.json``), QP compiled to C."""
+    where = ""
     if model is None and spec is not None:
         _, model = read_gains(Path(spec))
+        where = str(spec)
     model = model or default_model()
+    check_model_for_control(model, where)
     with warnings.catch_warnings():
         warnings.simplefilter("always")
         mpc = MpcController(
@@ -231,7 +266,7 @@ def read_gains(path: Path) -> tuple[Gains, HammersteinModel | None]:
     return Gains(float(data["kc"]), float(data["ti_s"])), model
 
 
-def _from_codegen_dir(folder: Path) -> PreparedController:
+def _from_codegen_dir(folder: Path, force: bool = False) -> PreparedController:
     """Load a codegen folder and rebuild the controller it was generated from."""
     manifest_path = folder / "codegen.json"
     try:
@@ -248,7 +283,9 @@ def _from_codegen_dir(folder: Path) -> PreparedController:
         raise ConfigError(f"{manifest_path}: incomplete or unreadable ({exc})") from None
     # the rebuilt controller gives the layout (kind, parameter and state names, model); the
     # numbers the library runs with are the manifest's (linear_v's gains there are already in V/C)
+    check_model_for_control(model, str(manifest_path))
     controller = build_controller(model, gains, v_max, options)
+    loop_check = _loop_check(controller, str(manifest_path), force)
     with warnings.catch_warnings():
         warnings.simplefilter("always")
         law = load_controller(folder, fallback=controller)
@@ -263,6 +300,7 @@ def _from_codegen_dir(folder: Path) -> PreparedController:
         "model": manifest["model"],
         "backend": backend,
         "codegen_dir": str(folder),
+        "closed_loop_check": loop_check,
     }
     loop = PiController(law, controller, options.name, params=manifest.get("params"))
     return PreparedController(loop, description)
