@@ -29,6 +29,7 @@ from . import __version__
 from .board.driver import DEFAULT_BAUDRATE, Board, open_board
 from .model import HammersteinModel
 from .pcr.program import Program
+from .pcr.runfolder import RunFolderLock, new_run_folder
 from .pcr.runner import RunResult, RunSettings, run_program
 from .pcr.sequencer import ProgramSequencer
 from .plant.platinum import cvd_resistance
@@ -66,6 +67,7 @@ class Session:
         self.realtime = realtime
         self.description = description
         self.loop: ControlLoop | None = None
+        self._safety_from = "defaults"
 
     @classmethod
     def open(
@@ -137,6 +139,7 @@ class Session:
         law: str | None = None,
         model: HammersteinModel | None = None,
         workdir: str | Path | None = None,
+        force: bool = False,
     ) -> PreparedController:
         """Build and compile a controller for this board (see :func:`prepare_controller`).
 
@@ -158,7 +161,7 @@ class Session:
         workdir = Path(workdir) if workdir else Path(tempfile.mkdtemp(prefix="thermo_casadi_codegen_"))
         if model is not None and abs(model.dt_s - self.dt_s) > 1e-12:
             model = model.replace(dt_s=self.dt_s)
-        return prepare_controller(controller, workdir, law=law, model=model, v_max=self.v_max)
+        return prepare_controller(controller, workdir, law=law, model=model, v_max=self.v_max, force=force)
 
     def run(
         self,
@@ -167,15 +170,22 @@ class Session:
         *,
         law: str | None = None,
         model: HammersteinModel | None = None,
-        out_dir: str | Path = "out/run",
+        out_dir: str | Path | None = None,
         final_hold_s: float | None = 10.0,
         fan_policy: str = "always_on",
         safety: SafetyLimits | None = None,
         on_sample: Callable[[Sample], None] | None = None,
         sequencer: ProgramSequencer | None = None,
         report_limits: bool = True,
+        force: bool = False,
+        safety_from: str | None = None,
+        allow_targets_over_limit: bool = False,
     ) -> RunResult:
         """Run ``program`` and write the run folder ``out_dir``.
+
+        The program's targets are checked against the host limits before
+        anything else, and the folder is locked for the run (see
+        :class:`~thermo_casadi.pcr.runfolder.RunFolderLock`).
 
         Parameters
         ----------
@@ -190,13 +200,13 @@ class Session:
         model
             Model for a controller built here (default: paper model 4).
         out_dir
-            Run folder.
+            Run folder (default: a new ``out/runs/<UTC time>_<program name>``).
         final_hold_s
             How long to hold a final ``hold_s: 0`` step (``None``: until stopped).
         fan_policy
             ``always_on``, ``cooling`` or ``off``.
         safety
-            Host interlock limits.
+            Host interlock limits (default: the program's ``limits:``).
         on_sample
             Called after every sample (progress, GUI).
         sequencer
@@ -204,12 +214,69 @@ class Session:
         report_limits
             Compare each transition's settling time with the minimum time the
             controller's model allows (``min_time_s``, ``time_ratio`` in metrics.json).
+        force
+            Run gains that fail the closed-loop check (see :func:`prepare_controller`).
+        safety_from
+            Where ``safety`` came from (``"--max-c"``), recorded in run.yaml and named in messages.
+        allow_targets_over_limit
+            Skip the check of the targets against the trip limit: only to test
+            the over-temperature interlock itself.
+
+        Raises
+        ------
+        ConfigError
+            A target at or above the host trip limit, a folder another run
+            holds, or a model / gains refused by the checks.
         """
-        out = Path(out_dir)
+        if safety is not None:
+            origin = safety_from or "caller"
+        else:
+            safety = program.safety
+            origin = "program limits" if program.safety != SafetyLimits() else "defaults"
+        if not allow_targets_over_limit:
+            program.check_against(safety, safety_from)  # before anything is switched on
+        self._safety_from = origin
+        out = Path(out_dir) if out_dir is not None else new_run_folder(program.name)
+        lock = RunFolderLock(out)
+        lock.acquire()  # one writer per folder, from the code generation on
+        try:
+            return self._prepare_and_run(
+                program,
+                controller,
+                law,
+                model,
+                out,
+                final_hold_s,
+                fan_policy,
+                safety,
+                on_sample,
+                sequencer,
+                report_limits,
+                force,
+            )
+        finally:
+            lock.release()
+
+    def _prepare_and_run(
+        self,
+        program: Program,
+        controller: PreparedController | str | Path | None,
+        law: str,
+        model: HammersteinModel | None,
+        out: Path,
+        final_hold_s: float | None,
+        fan_policy: str,
+        safety: SafetyLimits,
+        on_sample: Callable[[Sample], None] | None,
+        sequencer: ProgramSequencer | None,
+        report_limits: bool,
+        force: bool,
+    ) -> RunResult:
+        """The body of :meth:`run`, with the folder locked."""
         prepared = (
             controller
             if isinstance(controller, PreparedController)
-            else self.prepare(controller, law=law, model=model, workdir=out / "codegen")
+            else self.prepare(controller, law=law, model=model, workdir=out / "codegen", force=force)
         )
         ctl = prepared.controller
         settings = RunSettings(
@@ -218,9 +285,10 @@ class Session:
             realtime=self.realtime,
             fan_policy=fan_policy,  # type: ignore[arg-type]
             final_hold_s=final_hold_s,
-            safety=safety or SafetyLimits(),
+            safety=safety,
             heater_resistance_ohm=self._heater_resistance,
             limits_model=ctl.model if report_limits else None,
+            limits_basis=self._limits_basis(ctl) if report_limits else None,
         )
         if not self.realtime:
             self.board.configure_watchdog(LOCKSTEP_WATCHDOG_S)
@@ -235,6 +303,7 @@ class Session:
                 **self.description,
                 "controller": prepared.description,
                 "software_version": __version__,
+                "safety_limits": {"from": self._safety_from, **vars(safety)},
             },
             on_sample=on_sample,
             sequencer=sequencer,
@@ -242,6 +311,20 @@ class Session:
             loop_hook=self._keep_loop,
         )
         return result
+
+    def _limits_basis(self, ctl: Any) -> Any:
+        """Simulated board: a run's minimum times on the true plant, with the controller's preview."""
+        simulator = getattr(self.board, "simulator", None)
+        if simulator is None:
+            return None  # a real chip: the controller's model (RunSettings.limits_model)
+        from .mpc.controller import MpcController
+        from .pcr.limits_basis import true_plant_basis
+
+        if isinstance(ctl, MpcController):  # it sees `horizon` samples of the program ahead
+            preview, hold_tol = int(ctl.settings.horizon), float(ctl.settings.hold_tol_c)
+        else:
+            preview, hold_tol = 0, 0.01
+        return true_plant_basis(simulator.config, self.v_max, self.dt_s, preview, hold_tol)
 
     def _heater_resistance(self, temperature_c: np.ndarray) -> np.ndarray:
         """The Pt film is the heater too: its resistance at each temperature (calibration's CVD)."""

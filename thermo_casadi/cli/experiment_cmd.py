@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from ..errors import SafetyTrip
+from . import values
 from .board_cmd import add_device_options, baudrate_kwargs
 
 if TYPE_CHECKING:  # annotations only: the modules load when the command runs
@@ -29,8 +30,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("config", type=Path, help="experiment YAML")
     add_device_options(p)
-    p.add_argument("--watchdog", type=float, default=0.5, help="board watchdog timeout in s (0.5)")
-    p.add_argument("--out", type=Path, help="output folder (default: out/experiments/NAME)")
+    p.add_argument(
+        "--watchdog",
+        type=values.watchdog_seconds,
+        default=0.5,
+        help="board watchdog timeout in s (0.01 .. 65.535; 0.5)",
+    )
+    p.add_argument("--out", type=values.folder, help="output folder (default: out/experiments/NAME)")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.set_defaults(func=_experiment)
 
@@ -82,10 +88,15 @@ def _experiment(args: argparse.Namespace) -> int:
     info["experiment"] = config.name
     info["fan_policy"] = config.fan
     write_json(csv.with_suffix(".json"), info)
+    t_range = info["temperature_c"]
+    span = (
+        f"T {t_range['min']:.2f} .. {t_range['max']:.2f} C"
+        if t_range["min"] is not None
+        else "no finite temperature (sensor at a rail)"
+    )
     print(
-        f"{config.name}: {result.stop_reason}, {result.samples} samples, T {info['temperature_c']['min']:.2f}"
-        f" .. {info['temperature_c']['max']:.2f} C; wrote {csv}, {csv.with_suffix('.yaml').name}, "
-        f"{csv.with_suffix('.json').name}, {csv.with_suffix('.png').name}"
+        f"{config.name}: {result.stop_reason}, {result.samples} samples, {span}; wrote {csv}, "
+        f"{csv.with_suffix('.yaml').name}, {csv.with_suffix('.json').name}, {csv.with_suffix('.png').name}"
         if result.samples
         else f"{config.name}: {result.stop_reason}, no samples"
     )
@@ -95,8 +106,9 @@ def _experiment(args: argparse.Namespace) -> int:
         print("thermo-casadi: interrupted; heater off, data saved", file=sys.stderr)
         return 130
     if result.stop_reason in SAFETY_STOPS:
+        detail = f"{result.stop_detail}; " if result.stop_detail else ""
         raise SafetyTrip(
-            result.stop_reason, f"after {result.samples} samples; heater off, data saved in {csv}"
+            result.stop_reason, f"{detail}after {result.samples} samples; heater off, data saved in {csv}"
         )
     return 0
 

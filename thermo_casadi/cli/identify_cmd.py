@@ -11,6 +11,7 @@ from .choices import IDENTIFY_SOLVERS, INITIAL_STATES, RESAMPLE_CHOICES
 
 if TYPE_CHECKING:  # annotations only: the modules load when the command runs
     from ..identify.job import Job, ModelSpec
+from . import values
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -124,7 +125,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         metavar="C|estimate",
         help="fixed baseline in C, or 'estimate' (default)",
     )
-    p.add_argument("--out", type=Path, help="output folder (default: out/identify/<job name>)")
+    p.add_argument("--out", type=values.folder, help="output folder (default: out/identify/<job name>)")
     p.add_argument(
         "--jit",
         action="store_true",
