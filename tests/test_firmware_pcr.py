@@ -24,10 +24,13 @@ def test_paper_fig10_on_the_firmware_meets_the_simulated_boards_metrics(
         assert "completed" in capsys.readouterr().out
         metrics[device] = json.loads((out / "metrics.json").read_text())
     sim, fw = metrics["sim"]["run"], metrics["fw"]["run"]
-    assert fw["samples"] == sim["samples"] and fw["transitions"] == sim["transitions"]
     # same plant, same seed; the firmware's ADC converts once per sample, the Python board draws
-    # its noise per reply, so the runs differ by the 0.02 C sensor noise, not by behaviour
+    # its noise per reply, so the runs differ by the 0.02 C sensor noise, not by behaviour. A hold
+    # starts when the chip enters the hold-start band, so that noise can move a hold by a sample
+    # or two (1,381 against 1,382 samples was seen) without any difference in behaviour.
     noise = 0.02
+    assert fw["transitions"] == sim["transitions"]
+    assert abs(fw["samples"] - sim["samples"]) <= fw["transitions"]
     assert fw["worst_overshoot_c"] == pytest.approx(sim["worst_overshoot_c"], abs=4 * noise)
     assert fw["worst_error_after_s_c"] == pytest.approx(sim["worst_error_after_s_c"], abs=4 * noise)
     assert fw["mean_heating_c_per_s"] == pytest.approx(sim["mean_heating_c_per_s"], rel=0.02)

@@ -134,6 +134,7 @@ class SafetyMonitor:
         self._history: deque[tuple[float, float, float]] = deque(maxlen=self._window + 1)
         self._over = 0
         self._last: float | None = None
+        self._last_board_s: float | None = None
 
     def check(
         self,
@@ -183,9 +184,15 @@ class SafetyMonitor:
                 "over_temperature",
                 f"{temperature_c:.2f} C > {lim.max_temperature_c:g} C for {self._over} samples",
             )
+        board_s = reading.board_time_s if reading is not None else None
         if self._last is not None:
-            # no debounce here: noise never moves 300 C/s, a jump that large is a fault even once
-            rate = (temperature_c - self._last) / self.dt_s
+            # no debounce here: noise never moves 300 C/s, a jump that large is a fault even once.
+            # Over the board's own elapsed time when it is longer than a sample: a host stall of
+            # 0.4 s while heating is a real 0.4 s of heating, not a 300 C/s jump.
+            elapsed_s = self.dt_s
+            if board_s is not None and self._last_board_s is not None:
+                elapsed_s = max(self.dt_s, board_s - self._last_board_s)
+            rate = (temperature_c - self._last) / elapsed_s
             if abs(rate) > lim.max_rate_c_per_s:
                 raise SafetyTrip(
                     "sensor_fault",
@@ -193,6 +200,7 @@ class SafetyMonitor:
                     f"({lim.max_rate_c_per_s:g} C/s)",
                 )
         self._last = temperature_c
+        self._last_board_s = board_s
         self._history.append((temperature_c, applied_v, setpoint_c))
         if len(self._history) > self._window:
             self._check_runaway()
@@ -222,3 +230,4 @@ class SafetyMonitor:
         self._history.clear()
         self._over = 0
         self._last = None
+        self._last_board_s = None
