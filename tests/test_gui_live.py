@@ -112,3 +112,18 @@ def test_switching_to_the_mpc_while_running(live: LiveRun) -> None:
     wait_for(lambda: live._switch.active.__class__.__name__ == "MpcController")
     wait_for(lambda: live.current_step() == 1 and abs(latest(live)["temperature_c"] - 90) < 0.3)
     assert live.status()["gains"] is None  # the MPC has no PI gains to show
+
+
+def test_an_edited_step_is_checked_against_the_programs_host_trip_limit(
+    live: LiveRun, tmp_path: Path
+) -> None:
+    program = tmp_path / "low_trip.yaml"
+    program.write_text(
+        "name: low trip\nlimits: {max_temperature_c: 90}\n"
+        "stages:\n  - name: s\n    steps:\n      - {name: a, temperature_c: 60, hold_s: 5}\n"
+    )
+    live.load_program(program)
+    live.edit_steps([(80.0, 5.0)], start=0)
+    assert live.program.safety.max_temperature_c == 90  # an edit keeps the program's host limits
+    with pytest.raises(ConfigError, match="below the host trip limit 90 C"):
+        live.edit_steps([(89.8, 5.0)], start=0)

@@ -349,7 +349,8 @@ class LiveRun:
         Raises
         ------
         ConfigError
-            Temperatures outside the program's limits or negative holds.
+            Temperatures outside the program's limits, too close to the host's
+            trip limit (``limits.max_temperature_c``), or negative holds.
         """
         steps = self.steps()
         if self.running and self.sequencer is not None and start <= self.sequencer.index:
@@ -367,11 +368,17 @@ class LiveRun:
             {
                 "name": self.program.name,
                 "hold_band_c": self.program.hold_band_c,
-                "limits": {"min_c": self.program.min_c, "max_c": self.program.max_c},
+                "limits": {
+                    "min_c": self.program.min_c,
+                    "max_c": self.program.max_c,
+                    **vars(self.program.safety),
+                },
                 "stages": [{"name": "schedule", "steps": kept + new}],
             },
             source="GUI schedule",
         )
+        # an edited target is checked against the host trip limit like a program's, before it runs
+        program.check_against(self.program.safety)
         if self.running and self.sequencer is not None:
             self.sequencer.set_steps(program.flatten()[start:])
         self.program = program
