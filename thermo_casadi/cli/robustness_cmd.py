@@ -8,7 +8,8 @@ from pathlib import Path
 from ..errors import ConfigError
 from .choices import SCHEDULER_ENV
 
-DEFAULT_PROGRAM = Path(__file__).resolve().parents[2] / "configs" / "pcr" / "paper_fig10.yaml"
+#: The program when none is given (a shipped config, found by name).
+DEFAULT_PROGRAM = "paper_fig10"
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -22,7 +23,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "robustness.png and worst_plant.yaml (replay it with: run --plant worst_plant.yaml).",
     )
     p.add_argument(
-        "--program", type=Path, default=None, help="PCR program YAML (default configs/pcr/paper_fig10.yaml)"
+        "--program", type=Path, default=None, help="PCR program YAML or shipped name (default paper_fig10)"
     )
     p.add_argument(
         "--controller",
@@ -53,7 +54,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--spec",
         default="",
-        help="overshoot=C,hold=C,after=S (default: the paper's overshoot=0.8,hold=0.1,after=3)",
+        help="overshoot=C,hold=C,after=S, over the program's 'spec:' (default: the paper's "
+        "overshoot=0.8,hold=0.1,after=3)",
     )
     p.add_argument(
         "--scheduler",
@@ -62,7 +64,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--workers", type=int, help="LocalCluster worker processes (default: one per core; 1 = no Dask)"
     )
-    p.add_argument("--chunk-size", type=int, help="chips per chunk (default: ~4 chunks per worker, <= 250)")
+    p.add_argument("--chunk-size", type=int, help="chips per chunk (default: 2 chunks per worker, <= 500)")
     p.add_argument("--final-hold", type=float, default=10.0, help="seconds of a final 'hold_s: 0' step (10)")
     p.add_argument(
         "--tune",
@@ -96,7 +98,7 @@ def run(args: argparse.Namespace) -> int:
     if args.spread is None and args.from_identification is None:
         raise ConfigError("robustness: give --spread FILE and / or --from-identification result.json")
     program = load_program(args.program or DEFAULT_PROGRAM)
-    spec = parse_spec(args.spec, Spec())
+    spec = parse_spec(args.spec, Spec(**dict(program.spec)))  # the program's spec, then --spec
     base = load_sim_config(args.plant) if args.plant else None
     spread = load_spread(args.spread, base) if args.spread else None
     if args.from_identification:

@@ -35,9 +35,11 @@ from ..config import ConfigReader
 from ..errors import ConfigError
 from ..runtime.safety import SAFETY_KEYS, SafetyLimits
 
-PROGRAM_KEYS = ("name", "description", "hold_band_c", "limits", "stages")
+PROGRAM_KEYS = ("name", "description", "hold_band_c", "limits", "spec", "stages")
 #: ``limits:``: the set-point range, and the host interlocks (see :mod:`thermo_casadi.runtime.safety`).
 LIMIT_KEYS = ("min_c", "max_c", *SAFETY_KEYS)
+#: What a run must meet (``thermo-casadi robustness`` judges chips by it; see docs/robustness.md).
+SPEC_KEYS = ("max_overshoot_c", "max_hold_error_c", "hold_after_s")
 STAGE_KEYS = ("name", "cycles", "steps")
 STEP_KEYS = ("name", "temperature_c", "hold_s", "ramp_c_per_s", "touchdown", "pause")
 TOUCHDOWN_KEYS = ("delta_c", "delta_s", "start_cycle", "cycles")
@@ -140,6 +142,7 @@ class Program:
     max_c: float = DEFAULT_MAX_C
     description: str = ""
     source: str | None = None
+    spec: tuple[tuple[str, float], ...] = ()  # (key, value) of SPEC_KEYS given in the file
     safety: SafetyLimits = field(default_factory=SafetyLimits)
 
     def check_against(self, safety: SafetyLimits, option: str | None = None) -> None:
@@ -288,7 +291,7 @@ def program_to_dict(program: Program) -> dict[str, Any]:
                 d["touchdown"]["cycles"] = td.cycles
         return d
 
-    return {
+    out = {
         "name": program.name,
         "description": program.description,
         "hold_band_c": program.hold_band_c,
@@ -298,6 +301,9 @@ def program_to_dict(program: Program) -> dict[str, Any]:
             for s in program.stages
         ],
     }
+    if program.spec:
+        out["spec"] = dict(program.spec)
+    return out
 
 
 def _program(reader: ConfigReader, default_name: str) -> Program:
@@ -314,6 +320,11 @@ def _program(reader: ConfigReader, default_name: str) -> Program:
     else:
         safety = SafetyLimits()
     band = reader.number("hold_band_c", 0.5, minimum=0.0, exclusive_minimum=True)
+    spec: tuple[tuple[str, float], ...] = ()
+    if reader.has("spec"):
+        section = reader.section("spec")
+        section.check_keys(SPEC_KEYS)
+        spec = tuple((k, section.number(k, minimum=0.0)) for k in SPEC_KEYS if section.has(k))
     raw_stages = reader.raw("stages")
     if not isinstance(raw_stages, list) or not raw_stages:
         raise reader.error("stages", raw_stages, "a non-empty list of stages")
@@ -330,6 +341,7 @@ def _program(reader: ConfigReader, default_name: str) -> Program:
         min_c=min_c,
         max_c=max_c,
         source=reader.source,
+        spec=spec,
         safety=safety,
     )
     _check_holds(program, reader)
