@@ -4,13 +4,15 @@ from __future__ import annotations
 
 import sys
 
-import control
 import numpy as np
 import pytest
-import scipy.signal
 
 from thermo_casadi.errors import ConfigError, MissingDependency
 from thermo_casadi.model import HammersteinModel, Structure, paper_model
+
+# the 'interop' extra (.ci/run and the README's test command install it)
+control = pytest.importorskip("control", reason="python-control missing: pip install '.[interop]'")
+scipy_signal = pytest.importorskip("scipy.signal", reason="scipy missing: pip install '.[interop]'")
 
 #: no zero (1), input v (2), the paper's choice (4), a cubic input polynomial (5)
 MODELS = [paper_model(1), paper_model(2), paper_model(4), paper_model(5)]
@@ -41,7 +43,7 @@ def test_discretisation_is_control_c2d_and_scipy_cont2discrete(model: Hammerstei
     discrete = model.to_control(discrete=True)
     assert discrete.dt == model.dt_s and np.array_equal(discrete.A, Ad)
     A, B, C, D = model.to_scipy().A, model.to_scipy().B, model.to_scipy().C, model.to_scipy().D
-    Ad2, Bd2, *_ = scipy.signal.cont2discrete((A, B, C, D), model.dt_s, method="zoh")
+    Ad2, Bd2, *_ = scipy_signal.cont2discrete((A, B, C, D), model.dt_s, method="zoh")
     assert np.allclose(Ad2, Ad, atol=1e-13) and np.allclose(Bd2.ravel(), np.ravel(Bd), atol=1e-13)
     sd = model.to_scipy(discrete=True)
     assert sd.dt == model.dt_s and np.array_equal(sd.A, Ad)
@@ -51,7 +53,7 @@ def test_discretisation_is_control_c2d_and_scipy_cont2discrete(model: Hammerstei
 @pytest.mark.parametrize("model", MODELS, ids=lambda m: m.name)
 def test_to_scipy_keeps_poles_zeros_and_dc_gain(model: HammersteinModel) -> None:
     s = model.to_scipy()
-    zeros, poles, _ = scipy.signal.ss2zpk(s.A, s.B, s.C, s.D)
+    zeros, poles, _ = scipy_signal.ss2zpk(s.A, s.B, s.C, s.D)
     assert np.allclose(np.sort_complex(poles), np.sort_complex(model.poles()), rtol=1e-10)
     assert np.allclose(np.sort_complex(zeros), np.sort_complex(model.zeros()), rtol=1e-8)
     assert float(-(s.C @ np.linalg.solve(s.A, s.B))[0, 0]) == pytest.approx(model.dc_gain(), rel=1e-12)

@@ -117,3 +117,21 @@ def test_limits_command_writes_json_and_png(tmp_path: Path) -> None:
     assert row["continuous_band_s"] is None
     assert (tmp_path / "limits.png").stat().st_size > 10_000
     assert main(["limits", "--band", "0", "--out", str(tmp_path)]) == 2
+
+
+def test_network_plant_discretises_exactly_without_scipy() -> None:
+    # analytic ZOH of a diagonalisable A: Ad = V exp(L dt) V^-1, Bd = A^-1 (Ad - I) b
+    # (the package must not need scipy for it: scipy is not one of its dependencies)
+    import numpy as np
+
+    from thermo_casadi.model.film import Film
+    from thermo_casadi.optimal.actual import network_plant
+
+    A = np.array([[-80.0, 30.0], [20.0, -0.7]])
+    b_per_w = np.array([40.0, 0.0])
+    plant = network_plant(A, b_per_w, 25.0, Film(100.0, 3.9e-3, -5.8e-7), 3.5, 0.055, "two nodes")
+    lam, V = np.linalg.eig(A)
+    Ad = (V @ np.diag(np.exp(lam * 0.055)) @ np.linalg.inv(V)).real
+    Bd = np.linalg.solve(A, (Ad - np.eye(2)) @ (b_per_w / 1000.0))
+    assert np.allclose(plant.Ad, Ad, rtol=0, atol=1e-14)
+    assert np.allclose(plant.Bd, Bd, rtol=0, atol=1e-16)

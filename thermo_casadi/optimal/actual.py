@@ -31,10 +31,12 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
+import casadi as ca
 import numpy as np
 
 from ..errors import ThermoCasadiError
 from ..model import HammersteinModel
+from ..model.discretize import augmented_norm, squarings_for, zoh
 from ..model.film import MW_PER_W, Film
 from .grid import _lp, prediction_matrices
 
@@ -143,16 +145,14 @@ def network_plant(
     -------
     LinearPlant
     """
-    from scipy.linalg import expm
-
     n = A.shape[0]
-    M = np.zeros((n + 1, n + 1))
-    M[:n, :n] = A * dt_s
-    M[:n, n] = np.asarray(b_per_w, dtype=float) / MW_PER_W * dt_s
-    E = expm(M)
+    # the model package's exact ZOH (scipy is not a dependency of the package)
+    B = np.asarray(b_per_w, dtype=float).reshape(n, 1) / MW_PER_W
+    Ad, Bd = zoh(ca.DM(A), ca.DM(B), dt_s, squarings_for(augmented_norm(A, B, dt_s)))
     C = np.zeros(n)
     C[0] = 1.0
-    return LinearPlant(E[:n, :n], E[:n, n], C, float(ambient_c), float(dt_s), _power_bound(film, v_max), name)
+    bound = _power_bound(film, v_max)
+    return LinearPlant(np.asarray(Ad), np.asarray(Bd).ravel(), C, float(ambient_c), float(dt_s), bound, name)
 
 
 @dataclass(frozen=True)
