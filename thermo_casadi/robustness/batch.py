@@ -44,28 +44,16 @@ from ..control.law import ControlLaw
 from ..errors import ConfigError
 from ..identify.functions import JIT_OPTIONS
 from ..pcr.program import Program
-from ..runtime.loop import FAN_POLICIES, fan_wanted
+from ..runtime.loop import FAN_POLICIES, LOG_COLUMNS, fan_wanted
 from ..runtime.safety import SafetyLimits
 from .plants import BatchPlant, HammersteinBatch, NetworkBatch
 from .sequencer import BatchSequencer
 
 TWO_PI = 2.0 * math.pi  # random.TWOPI
-#: Columns of a chip's log, as in ``log.csv`` (the numeric ones).
-BATCH_COLUMNS = (
-    "t_s",
-    "setpoint_c",
-    "target_c",
-    "temperature_c",
-    "voltage_v",
-    "command_v",
-    "q",
-    "integral",
-    "saturated",
-    "adc_code",
-    "dac_code",
-    "fan",
-    "step",
-)
+#: Text columns of ``log.csv`` a batch does not keep (and ``stage`` / ``cycle``, which ``step`` implies).
+_NOT_IN_BATCH = ("stage", "cycle", "step_name", "flags", "late_ms", "record")
+#: Columns of a chip's log: ``log.csv``'s numeric ones, in its order.
+BATCH_COLUMNS = tuple(name for name in LOG_COLUMNS if name not in _NOT_IN_BATCH)
 
 
 @dataclass(frozen=True)
