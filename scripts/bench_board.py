@@ -45,7 +45,7 @@ from thermo_casadi.board import open_board, simulated
 from thermo_casadi.board.protocol import Exchange, encode
 from thermo_casadi.experiment.runner import Ticker, _pi_step
 from thermo_casadi.pcr.program import program_from_dict
-from thermo_casadi.pcr.runlog import read_run_log
+from thermo_casadi.pcr.runlog import control_samples, read_run_log
 from thermo_casadi.runtime import realtime
 from thermo_casadi.serialize import write_json
 from thermo_casadi.session import Session
@@ -175,7 +175,8 @@ def bench_run_loop(seconds: float, measures: bool, prepared, workdir: Path) -> d
             )
     finally:
         realtime.DEFAULT_SETTINGS, simulated.BOARD_THREAD_PRIORITY = saved
-    late = read_run_log(workdir / "log.csv")["late_ms"][1:]  # sample 0 has no deadline
+    # control samples only: the end / heater-off rows that close every log have no deadline
+    late = control_samples(read_run_log(workdir / "log.csv"))["late_ms"][1:]  # nor has sample 0
     return {
         "status": result.status,
         "trip": result.loop.trip_reason,
