@@ -39,16 +39,10 @@ from .data import check_dataset
 from .result import Trace
 from .stats import correlation, covariance
 
+#: The film's law R(T) = R0 (1 + A T + B T^2): measured by calibration, not estimated by default.
+FILM_LAW: tuple[str, ...] = ("R0_ohm", "A", "B")
 #: What a network job estimates by default: everything but the film's law.
-DEFAULT_FREE: tuple[str, ...] = (
-    "C1_j_per_k",
-    "C2_j_per_k",
-    "G12_w_per_k",
-    "G1a_w_per_k",
-    "G2a_w_per_k",
-    "fan_factor",
-    "ambient_c",
-)
+DEFAULT_FREE: tuple[str, ...] = tuple(k for k in NETWORK_PARAM_NAMES if k not in FILM_LAW)
 NETWORK_INITIAL_STATES: tuple[str, ...] = ("zero", "estimate")
 
 
