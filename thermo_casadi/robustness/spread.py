@@ -281,12 +281,7 @@ def batch_from_spread(spec: SpreadSpec, n: int, seed: int) -> Batch:
     for i in range(n):
         chip = _apply(spec.base, {k: float(v[i]) for k, v in columns.items()}, by_name)
         chip = chip.replace(seed=chip_seed(seed, i), name=f"{spec.base.name}_chip{i}")
-        reason = check_chip(chip, chip.v_max_v)
-        if reason is None:
-            chips.append(chip)
-            params.append({"index": i, **chip_parameters(chip)})
-        else:
-            rejected.append({"index": i, "reason": reason, "parameters": chip_parameters(chip)})
+        _admit(chip, i, chips, params, rejected)
     source = {"kind": "spread", "file": spec.source, "base_plant": spec.base.name, "spreads": spec.describe()}
     return Batch(tuple(chips), tuple(params), tuple(rejected), source)
 
@@ -404,12 +399,7 @@ def batch_from_identification(
         if extra:
             chip = _apply(chip, {k: float(v[i]) for k, v in extra.items()}, by_name)
         chip = chip.replace(seed=chip_seed(seed, i), name=f"{fitted.model.name}_draw{i}")
-        reason = check_chip(chip, chip.v_max_v)
-        if reason is None:
-            chips.append(chip)
-            params.append({"index": i, **chip_parameters(chip)})
-        else:
-            rejected.append({"index": i, "reason": reason, "parameters": chip_parameters(chip)})
+        _admit(chip, i, chips, params, rejected)
     source = {
         "kind": "identification",
         "model": fitted.model.name,
@@ -418,3 +408,13 @@ def batch_from_identification(
         "spreads": spec.describe() if spec is not None else [],
     }
     return Batch(tuple(chips), tuple(params), tuple(rejected), source)
+
+
+def _admit(chip: SimConfig, index: int, chips: list, params: list, rejected: list) -> None:
+    """Add draw ``index`` to the chips that run, or to the rejected ones with its reason."""
+    reason = check_chip(chip, chip.v_max_v)
+    if reason is None:
+        chips.append(chip)
+        params.append({"index": index, **chip_parameters(chip)})
+    else:
+        rejected.append({"index": index, "reason": reason, "parameters": chip_parameters(chip)})
