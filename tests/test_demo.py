@@ -47,6 +47,7 @@ def test_demo_end_to_end_learns_the_plant_and_meets_the_targets(tmp_path: Path, 
     side = yaml.safe_load((tmp_path / "01_experiment" / "estimation.yaml").read_text())
     assert side["name"] == "estimation.csv" and side["experiment"]["name"] == "pi_identification"
     assert "identified:" in result.text and "truth:" in result.text
+    assert "network:    not applicable" in result.text  # a Hammerstein plant has no thermal nodes
 
 
 def test_demo_command_help_and_bad_plant(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
@@ -54,3 +55,40 @@ def test_demo_command_help_and_bad_plant(tmp_path: Path, capsys: pytest.CaptureF
     bad.write_text("kind: hammerstien\n")
     assert main(["demo", "--plant", str(bad), "--out", str(tmp_path / "o")]) == 2
     assert "kind = 'hammerstien'" in capsys.readouterr().err
+
+
+def _summary(truth: dict | None, network: dict) -> dict:
+    return {
+        "plant": "paper_model4" if truth else "chip_network",
+        "identified": {
+            "structure": {"n": 2, "m": 2, "input": "v2"},
+            "params": {"a1": 2.66, "a2": 0.28},
+            "ambient_c": 25.0,
+            "poles_per_s": [-0.11, -2.55],
+            "dc_gain": 7.96,
+            "selected": "v2_m2",
+        },
+        "network": network,
+        "truth": truth,
+        "gains": {"kc": 0.21, "ti_s": 0.22, "ki": 0.95},
+        "runs": {},
+        "compare_fig10": {},
+        "wall_s": {"total": 1.0},
+    }
+
+
+def test_summary_says_the_network_fit_does_not_apply_to_a_hammerstein_plant() -> None:
+    net = {
+        "estimated": {"C1_j_per_k": 1e-3, "fan_factor": 1.02},
+        "std": {"C1_j_per_k": 1e-6, "fan_factor": 3.0},
+        "validation_rmse_c": 0.0213,
+    }
+    truth = {"params": {"a1": 2.66, "a2": 0.28}, "ambient_c": 25.0, "poles_per_s": [-0.11], "dc_gain": 7.96}
+    text = demo.format_summary(_summary(truth, net))
+    line = next(x for x in text.splitlines() if x.startswith("network:"))
+    assert "not applicable" in line and "paper_model4 is a Hammerstein model" in line
+    assert "fan_factor=" not in text and "0.0213 C" in line  # no estimates that have no truth
+    # on a network plant the estimates are printed next to the plant's values
+    text = demo.format_summary(_summary(None, {**net, "truth": {"C1_j_per_k": 9.3e-4, "fan_factor": 1.5}}))
+    line = next(x for x in text.splitlines() if x.startswith("network:"))
+    assert "C1_j_per_k=0.001+-1e-06 (truth 0.00093)" in line and "fan_factor=1.02+-3 (truth 1.5)" in line

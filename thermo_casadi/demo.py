@@ -369,7 +369,15 @@ def format_summary(summary: dict[str, Any]) -> str:
         + f" 1/s; DC gain {ident['dc_gain']:.3f}"
     )
     net = summary.get("network")
-    if net and "estimated" in net:
+    if net and "estimated" in net and truth:
+        # a Hammerstein plant has no thermal nodes (and its heater ignores the fan): nothing to compare
+        lines.append(
+            f"network:    not applicable -- plant {summary['plant']} is a Hammerstein model, not a thermal "
+            "network, so C1, C2, G12, G1a, G2a and the fan factor have no true values; the two-node fit "
+            f"was only a candidate (validation RMSE {net['validation_rmse_c']:.4f} C, selected: "
+            f"{ident['selected']})"
+        )
+    elif net and "estimated" in net:
         truth_net = net.get("truth") or {}
         lines.append(
             "network:    "

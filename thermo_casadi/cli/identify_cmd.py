@@ -11,6 +11,7 @@ from .choices import IDENTIFY_SOLVERS, INITIAL_STATES, RESAMPLE_CHOICES
 
 if TYPE_CHECKING:  # annotations only: the modules load when the command runs
     from ..identify.job import Job, ModelSpec
+    from ..identify.network_job import NetworkModelSpec
 from . import values
 
 
@@ -18,9 +19,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     """Add the ``identify`` command."""
     p = sub.add_parser(
         "identify",
-        help="identify Hammerstein models from datasets (prediction-error method)",
-        description="Fit one or more Hammerstein structures to logged data by the output-error "
-        "prediction-error method (Levenberg-Marquardt or IPOPT), print a Table-1-style comparison "
+        help="identify Hammerstein models or the thermal network from datasets (prediction-error method)",
+        description="Fit one or more Hammerstein structures (or the gray-box two-node thermal network) "
+        "to logged data by the output-error prediction-error method (Levenberg-Marquardt or IPOPT), "
+        "print a Table-1-style comparison "
         "and write result.json, model YAMLs and plots. Give a job YAML, or --data and --structure; "
         "--data alone searches the structures (n 1..3, input v / v^2, zero or not, m 1..2, the input "
         "dead time) and selects on validation fit.",
@@ -50,8 +52,10 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--structure",
         action="append",
         metavar="SPEC",
-        help="structure to fit, e.g. n=2,m=2,input=v2[,zero=true][,delay=3][,name=m4]; repeat for "
-        "several (without it: the automatic structure search)",
+        help="structure to fit, e.g. n=2,m=2,input=v2[,zero=true][,delay=3][,name=m4], or the thermal "
+        "network: network[,name=net][,free=C1_j_per_k+C2_j_per_k+...][,initial_state=zero|estimate]"
+        "[,substeps=4][,PARAM=value to fix it]; repeat for several (without it: the automatic "
+        "structure search)",
     )
     p.add_argument(
         "--split",
@@ -135,8 +139,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_run)
 
 
-def parse_structure(text: str, index: int = 0) -> ModelSpec:
-    """``"n=2,m=2,input=v2,zero=true,name=m4"`` -> :class:`ModelSpec`.
+def parse_structure(text: str, index: int = 0) -> ModelSpec | NetworkModelSpec:
+    """``"n=2,m=2,input=v2,zero=true,name=m4"`` -> :class:`ModelSpec`; ``"network,..."`` -> a network.
+
+    See :func:`~thermo_casadi.identify.network_job.parse_network_flag` for the network's keys.
 
     Raises
     ------
@@ -147,6 +153,10 @@ def parse_structure(text: str, index: int = 0) -> ModelSpec:
     from ..identify.job import ModelSpec
     from ..model import structure_from_reader
 
+    if text.split(",", 1)[0].strip() == "network":
+        from ..identify.network_job import parse_network_flag
+
+        return parse_network_flag(text, index)
     values: dict[str, object] = {}
     for part in filter(None, (s.strip() for s in text.split(","))):
         if "=" not in part:
@@ -212,6 +222,7 @@ def _job_from_args(args: argparse.Namespace) -> Job:
     if not args.data:
         raise ConfigError("give a job YAML file or --data CSV [CSV ...] (see thermo-casadi identify --help)")
     specs = tuple(parse_structure(s, i) for i, s in enumerate(args.structure))
+    _check_unique(specs)
     estimation, validation = _prepared(args)
     mode = _initial_state(args, estimation)
     if mode == "estimate" and not args.initial_state:
@@ -225,6 +236,13 @@ def _job_from_args(args: argparse.Namespace) -> Job:
         selection=Selection(),
         plots=not args.no_plots,
     )
+
+
+def _check_unique(specs) -> None:
+    names = [s.name for s in specs]
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if twice:
+        raise ConfigError(f"--structure: name {twice[0]!r} given twice; add name=... to tell them apart")
 
 
 def _options(args: argparse.Namespace, base):
@@ -373,6 +391,7 @@ def _run(args: argparse.Namespace) -> int:
     else:
         job = _job_from_args(args)
     job = _replace(job, options=_options(args, job.options))
+    _check_network_solver(job)
     result = run_job(job, args.out, verbose=args.verbose)
     print(
         f"identify: {job.name}: {len(result.results)} model(s), "
@@ -394,6 +413,16 @@ def _run(args: argparse.Namespace) -> int:
         f"in {Path(result.written['result']).parent}"
     )
     return 0
+
+
+def _check_network_solver(job: Job) -> None:
+    from ..identify.network_job import NetworkModelSpec
+
+    if job.options.solver != "lm" and any(isinstance(m, NetworkModelSpec) for m in job.models):
+        raise ConfigError(
+            f"--solver {job.options.solver}: expected lm with a network structure "
+            "(the network is fitted by Levenberg-Marquardt only)"
+        )
 
 
 def _float(text: str) -> float | str:

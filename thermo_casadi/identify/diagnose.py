@@ -94,6 +94,35 @@ def identifiability(jacobian: np.ndarray, values: np.ndarray, names: Sequence[st
     }
 
 
+def model_identifiability(
+    jacobian: np.ndarray, values: np.ndarray, names: Sequence[str], sigma2: float
+) -> dict:
+    """:func:`identifiability` of the model parameters, the initial states (``x0_*``) projected out.
+
+    Initial states are nuisance parameters: a direction that only they can
+    explain is no defect of the model, so their columns are projected out of
+    the others before the analysis.
+
+    Parameters
+    ----------
+    jacobian, values, names, sigma2
+        As for :func:`identifiability`, initial states included.
+
+    Returns
+    -------
+    dict
+        :func:`identifiability`'s result over the names that are not ``x0_*``.
+    """
+    J = np.asarray(jacobian, dtype=float)
+    nuisance = np.array([k.startswith("x0_") for k in names], dtype=bool)
+    J_keep = J[:, ~nuisance]
+    if nuisance.any():
+        Q, _ = np.linalg.qr(J[:, nuisance])
+        J_keep = J_keep - Q @ (Q.T @ J_keep)
+    kept = [k for k, x in zip(names, nuisance, strict=True) if not x]
+    return identifiability(J_keep, np.asarray(values, dtype=float)[~nuisance], kept, sigma2)
+
+
 def identifiability_message(info: Mapping, input_levels: int) -> str | None:
     """The warning for :func:`identifiability`'s result, or ``None`` when all is determined."""
     if not info["combinations"]:
@@ -171,6 +200,13 @@ def bound_hits(
                 out.append(name)
                 break
     return out
+
+
+def solver_flags(termination: str, converged: bool) -> list[str]:
+    """``["max_iterations"]``, ``["not_converged"]`` or ``[]`` from a solver's end."""
+    if termination == "max_iterations":
+        return ["max_iterations"]
+    return [] if converged else ["not_converged"]
 
 
 def status_of(flags: Sequence[str]) -> str:

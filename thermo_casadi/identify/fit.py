@@ -19,10 +19,11 @@ from ..model.film import Film, film_from_columns
 from .data import Experiment, check_dataset, check_experiments
 from .diagnose import (
     bound_hits,
-    identifiability,
     identifiability_message,
     input_levels,
+    model_identifiability,
     pole_problem,
+    solver_flags,
     status_of,
 )
 from .functions import INITIAL_STATES, phi_names, prediction_function
@@ -323,14 +324,7 @@ def _diagnose(problem, phi, phi0, J_phi, sigma2, model, report, opt) -> tuple[li
     warnings: list[str] = []
     free = problem.free
     names = problem.free_names
-    # initial states are nuisance parameters: judge the model parameters with them projected out
-    nuisance = np.array([k.startswith("x0_") for k in names])
-    J_keep = J_phi[:, ~nuisance]
-    if nuisance.any():
-        Q, _ = np.linalg.qr(J_phi[:, nuisance])
-        J_keep = J_keep - Q @ (Q.T @ J_keep)
-    kept = [k for k, x in zip(names, nuisance, strict=True) if not x]
-    ident = identifiability(J_keep, phi[free][~nuisance], kept, sigma2)
+    ident = model_identifiability(J_phi, phi[free], names, sigma2)
     record_s = sum(problem.lengths) * problem.dt_s
     pole = pole_problem(model.poles(), record_s)
     if pole:
@@ -347,10 +341,7 @@ def _diagnose(problem, phi, phi0, J_phi, sigma2, model, report, opt) -> tuple[li
     if message:
         flags.append("unidentifiable")
         warnings.append(message)
-    if report.termination == "max_iterations":
-        flags.append("max_iterations")
-    elif not report.converged:
-        flags.append("not_converged")
+    flags += solver_flags(report.termination, report.converged)
     return flags, ident, warnings
 
 

@@ -9,6 +9,8 @@ A job file (paths relative to it)::
     structures:
       - {name: m4, n: 2, m: 2, input: v2, zero: true}
       - {name: m5, n: 2, m: 3, bounds: {p2: [-1, 1]}, fixed: {}, start: {}}
+      - {name: net, structure: network, free: [...], fixed: {}, bounds: {}, start: {},
+         initial_state: zero}            # the gray-box thermal network (see .network_job)
     solver: lm                          # lm | gn | ipopt
     initial_state: steady               # zero | steady | estimate
     ambient_c: estimate                 # or a number (C)
@@ -28,7 +30,6 @@ key and what is allowed.
 
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field, fields
@@ -43,6 +44,8 @@ from ..model.io import STRUCTURE_KEYS
 from ..packaged import resolve_config
 from .fit import SOLVERS, FitOptions, fit_retrying
 from .functions import INITIAL_STATES
+from .network_fit import NetworkFitResult, fit_network
+from .network_job import NetworkModelSpec, bound_value, is_network_entry, network_entry
 from .records import starts_at_rest
 from .report import comparison_table, write_outputs
 from .result import IdentificationResult
@@ -74,6 +77,7 @@ SELECTION_METRICS = ("auto", "validation", "estimation")
 SYNTHETIC_KEYS = ("plant", "write", *(f.name for f in fields(ClosedLoopSettings) if f.repr))
 EXPERIMENT_KEYS = ("config", "plant", "noise_std_c", "seed", "write")
 DATASET_SOURCES = ("experiment", "synthetic")
+ENTRY_KINDS = "{name, n, m, input, zero} or {name, structure: network}"
 #: Statuses (see :mod:`.diagnose`) that keep a model from being selected while another one is usable.
 NEVER_SELECTED = ("unstable", "at_bound", "unidentifiable")
 
@@ -131,7 +135,8 @@ class Job:
     estimation, validation
         Datasets.
     models
-        Structures to fit.
+        Structures to fit: Hammerstein (:class:`ModelSpec`) or thermal network
+        (:class:`~thermo_casadi.identify.network_job.NetworkModelSpec`).
     options
         Fit options shared by all models.
     selection
@@ -153,7 +158,7 @@ class Job:
     name: str
     estimation: tuple[Dataset, ...]
     validation: tuple[Dataset, ...]
-    models: tuple[ModelSpec, ...]
+    models: tuple[ModelSpec | NetworkModelSpec, ...]
     options: FitOptions
     selection: Selection = Selection()
     plots: bool = True
@@ -171,7 +176,8 @@ class JobResult:
     Attributes
     ----------
     results
-        One :class:`~thermo_casadi.identify.IdentificationResult` per model, in job order.
+        One :class:`~thermo_casadi.identify.IdentificationResult` (or, for a network,
+        :class:`~thermo_casadi.identify.network_fit.NetworkFitResult`) per model, in job order.
     selected
         Name of the selected model.
     table
@@ -180,7 +186,7 @@ class JobResult:
         Paths written, by kind.
     """
 
-    results: tuple[IdentificationResult, ...]
+    results: tuple[IdentificationResult | NetworkFitResult, ...]
     selected: str
     table: str
     written: dict[str, Any]
@@ -218,6 +224,13 @@ def load_job(path: str | Path) -> Job:
         mode = "steady" if all(starts_at_rest(d.temperature_c) for d in estimation) else "estimate"
         reader = ConfigReader({**reader.data, "initial_state": mode}, reader.source, reader.prefix)
     options = job_options(reader)
+    if options.solver != "lm" and any(isinstance(m, NetworkModelSpec) for m in models):
+        raise reader.error(
+            "solver",
+            options.solver,
+            "lm for a job with a 'structure: network' entry "
+            "(the network is fitted by Levenberg-Marquardt only)",
+        )
     sel = reader.section("selection", {})
     sel.check_keys(SELECTION_KEYS)
     selection = Selection(
@@ -267,7 +280,7 @@ def parse_ambient(value: Any, where: str) -> float | None:
     return check_number(value, where)
 
 
-def select_model(results: Sequence[IdentificationResult], selection: Selection) -> str:
+def select_model(results: Sequence[IdentificationResult | NetworkFitResult], selection: Selection) -> str:
     """Name of the model chosen by ``selection`` (see :class:`Selection`).
 
     Models flagged ``unstable``, ``at_bound`` or ``unidentifiable`` are left
@@ -306,6 +319,9 @@ def run_job(job: Job, out_dir: str | Path | None = None, verbose: bool = False) 
     t0 = time.perf_counter()
     results = []
     for spec in job.models:
+        if isinstance(spec, NetworkModelSpec):
+            results.append(_fit_network_spec(spec, job, results, verbose))
+            continue
         opt = job.options.replace(fixed=spec.fixed, bounds=spec.bounds, start=spec.start, verbose=verbose)
         if verbose:
             print(f"{spec.name}: {spec.structure.label()} ({opt.solver})")
@@ -328,6 +344,40 @@ def run_job(job: Job, out_dir: str | Path | None = None, verbose: bool = False) 
     written = write_outputs(results, selected, out, extra, plots=job.plots)
     written["data"] = data_written
     return JobResult(tuple(results), selected, comparison_table(results, selected), written)
+
+
+def _fit_network_spec(
+    spec: NetworkModelSpec,
+    job: Job,
+    earlier: Sequence[IdentificationResult | NetworkFitResult],
+    verbose: bool,
+) -> NetworkFitResult:
+    """Fit one network entry; a power model fitted earlier in the job seeds the start (nlgreyest's
+    habit of starting a gray box from a simpler fit)."""
+    opt = job.options
+    at_rest = all(starts_at_rest(d.temperature_c) for d in job.estimation)
+    network = spec.resolved(opt.initial_state, at_rest, opt.ambient_c, opt.max_iterations)
+    power = next(
+        (
+            r.model
+            for r in earlier
+            if isinstance(r, IdentificationResult) and r.structure.input == "power" and r.structure.m == 1
+        ),
+        None,
+    )
+    if verbose:
+        print(f"{spec.name}: two-node network, free {', '.join(network.free)} (lm)")
+    try:
+        return fit_network(
+            job.estimation,
+            network,
+            validation=job.validation,
+            start_model=power,
+            name=spec.name,
+            verbose=verbose,
+        )
+    except IdentificationError as exc:
+        raise IdentificationError(f"{spec.name}: {exc}") from None
 
 
 def _run_search_job(job: Job, out: Path, verbose: bool) -> JobResult:
@@ -453,13 +503,23 @@ def _experiment(reader: ConfigReader, default_name: str) -> tuple[Dataset, str]:
     return d, str(d.meta.get("name", default_name))
 
 
-def _models(reader: ConfigReader) -> tuple[ModelSpec, ...]:
+def _models(reader: ConfigReader) -> tuple[ModelSpec | NetworkModelSpec, ...]:
     items = reader.raw("structures")
     if not isinstance(items, list) or not items:
-        raise reader.error("structures", items, "a non-empty list of {name, n, m, input, zero} mappings")
-    specs, seen = [], set()
+        raise reader.error("structures", items, f"a non-empty list of {ENTRY_KINDS} mappings")
+    specs: list[ModelSpec | NetworkModelSpec] = []
+    seen: set[str] = set()
     for i, item in enumerate(items):
+        if not isinstance(item, dict):
+            raise reader.error(f"structures[{i}]", item, f"a {ENTRY_KINDS} mapping")
         sub = ConfigReader(item, reader.source, f"structures[{i}]")
+        if is_network_entry(item):
+            net = network_entry(sub, f"model{i + 1}")
+            if net.name in seen:
+                raise sub.error("name", net.name, "a name not used by another structure of this job")
+            seen.add(net.name)
+            specs.append(net)
+            continue
         sub.check_keys(MODEL_SPEC_KEYS, required=("n",))
         structure = structure_from_reader(
             ConfigReader({k: v for k, v in item.items() if k in STRUCTURE_KEYS}, reader.source, sub.prefix)
@@ -487,7 +547,7 @@ def _models(reader: ConfigReader) -> tuple[ModelSpec, ...]:
             pair = bsec.raw(k)
             if not isinstance(pair, list) or len(pair) != 2:
                 raise bsec.error(k, pair, "[lower, upper] (use .inf for no bound)")
-            lo, hi = (_bound(x, bsec.where(k)) for x in pair)
+            lo, hi = (bound_value(x, bsec.where(k)) for x in pair)
             if not lo < hi:
                 raise bsec.error(k, pair, "lower < upper")
             bounds[k] = (lo, hi)
@@ -504,13 +564,6 @@ def _named_numbers(reader: ConfigReader, key: str, allowed: Sequence[str]) -> di
                 f"allowed: {', '.join(allowed)}"
             )
     return {k: sec.number(k) for k in sec.data}
-
-
-def _bound(x: Any, where: str) -> float:
-    """A bound: a number, or +-infinity (YAML ``.inf``)."""
-    if isinstance(x, float) and math.isinf(x):
-        return x
-    return check_number(x, where)
 
 
 def _hint(word: str, allowed: Sequence[str]) -> str:

@@ -36,8 +36,16 @@ from ..model import HammersteinModel
 from ..model.film import MW_PER_W, Film, film_from_columns
 from ..model.network import DEFAULT_SUBSTEPS, NETWORK_PARAM_NAMES, POSITIVE, NetworkModel, network_simulation
 from .data import check_dataset
-from .result import Trace
-from .stats import correlation, covariance
+from .diagnose import (
+    bound_hits,
+    identifiability_message,
+    input_levels,
+    model_identifiability,
+    solver_flags,
+    status_of,
+)
+from .result import ScoredFit, Trace
+from .stats import correlation, covariance, fit_metrics, residual_tests
 
 #: The film's law R(T) = R0 (1 + A T + B T^2): measured by calibration, not estimated by default.
 FILM_LAW: tuple[str, ...] = ("R0_ohm", "A", "B")
@@ -94,7 +102,7 @@ class NetworkSpec:
 
 
 @dataclass(frozen=True)
-class NetworkFitResult:
+class NetworkFitResult(ScoredFit):
     """A fitted network: the model, estimates with standard errors, and the fit's figures.
 
     Attributes
@@ -110,15 +118,24 @@ class NetworkFitResult:
     initial_states
         ``(T1 - Ta, T2 - Ta)`` at ``t_0`` per estimation experiment.
     metrics
-        Estimation figures: ``rmse_c``, ``ise_c2s``, ``fit_percent``, ``sigma2``, ``n_samples``.
+        Estimation figures of :func:`~thermo_casadi.identify.stats.fit_metrics` (``rmse_c``,
+        ``ise_c2s``, ``fit_percent``, ``aic``, ``sigma2`` ...), as for a Hammerstein fit.
     validation
-        The same per validation record.
+        ``{"name", ...the same figures}`` per validation record.
     solver
         The LM report.
     traces
         Measured and predicted temperatures (plots).
     wall_s
         Time taken.
+    status, flags, warnings, identifiability
+        As in :class:`~thermo_casadi.identify.IdentificationResult`: ``at_bound``,
+        ``unidentifiable`` (the SVD of the scaled Jacobian, initial states projected out),
+        ``max_iterations``, ``not_converged``; the most serious is the status.
+    residual_tests
+        Residual auto- and cross-correlation (input: the heater voltage), estimation records.
+    start
+        Start values of every network parameter.
     """
 
     name: str
@@ -132,11 +149,23 @@ class NetworkFitResult:
     solver: SolverReport
     traces: tuple[Trace, ...]
     wall_s: float
+    status: str = "converged"
+    flags: tuple[str, ...] = ()
+    warnings: tuple[str, ...] = ()
+    identifiability: Mapping[str, Any] = field(default_factory=dict)
+    residual_tests: Mapping[str, Any] = field(default_factory=dict)
+    start: Mapping[str, float] = field(default_factory=dict)
+    units: Mapping[str, str] = field(default_factory=lambda: {"input": "V", "output": "C"})
 
     @property
-    def structure(self) -> _NetworkLabel:
-        """A label object for the shared fit plot."""
-        return _NetworkLabel(tuple(self.estimated))
+    def structure(self) -> NetworkLabel:
+        """The structure's label (tables and plots)."""
+        return NetworkLabel(tuple(self.estimated))
+
+    @property
+    def n_free(self) -> int:
+        """Number of estimated parameters (initial states not counted)."""
+        return len(self.estimated)
 
     def power_model(self, fan_on: bool = True) -> HammersteinModel:
         """The controllers' model: the exact linearisation in ``P`` (see :meth:`NetworkModel.power_model`)."""
@@ -162,12 +191,50 @@ class NetworkFitResult:
             "wall_s": self.wall_s,
         }
 
+    def to_dict(self) -> dict[str, Any]:
+        """The ``models[]`` entry of a job's ``result.json`` (the Hammerstein entry's common keys)."""
+        m = self.metrics
+        return {
+            **self.summary(),
+            "structure": {"kind": "network", "free": list(self.estimated)},
+            "ise": m["ise_c2s"],
+            "fit_percent": m["fit_percent"],
+            "rmse_c": m["rmse_c"],
+            "aic": m["aic"],
+            "solver": self.solver.to_dict(with_log=True),
+            "ambient_c": self.model.ambient_c,
+            "dt_s": self.model.dt_s,
+            "correlation": {"names": list(self.estimated), "matrix": np.asarray(self.correlation).tolist()},
+            "n_samples": m["n_samples"],
+            "n_estimated": self.n_free,
+            "residual_tests": dict(self.residual_tests),
+            "start": dict(self.start),
+            "warnings": list(self.warnings),
+            "status": self.status,
+            "flags": list(self.flags),
+            "identifiability": dict(self.identifiability),
+            "std_not_meaningful": list(self.std_not_meaningful),
+            "validation_fit_percent": self.validation_fit_percent,
+            "units": dict(self.units),
+        }
+
 
 @dataclass(frozen=True)
-class _NetworkLabel:
+class NetworkLabel:
+    """The structure of a network fit as tables and plots name it.
+
+    Attributes
+    ----------
+    free
+        The estimated parameters.
+    """
+
     free: tuple[str, ...]
+    #: the heater input of the records (residual plots)
+    input: str = "v"
 
     def label(self) -> str:
+        """``two-node network, free: ...``."""
         return f"two-node network, free: {', '.join(self.free)}"
 
 
@@ -214,6 +281,8 @@ def generic_start(power_model: HammersteinModel | None, ambient_c: float) -> dic
     if power_model is None or power_model.structure.input != "power" or power_model.structure.m != 1:
         return start
     q = power_model.params
+    if power_model.structure.n != 2 or "b2" not in q:  # the split below needs the two-pole, one-zero form
+        return start
     b1, b2 = q["b1"] * MW_PER_W, q["b2"] * MW_PER_W
     c1 = 1.0 / b1
     k = b2 / b1  # g2 / c2
@@ -246,6 +315,7 @@ def fit_network(
     validation: Sequence[Dataset] = (),
     start_model: HammersteinModel | None = None,
     name: str = "network",
+    verbose: bool = False,
 ) -> NetworkFitResult:
     """Fit the two-node network to one or several experiments by output error.
 
@@ -262,6 +332,8 @@ def fit_network(
         A fitted ``input: power`` model whose fan-on response seeds the start.
     name
         Label.
+    verbose
+        Print the solver's iteration log.
 
     Returns
     -------
@@ -344,7 +416,7 @@ def fit_network(
             f"not identifiable: {', '.join(dead)} do(es) not affect the output on these data"
         )
     zs, report = levenberg_marquardt(
-        residual, residual_jacobian, z0, lower, upper, LMOptions(max_iterations=spec.max_iterations)
+        residual, residual_jacobian, z0, lower, upper, LMOptions(max_iterations=spec.max_iterations), verbose
     )
     r, J = residual_jacobian(zs)
     if not np.all(np.isfinite(r)):
@@ -376,8 +448,8 @@ def fit_network(
         Trace(rec.name, "estimation", rec.t_s, rec.voltage_v, rec.temperature_c, y)
         for rec, y in zip(records, preds, strict=True)
     ]
-    y_all = np.concatenate([rec.temperature_c for rec in records])
-    metrics = _figures(y_all, y_all - r, dt)
+    n_par = len(free)
+    metrics = fit_metrics([rec.temperature_c for rec in records], preds, dt, zs.size)
     val_metrics, val_traces = [], []
     val_records, _ = _records(validation) if validation else ([], None)
     for rec in val_records:
@@ -385,40 +457,73 @@ def fit_network(
         if spec.initial_state == "estimate":
             x0 = _steady_rise(model, float(rec.temperature_c[0]))
         yhat = model.simulate(rec.voltage_v, rec.fan, x0)
-        val_metrics.append({"name": rec.name, **_figures(rec.temperature_c, yhat, rec.dt_s)})
+        val_metrics.append({"name": rec.name, **fit_metrics([rec.temperature_c], [yhat], rec.dt_s, n_par)})
         val_traces.append(Trace(rec.name, "validation", rec.t_s, rec.voltage_v, rec.temperature_c, yhat))
+    flags, ident, warnings = _diagnose(
+        J_phys, values, z0 * scale, free + x0_names, spec, report, sigma2, records
+    )
     return NetworkFitResult(
         name=name,
         model=model,
         estimated={k: float(values[i]) for i, k in enumerate(free)},
         std={k: float(std[i]) for i, k in enumerate(free)},
-        correlation=correlation(cov)[: len(free), : len(free)],
+        correlation=correlation(cov)[:n_par, :n_par],
         initial_states=x0s,
         metrics=metrics,
         validation=tuple(val_metrics),
         solver=report,
         traces=tuple(traces + val_traces),
         wall_s=time.perf_counter() - t_wall,
+        status=status_of(flags),
+        flags=tuple(flags),
+        warnings=tuple(warnings),
+        identifiability=ident,
+        residual_tests=residual_tests(
+            [rec.temperature_c - y for rec, y in zip(records, preds, strict=True)],
+            [rec.voltage_v for rec in records],
+        ),
+        start={k: float(start[k]) for k in NETWORK_PARAM_NAMES},
     )
+
+
+def _diagnose(
+    J_phys: np.ndarray,
+    values: np.ndarray,
+    starts: np.ndarray,
+    names: list[str],
+    spec: NetworkSpec,
+    report: SolverReport,
+    sigma2: float,
+    records: Sequence[_Record],
+) -> tuple[list[str], dict, list[str]]:
+    """Flags, identifiability analysis and warnings, as the Hammerstein fit's ``_diagnose``."""
+    flags: list[str] = []
+    warnings: list[str] = []
+    ident = model_identifiability(J_phys, values, names, sigma2)
+    hits = bound_hits(names, values, starts, dict(spec.bounds))
+    if hits:
+        flags.append("at_bound")
+        warnings.append(
+            f"at_bound: {', '.join(hits)} ended on a bound: the optimum lies outside the allowed region"
+        )
+    fans = {bool(f > 0.5) for rec in records for f in rec.fan}
+    message = identifiability_message(ident, input_levels(np.concatenate([rec.voltage_v for rec in records])))
+    if message:
+        flags.append("unidentifiable")
+        if len(fans) == 1:  # the physics of it (module docstring): one fan state fixes four coefficients
+            message += (
+                "; every record has the fan " + ("on" if fans.pop() else "off") + ": a record with the fan "
+                "in the other state separates C1, C2, G12, G1a, G2a (or fix one of them)"
+            )
+        warnings.append(message)
+    flags += solver_flags(report.termination, report.converged)
+    return flags, ident, warnings
 
 
 def _steady_rise(model: NetworkModel, t1_c: float) -> np.ndarray:
     A, b = model.linear_matrices(True)
     unit = np.linalg.solve(-A, b)
     return unit * (t1_c - model.ambient_c) / unit[0]
-
-
-def _figures(y: np.ndarray, yhat: np.ndarray, dt: float) -> dict[str, float]:
-    e = np.asarray(y) - np.asarray(yhat)
-    sse = float(e @ e)
-    spread = float(np.linalg.norm(y - np.mean(y)))
-    return {
-        "rmse_c": math.sqrt(sse / e.size),
-        "ise_c2s": sse * dt,
-        "fit_percent": 100.0 * (1.0 - math.sqrt(sse) / spread) if spread > 0 else math.nan,
-        "sigma2": sse / e.size,
-        "n_samples": int(e.size),
-    }
 
 
 def plot_network_fit(result: NetworkFitResult, path: str | Path) -> Path:

@@ -12,21 +12,28 @@ import numpy as np
 from ..model import save_model
 from ..model.structure import INPUT_LABELS
 from ..plotting import new_figure, save_figure
-from ..serialize import write_json
+from ..serialize import write_json, write_yaml
+from .network_fit import NetworkFitResult, plot_network_fit
 from .result import IdentificationResult
 
+#: One fit of a job: a Hammerstein structure or the thermal network.
+AnyResult = IdentificationResult | NetworkFitResult
 
-def comparison_table(results: Sequence[IdentificationResult], selected: str | None = None) -> str:
+
+def comparison_table(results: Sequence[AnyResult], selected: str | None = None) -> str:
     """A plain-text table like the paper's Table 1, one row per model.
 
     Columns: structure, every parameter that any model has (``?`` after a
     value: its standard error is not meaningful, see ``status``), ISE on the
     estimation data, validation ISE and fit % (if any), estimation fit %, AIC,
     status (``converged`` or the most serious flag), solver iterations and
-    fit time. The selected model is marked with ``*``.
+    fit time. The selected model is marked with ``*``. A thermal network's
+    physical parameters follow the table, one line each with their
+    standard errors (they share no column with the Hammerstein ones).
     """
+    hammerstein = [r for r in results if isinstance(r, IdentificationResult)]
     names: list[str] = []
-    for r in results:
+    for r in hammerstein:
         for k in r.params:
             if k not in names:
                 names.append(k)
@@ -47,9 +54,10 @@ def comparison_table(results: Sequence[IdentificationResult], selected: str | No
     ]
     rows = []
     for r in results:
-        row = ["*" if r.name == selected else "", r.name, r.structure.label()]
+        row = ["*" if r.name == selected else "", r.name, _structure_cell(r)]
         unsure = set(r.std_not_meaningful)
-        row += [_num(r.params[k]) + ("?" if k in unsure else "") if k in r.params else "" for k in names]
+        params = r.params if isinstance(r, IdentificationResult) else {}
+        row += [_num(params[k]) + ("?" if k in unsure else "") if k in params else "" for k in names]
         row.append(_ise(r.ise))
         if has_val:
             row.append(_ise(r.validation_ise) if r.validation else "")
@@ -71,7 +79,21 @@ def comparison_table(results: Sequence[IdentificationResult], selected: str | No
         for r in [head, *rows]
     ]
     lines.insert(1, "  ".join("-" * w for w in widths))
+    for r in results:
+        if isinstance(r, NetworkFitResult):
+            lines.append(f"{r.name} (network), estimates +- standard error:")
+            unsure = set(r.std_not_meaningful)
+            lines += [
+                f"  {k:12s} {v:12.5g} +- {r.std[k]:.2g}" + ("  (std not meaningful)" if k in unsure else "")
+                for k, v in r.estimated.items()
+            ]
     return "\n".join(lines)
+
+
+def _structure_cell(r: AnyResult) -> str:
+    if isinstance(r, NetworkFitResult):
+        return f"network ({r.n_free} free)"
+    return r.structure.label()
 
 
 def _pct(x: float | None) -> str:
@@ -115,7 +137,7 @@ def plot_fit(result: IdentificationResult, path: str | Path) -> Path:
     return save_figure(fig, path)
 
 
-def plot_residual_tests(result: IdentificationResult, path: str | Path) -> Path:
+def plot_residual_tests(result: AnyResult, path: str | Path) -> Path:
     """Residual autocorrelation and residual-input cross-correlation with their 99 % bands."""
     t = result.residual_tests
     fig, (a1, a2) = new_figure(2, 1, width=8.0, height=6.0, sharex=False)
@@ -141,7 +163,7 @@ def plot_residual_tests(result: IdentificationResult, path: str | Path) -> Path:
     return save_figure(fig, path)
 
 
-def plot_comparison(results: Sequence[IdentificationResult], selected: str | None, path: str | Path) -> Path:
+def plot_comparison(results: Sequence[AnyResult], selected: str | None, path: str | Path) -> Path:
     """ISE of every model (log scale), estimation and validation side by side."""
     fig, (ax,) = new_figure(1, 1, width=max(8.0, 1.5 * len(results)), height=4.8)
     x = np.arange(len(results))
@@ -152,7 +174,7 @@ def plot_comparison(results: Sequence[IdentificationResult], selected: str | Non
         ax.bar(x + 0.2, val, width=0.4, label="validation ISE", color="tab:orange")
     labels = []
     for r in results:
-        parts = r.structure.label().split(", ")
+        parts = _structure_cell(r).split(", ")
         mark = " *" if r.name == selected else ""
         labels.append(f"{r.name}{mark}\n{', '.join(parts[:2])}\n{', '.join(parts[2:])}")
     ax.set_xticks(x, labels, fontsize=8)
@@ -164,13 +186,18 @@ def plot_comparison(results: Sequence[IdentificationResult], selected: str | Non
 
 
 def write_outputs(
-    results: Sequence[IdentificationResult],
+    results: Sequence[AnyResult],
     selected: str | None,
     out_dir: str | Path,
     extra: Mapping[str, Any] | None = None,
     plots: bool = True,
 ) -> dict[str, Any]:
     """Write ``result.json``, ``models/<name>.yaml``, plots and ``table.txt`` into ``out_dir``.
+
+    For a thermal network, ``models/<name>.yaml`` is the controllers' model (its
+    exact linearisation in the heater power, fan on: ``tune``, ``run --model``
+    and ``codegen`` take it as they take a Hammerstein model) and
+    ``models/<name>_network.yaml`` the network itself.
 
     Returns
     -------
@@ -181,10 +208,18 @@ def write_outputs(
     out.mkdir(parents=True, exist_ok=True)
     written: dict[str, Any] = {"models": {}, "plots": {}}
     for r in results:
-        written["models"][r.name] = str(save_model(r.model, out / "models" / f"{r.name}.yaml"))
+        if isinstance(r, NetworkFitResult):
+            written["models"][r.name] = str(save_model(r.power_model(), out / "models" / f"{r.name}.yaml"))
+            net_path = out / "models" / f"{r.name}_network.yaml"
+            write_yaml(net_path, r.model.to_dict())
+            written.setdefault("networks", {})[r.name] = str(net_path)
+            fit_plot = plot_network_fit
+        else:
+            written["models"][r.name] = str(save_model(r.model, out / "models" / f"{r.name}.yaml"))
+            fit_plot = plot_fit
         if plots:
             written["plots"][r.name] = [
-                str(plot_fit(r, out / f"{r.name}_fit.png")),
+                str(fit_plot(r, out / f"{r.name}_fit.png")),
                 str(plot_residual_tests(r, out / f"{r.name}_residuals.png")),
             ]
     if plots and len(results) > 1:

@@ -40,8 +40,43 @@ class Trace:
         return self.measured_c - self.predicted_c
 
 
+class ScoredFit:
+    """The figures every fit of a job shares (Hammerstein or network): ISE, validation, identifiability.
+
+    A subclass has ``metrics``, ``validation`` and ``identifiability`` attributes.
+    """
+
+    metrics: Mapping[str, float]
+    validation: tuple[Mapping[str, Any], ...]
+    identifiability: Mapping[str, Any]
+
+    @property
+    def std_not_meaningful(self) -> tuple[str, ...]:
+        """Estimates whose standard errors an undetermined combination makes meaningless."""
+        return tuple(self.identifiability.get("not_meaningful", ()))
+
+    @property
+    def validation_fit_percent(self) -> float | None:
+        """Mean validation fit % over the validation datasets, or ``None`` without them."""
+        if not self.validation:
+            return None
+        return float(np.mean([v["fit_percent"] for v in self.validation]))
+
+    @property
+    def ise(self) -> float:
+        """ISE on the estimation data, sum (y - yhat)^2 dt in C^2 s."""
+        return float(self.metrics["ise_c2s"])
+
+    @property
+    def validation_ise(self) -> float | None:
+        """Summed ISE over the validation datasets, or ``None`` without validation data."""
+        if not self.validation:
+            return None
+        return float(sum(v["ise_c2s"] for v in self.validation))
+
+
 @dataclass(frozen=True)
-class IdentificationResult:
+class IdentificationResult(ScoredFit):
     """Everything one fit produced.
 
     Attributes
@@ -112,18 +147,6 @@ class IdentificationResult:
     units: Mapping[str, str] = field(default_factory=lambda: {"input": "V", "output": "C"})
 
     @property
-    def std_not_meaningful(self) -> tuple[str, ...]:
-        """Estimates whose standard errors an undetermined combination makes meaningless."""
-        return tuple(self.identifiability.get("not_meaningful", ()))
-
-    @property
-    def validation_fit_percent(self) -> float | None:
-        """Mean validation fit % over the validation datasets, or ``None`` without them."""
-        if not self.validation:
-            return None
-        return float(np.mean([v["fit_percent"] for v in self.validation]))
-
-    @property
     def structure(self) -> Structure:
         """The model structure."""
         return self.model.structure
@@ -137,18 +160,6 @@ class IdentificationResult:
     def n_free(self) -> int:
         """Number of estimated quantities."""
         return len(self.estimated)
-
-    @property
-    def ise(self) -> float:
-        """ISE on the estimation data, sum (y - yhat)^2 dt in C^2 s."""
-        return float(self.metrics["ise_c2s"])
-
-    @property
-    def validation_ise(self) -> float | None:
-        """Summed ISE over the validation datasets, or ``None`` without validation data."""
-        if not self.validation:
-            return None
-        return float(sum(v["ise_c2s"] for v in self.validation))
 
     as_dict = renamed_method("as_dict", "to_dict")
 
