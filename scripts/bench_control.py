@@ -1,6 +1,6 @@
 """Benchmark: one controller call, three ways, and the ITSE tuning time.
 
-In one run, on the paper's controller (model 4, kc 0.2107, ti 0.2242 s, v_max 3.5 V,
+In one run, on the paper's controller (model 4, kc 0.2107, ti 0.2242 s, v_max_v 3.5 V,
 conditional anti-windup, integral updated before the output):
 
 * the generated C through ctypes (``CtypesLaw``: buffers allocated once);
@@ -36,13 +36,13 @@ FLOOR_CALL_US = 5.0
 FLOOR_TUNE_S = 1.0
 
 
-def plain_python_law(kc: float, ti: float, dt: float, v_max: float, p: list[float], iterations: int = 40):
+def plain_python_law(kc: float, ti: float, dt: float, v_max_v: float, p: list[float], iterations: int = 40):
     """The linearizing PI in plain Python (conditional anti-windup, integral before).
 
     ``m = 2``: the closed-form root; ``m >= 3``: the same safeguarded Newton
     iteration as :func:`thermo_casadi.control.inversion.invert_q`.
     """
-    u_max = v_max * v_max
+    u_max = v_max_v * v_max_v
 
     def poly(u: float) -> float:
         acc = 0.0
@@ -78,7 +78,7 @@ def plain_python_law(kc: float, ti: float, dt: float, v_max: float, p: list[floa
                     hi = u
                 step = u - f / max(dpoly(u), 1e-300)
                 u = step if lo <= step <= hi else 0.5 * (lo + hi)
-        v = min(max(math.sqrt(u), 0.0), v_max)
+        v = min(max(math.sqrt(u), 0.0), v_max_v)
         return v, z_next
 
     return law
@@ -171,7 +171,7 @@ def main() -> int:
         cold = time.perf_counter() - t0
         tuning[solver] = {"cold_s": cold, "warm_s": _best_warm(model, solver), "kc": res.kc, "ti_s": res.ti_s}
 
-    print("controller call (median of per-call averages over batches of 1000; v_max 3.5 V)")
+    print("controller call (median of per-call averages over batches of 1000; v_max_v 3.5 V)")
     for law in laws:
         how = "closed-form root" if law["m"] <= 2 else "40 safeguarded Newton steps"
         print(f"  {law['model']} (m = {law['m']}, {how})")

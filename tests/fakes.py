@@ -27,11 +27,11 @@ class ModelBoard:
     (before ``v`` acts) and then lets one sample pass with ``v`` applied.
     """
 
-    def __init__(self, model: HammersteinModel | None = None, v_max: float = 3.5) -> None:
+    def __init__(self, model: HammersteinModel | None = None, v_max_v: float = 3.5) -> None:
         self.model = model or paper_model(4)
         self.Ad, self.Bd = self.model.discretise()
         self.x = np.zeros(self.model.structure.n)
-        self.v_max = v_max
+        self.v_max_v = v_max_v
         self.voltage = 0.0
         self.applied: list[float] = []
         self.heater_off_calls = 0
@@ -50,7 +50,7 @@ class ModelBoard:
     def exchange(self, voltage_v: float) -> Reading:
         if self.dead_after is not None and self.samples >= self.dead_after:
             raise BoardTimeout("no answer after 3 tries (fake)")
-        self.voltage = min(max(voltage_v, 0.0), self.v_max)
+        self.voltage = min(max(voltage_v, 0.0), self.v_max_v)
         status = Status(0)
         temp = self.temperature()
         if self.sensor_open_after is not None and self.samples >= self.sensor_open_after:
@@ -62,7 +62,7 @@ class ModelBoard:
         if self.detached_after is not None and self.samples >= self.detached_after:
             v = 0.0
         if self.stuck_on_after is not None and self.samples >= self.stuck_on_after:
-            v = self.v_max
+            v = self.v_max_v
         self.applied.append(self.voltage)
         self.x = self.Ad @ self.x + self.Bd.ravel() * float(self.model.q_of_v(v))
         self.samples += 1
@@ -79,9 +79,9 @@ class ModelBoard:
 class ProportionalController:
     """q = kc * e with the model's inverse nonlinearity ignored: enough to move the plant."""
 
-    def __init__(self, kc: float = 0.5, v_max: float = 3.5) -> None:
+    def __init__(self, kc: float = 0.5, v_max_v: float = 3.5) -> None:
         self.kc = kc
-        self.v_max = v_max
+        self.v_max_v = v_max_v
         self.resets = 0
         self.previews: list[Preview | None] = []
 
@@ -100,5 +100,5 @@ class ProportionalController:
 
     def step(self, setpoint_c: float, temperature_c: float) -> ControlOutput:
         u = max(0.0, 0.9 * (setpoint_c - 25.0) / 7.96 + self.kc * (setpoint_c - temperature_c))
-        v = min(self.v_max, math.sqrt(u))
-        return ControlOutput(voltage_v=v, q=u, integral=0.0, saturated=int(v >= self.v_max))
+        v = min(self.v_max_v, math.sqrt(u))
+        return ControlOutput(voltage_v=v, q=u, integral=0.0, saturated=int(v >= self.v_max_v))

@@ -67,7 +67,7 @@ def test_sim_url_round_trips() -> None:
 
 
 def test_the_safety_checks_read_typed_flags_and_a_misspelt_flag_fails_loudly() -> None:
-    mon = SafetyMonitor(SafetyLimits(), v_max=3.5, dt_s=0.055)
+    mon = SafetyMonitor(SafetyLimits(), v_max_v=3.5, dt_s=0.055)
     mon.check(60.0, 1.0, Reading.of_model(60.0, 1.0))
     with pytest.raises(SafetyTrip, match="sensor open"):
         mon.check(math_nan(), 1.0, Reading.of_model(math_nan(), 1.0, status=Status.SENSOR_OPEN))

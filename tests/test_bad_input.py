@@ -405,7 +405,7 @@ CASES: dict[str, tuple[dict[str, str | bytes], list[str], list[str]]] = {
         ["model", "step", "--volts", "-1", "2", "--out", "{d}/s"],
         ["--volts", "-1"],
     ),
-    "model step --volts above v_max": (
+    "model step --volts above v_max_v": (
         {},
         ["model", "step", "--volts", "1", "5", "--out", "{d}/s"],
         ["--volts", "5", "3.5"],

@@ -35,7 +35,7 @@ def test_identify_read_write_fan() -> None:
         assert not board.set_fan(False) & Status.FAN_ON
         r = board.exchange(3.3)
         assert r.dac_code == 2703 and r.voltage_v == pytest.approx(3.3, abs=0.0013) and r.heater_on
-        assert board.exchange(99.0).voltage_v <= 3.5  # clamped to v_max
+        assert board.exchange(99.0).voltage_v <= 3.5  # clamped to v_max_v
         sim = board.simulator
     assert sim.firmware.dac_code == 0  # close() switched the heater off first
     assert board.closed

@@ -57,7 +57,7 @@ def _random_inputs(ctl, n: int, rng: np.random.Generator) -> tuple[np.ndarray, .
     if P.shape[0]:
         P[0] *= rng.uniform(0.5, 2.0, n)  # kc
         P[1] *= rng.uniform(0.5, 2.0, n)  # ti
-        P[2] = rng.uniform(1.0, 3.5, n)  # v_max
+        P[2] = rng.uniform(1.0, 3.5, n)  # v_max_v
         P[3] *= rng.uniform(0.5, 2.0, n)  # tracking time
     n_special = n // 10
     idx = rng.choice(n, size=5 * n_special, replace=False).reshape(5, n_special)
@@ -65,10 +65,10 @@ def _random_inputs(ctl, n: int, rng: np.random.Generator) -> tuple[np.ndarray, .
     z[idx[1]] = 0.0  # zero integral, zero error: demand exactly 0 (boundary at v = 0)
     y[idx[1]] = r[idx[1]]
     y[idx[2]] = r[idx[2]] + 80.0  # far too hot: saturated at 0 V
-    y[idx[3]] = r[idx[3]] - 80.0  # far too cold: saturated at v_max
-    # demand exactly at the upper limit: z = q(v_max) with zero error
+    y[idx[3]] = r[idx[3]] - 80.0  # far too cold: saturated at v_max_v
+    # demand exactly at the upper limit: z = q(v_max_v) with zero error
     kc_ti = ctl.param_values
-    v_lim = P[2, idx[4]] if P.shape[0] else np.full(n_special, ctl.v_max)
+    v_lim = P[2, idx[4]] if P.shape[0] else np.full(n_special, ctl.v_max_v)
     u_lim = v_lim**2
     p = [kc_ti[k] for k in ctl.param_names if k.startswith("p")]
     q_lim = u_lim * (1 + sum(c * u_lim ** (i + 1) for i, c in enumerate(p)))
@@ -95,7 +95,7 @@ def test_c_equals_casadi_on_10000_random_inputs(built: dict, key: str) -> None:
     np.testing.assert_allclose(c_d, D, rtol=1e-12, atol=1e-12)
     # the special cases were really exercised
     assert np.any(D[4] == 1) and np.any(D[4] == -1) and np.any(c_v == 0.0)
-    assert np.any(np.isclose(c_v, P[2] if P.shape[0] else ctl.v_max, rtol=0, atol=1e-12))
+    assert np.any(np.isclose(c_v, P[2] if P.shape[0] else ctl.v_max_v, rtol=0, atol=1e-12))
 
 
 @needs_cc
@@ -136,7 +136,7 @@ def test_manifest_and_loading_from_the_directory(built: dict) -> None:
 def test_params_given_to_one_call_do_not_persist(built: dict) -> None:
     ctl, compiled, _ = built["m4"]
     p = np.array(ctl.params)
-    p[2] = 2.0  # v_max
+    p[2] = 2.0  # v_max_v
     assert compiled(95.0, 30.0, [0.0], p)[0] == 2.0
     assert compiled(95.0, 30.0, [0.0])[0] == 3.3  # back to the loaded defaults
 

@@ -74,12 +74,12 @@ def test_model_plant_board_and_synthetic_records_delay_the_heat() -> None:
     from thermo_casadi.identify.synthetic import ClosedLoopSettings, closed_loop_dataset
     from thermo_casadi.pcr.evaluate import ModelPlantBoard
 
-    board = ModelPlantBoard(RIG, v_max=100.0)
+    board = ModelPlantBoard(RIG, v_max_v=100.0)
     temps = [board.exchange(80.0).temperature_c for _ in range(6)]
     # the first command reaches the linear part after 3 samples, its output one sample later
     assert temps[:4] == [RIG.ambient_c] * 4 and temps[5] > temps[4] > RIG.ambient_c
     d = closed_loop_dataset(
-        ClosedLoopSettings(duration_s=80.0, noise_std_c=0.0, v_max=3.5, v_full_scale=5.0), RIG
+        ClosedLoopSettings(duration_s=80.0, noise_std_c=0.0, v_max_v=3.5, v_full_scale=5.0), RIG
     )
     sim = RIG.simulate(d.voltage_v, x0="zero").temperature_c
     assert abs(d.temperature_c - sim).max() < 0.01  # ADC quantisation only

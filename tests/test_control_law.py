@@ -29,7 +29,7 @@ def _inverse_function(p: list[float], u_max: float) -> ca.Function:
 
 
 @pytest.mark.parametrize(
-    ("p", "v_max"),
+    ("p", "v_max_v"),
     [
         ([], 3.5),  # m = 1 (paper model 3)
         ([0.0129], 3.5),  # m = 2 (paper model 4)
@@ -38,8 +38,8 @@ def _inverse_function(p: list[float], u_max: float) -> ca.Function:
         ([-0.04], 3.5),  # m = 2 with a falling derivative (u_top = 12.5 > 12.25)
     ],
 )
-def test_polynomial_inversion_is_exact_over_the_operating_range(p: list[float], v_max: float) -> None:
-    u_max = v_max**2
+def test_polynomial_inversion_is_exact_over_the_operating_range(p: list[float], v_max_v: float) -> None:
+    u_max = v_max_v**2
     u = np.concatenate([np.linspace(0.0, u_max, 2001), [1e-12, u_max * (1 - 1e-15)]])
     q = np.array([poly_q(x, p) for x in u])
     u_back = np.array(_inverse_function(p, u_max).map(u.size)(q.reshape(1, -1))).ravel()
@@ -56,7 +56,7 @@ def test_v_max_beyond_the_invertible_range_is_refused() -> None:
     model = HammersteinModel(
         Structure(n=2, m=2), {"a1": 2.657, "a2": 0.281, "b1": 9.781, "b2": 2.236, "p1": -0.05}
     )
-    with pytest.raises(ConfigError, match=r"v_max = 3\.5: u = 12\.25 lies beyond u = 10.*lower v_max"):
+    with pytest.raises(ConfigError, match=r"v_max_v = 3\.5: u = 12\.25 lies beyond u = 10.*lower v_max_v"):
         linearizing_pi(model, PAPER_GAINS, 3.5)
     linearizing_pi(model, PAPER_GAINS, 3.1)  # u = 9.61 < 10 is fine
 
@@ -81,7 +81,7 @@ def test_bad_options_name_key_and_value(kwargs: dict, message: str) -> None:
 def test_bad_gains_and_v_max() -> None:
     with pytest.raises(ConfigError, match=r"gains.kc = -1: expected a finite number > 0"):
         Gains(-1, 0.2)
-    with pytest.raises(ConfigError, match=r"v_max = 0: expected a finite number of volts > 0"):
+    with pytest.raises(ConfigError, match=r"v_max_v = 0: expected a finite number of volts > 0"):
         linearizing_pi(default_model(), PAPER_GAINS, 0)
 
 
@@ -95,7 +95,7 @@ def test_the_law_inverts_the_model_and_saturates_in_volts() -> None:
     assert z[0] == pytest.approx(4.0 + ki * dt * 2, rel=1e-15)
     assert float(model.q_of_v(v)) == pytest.approx(demand, rel=1e-14)
     assert d[1] == pytest.approx(demand) and d[2] == pytest.approx(demand) and d[4] == 0
-    # saturated high: v = v_max, applied q = q(v_max), flag +1, integral frozen (conditional)
+    # saturated high: v = v_max_v, applied q = q(v_max_v), flag +1, integral frozen (conditional)
     v, z, d = c(95.0, 30.0, [4.0])
     assert v == 3.5 and d[2] == pytest.approx(float(model.q_of_v(3.5)), rel=1e-15) and d[4] == 1
     assert z[0] == 4.0
@@ -159,7 +159,7 @@ def test_passed_parameters_change_the_law_without_rebuilding() -> None:
     model = default_model()
     c = linearizing_pi(model, PAPER_GAINS, 3.5)
     p = np.array(c.params)
-    p[2] = 3.0  # v_max
+    p[2] = 3.0  # v_max_v
     v, _, d = c(95.0, 30.0, [0.0], params=p)
     assert v == 3.0 and d[4] == 1
 
@@ -168,7 +168,7 @@ def test_passed_parameters_change_the_law_without_rebuilding() -> None:
 
 
 def test_anti_windup_cuts_the_overshoot_of_a_saturating_step() -> None:
-    """Figs. 10 vs 11: 25 -> 95 C with v_max 3.0 V saturates for seconds."""
+    """Figs. 10 vs 11: 25 -> 95 C with v_max_v 3.0 V saturates for seconds."""
     model = default_model()
     r = setpoint_steps([25.0, 95.0], [1.0, 20.0], model.dt_s)
     k = round(1.0 / model.dt_s)

@@ -73,7 +73,7 @@ def test_c_equals_casadi_on_10000_random_inputs(tmp_path) -> None:
         ]
     )
     y[: n // 10] = r[: n // 10] + 80  # far too hot: 0 V
-    y[n // 10 : n // 5] = r[n // 10 : n // 5] - 80  # far too cold: v_max
+    y[n // 10 : n // 5] = r[n // 10 : n // 5] - 80  # far too cold: v_max_v
     V, Z, D = (np.array(a) for a in ctl.function.map(n)(r[None], y[None], S, np.tile(ctl.params[:, None], n)))
     worst = 0.0
     for k in range(n):

@@ -34,7 +34,7 @@ def analytic_time(t0: float, t1: float, band: float) -> float:
 @pytest.mark.parametrize("band", [0.0, 0.5])
 def test_first_order_matches_analytic_minimum_time(t0: float, t1: float, band: float) -> None:
     t_star = analytic_time(t0, t1, band)
-    opts = LimitOptions(v_max=V_MAX, band_c=max(band, 1e-3), dt_s=DT, tail_s=5.0)
+    opts = LimitOptions(v_max_v=V_MAX, band_c=max(band, 1e-3), dt_s=DT, tail_s=5.0)
     lim = transition_limit(FIRST_ORDER, t0, t1, opts)
     if band == 0.0:
         grid, cont = lim.grid_exact, lim.continuous_exact
@@ -58,7 +58,7 @@ def test_paper_model4_reproduces_the_reference_limits() -> None:
         (95.0, 72.0): 0.44,
         (72.0, 55.0): 0.55,
     }
-    got = minimum_times(paper_model(4), expected, v_max=3.5, band_c=0.1, dt_s=0.055, tail_s=16.0)
+    got = minimum_times(paper_model(4), expected, v_max_v=3.5, band_c=0.1, dt_s=0.055, tail_s=16.0)
     for pair, seconds in expected.items():
         assert got[pair] == pytest.approx(seconds, abs=0.0075), pair
     # and reaching the full steady state takes far longer (REFERENCE: 6.5 s for 55 -> 95)
@@ -68,10 +68,10 @@ def test_paper_model4_reproduces_the_reference_limits() -> None:
 
 def test_minimum_times_are_cached(monkeypatch: pytest.MonkeyPatch) -> None:
     model = FIRST_ORDER.replace(ambient_c=24.0)  # a key no other test uses
-    first = minimum_times(model, [(35.0, 50.0)], v_max=V_MAX, band_c=0.5, dt_s=DT)
+    first = minimum_times(model, [(35.0, 50.0)], v_max_v=V_MAX, band_c=0.5, dt_s=DT)
     calls = []
     monkeypatch.setattr(limits_module.GridProblem, "band", lambda *a, **k: calls.append(a))
-    again = minimum_times(model, [(35.0, 50.0)], v_max=V_MAX, band_c=0.5, dt_s=DT)
+    again = minimum_times(model, [(35.0, 50.0)], v_max_v=V_MAX, band_c=0.5, dt_s=DT)
     assert again == first and calls == []
 
 
@@ -98,7 +98,7 @@ def test_slew_limit_slows_the_transition_and_is_respected() -> None:
 
 def test_unreachable_and_bad_input_are_clear_errors() -> None:
     with pytest.raises(ThermoCasadiError, match="reachable range"):
-        transition_limit(FIRST_ORDER, 35.0, 80.0, LimitOptions(v_max=V_MAX, dt_s=DT))
+        transition_limit(FIRST_ORDER, 35.0, 80.0, LimitOptions(v_max_v=V_MAX, dt_s=DT))
     with pytest.raises(ConfigError, match=r"band_c = -0\.1"):
         LimitOptions(band_c=-0.1)
     with pytest.raises(ConfigError, match="slew_v_per_s"):

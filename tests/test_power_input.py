@@ -81,11 +81,11 @@ def test_power_columns_are_the_measured_film_power(tmp_path: Path) -> None:
 )
 def test_exact_inversion_applies_the_demanded_power(t_film: float, fraction: float, kind: str) -> None:
     """Whenever unsaturated, 1000 v^2 / R(T_measured) equals the demand to 1e-9 (the board's R)."""
-    v_max = 4.0
+    v_max_v = 4.0
     build = linearizing_pi if kind == "linearizing" else model_following_pi
-    ctl = build(POWER_MODEL, Gains(1.9, 0.23), v_max)
+    ctl = build(POWER_MODEL, Gains(1.9, 0.23), v_max_v)
     r_board = cvd_resistance(t_film, 100.0)  # what the board measures, through its own formula
-    p_max = 1000 * v_max**2 / r_board
+    p_max = 1000 * v_max_v**2 / r_board
     state = ctl.initial_state(t_film, t_film)
     # steer the demand: the set point offset that asks for `fraction` of the heater's range
     offset = (fraction * p_max - 0.0) / ctl.gains.kc

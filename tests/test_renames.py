@@ -6,8 +6,12 @@ row has a case here.
 
 from __future__ import annotations
 
+import importlib
+import inspect
 import json
+import re
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -21,6 +25,30 @@ from thermo_casadi.experiment.config import ExperimentConfig, experiment_from_re
 from thermo_casadi.model import paper_model
 from thermo_casadi.mpc.settings import MpcSettings
 from thermo_casadi.pcr.runner import RunSettings
+
+DOCS = Path(__file__).resolve().parents[1] / "docs" / "file-formats.md"
+#: Where each function of the ``v_max=`` row of the table lives.
+V_MAX_FUNCTION_MODULES = {
+    "build_controller": "thermo_casadi.control.law",
+    "linearizing_pi": "thermo_casadi.control.law",
+    "linear_pi_on_v": "thermo_casadi.control.law",
+    "model_following_pi": "thermo_casadi.control.law",
+    "build_named": "thermo_casadi.control.presets",
+    "prepare_controller": "thermo_casadi.runtime.prepare",
+    "minimum_times": "thermo_casadi.optimal.limits",
+    "limit_ratios": "thermo_casadi.pcr.evaluate",
+    "model_plant": "thermo_casadi.optimal.actual",
+    "network_plant": "thermo_casadi.optimal.actual",
+    "model_basis": "thermo_casadi.pcr.limits_basis",
+    "true_plant_basis": "thermo_casadi.pcr.limits_basis",
+    "solve_continuous": "thermo_casadi.optimal.continuous",
+    "u_max_of": "thermo_casadi.optimal.inverse",
+    "q_max": "thermo_casadi.optimal.inverse",
+    "v_of_q": "thermo_casadi.optimal.inverse",
+    "v_of_q_array": "thermo_casadi.optimal.inverse",
+    "resolve_controller": "thermo_casadi.robustness.controller",
+    "check_chip": "thermo_casadi.robustness.spread",
+}
 
 
 @pytest.mark.parametrize(
@@ -129,6 +157,92 @@ def test_old_keyword_and_attribute_names_of_settings() -> None:
         assert RunSettings(v_max=3.0) == RunSettings(v_max_v=3.0)
     with pytest.raises(TypeError, match="both v_max= \\(deprecated\\) and v_max_v="):
         MpcSettings(v_max=3.0, v_max_v=3.0)
+
+
+def _doc_row(starts_with: str) -> list[str]:
+    """The Python names in the first cell of the rename table's row that starts so."""
+    row = next(line for line in DOCS.read_text().splitlines() if line.startswith(starts_with))
+    return re.findall(r"`([^`]+)`", row.split("|")[2])
+
+
+def test_every_documented_v_max_argument_is_read_as_v_max_v() -> None:
+    documented = [n for n in _doc_row("| Python | the `v_max=` argument") if "v_max" not in n]
+    assert sorted(documented) == sorted(V_MAX_FUNCTION_MODULES)
+    for name, module in V_MAX_FUNCTION_MODULES.items():
+        func = getattr(importlib.import_module(module), name)
+        assert "v_max_v" in inspect.signature(func).parameters, name
+        # The old keyword is renamed before the call: what fails is the missing model, not v_max.
+        warns = pytest.warns(DeprecationWarning, match=f"{name}: v_max= is deprecated .* use v_max_v=")
+        with warns, pytest.raises(TypeError) as missing:
+            func(v_max=3.0)
+        assert "v_max" not in str(missing.value), name
+
+
+def test_old_v_max_argument_gives_the_same_law_and_limits() -> None:
+    from thermo_casadi.control.law import Gains, linearizing_pi
+    from thermo_casadi.optimal.inverse import q_max
+
+    model = paper_model(4)
+    with pytest.warns(DeprecationWarning, match="q_max: v_max="):
+        assert q_max(model, v_max=3.0) == q_max(model, v_max_v=3.0) < q_max(model, v_max_v=3.5)
+    with pytest.warns(DeprecationWarning, match="linearizing_pi: v_max="):
+        law = linearizing_pi(model, Gains(kc=0.2107, ti_s=0.2242), v_max=3.0)
+    assert law.v_max_v == 3.0
+    with pytest.warns(DeprecationWarning, match="ControlLaw.v_max is deprecated .* ControlLaw.v_max_v"):
+        assert law.v_max == 3.0
+
+
+def test_old_v_max_attributes_and_constructor_keywords() -> None:
+    from thermo_casadi.identify.synthetic import ClosedLoopSettings
+    from thermo_casadi.optimal.grid import GridProblem
+    from thermo_casadi.optimal.limits import LimitOptions
+    from thermo_casadi.pcr.evaluate import ModelPlantBoard
+    from thermo_casadi.robustness.controller import ControllerRecipe
+    from thermo_casadi.runtime.safety import SafetyLimits, SafetyMonitor
+    from thermo_casadi.session import Session
+
+    model = paper_model(4)
+    recipe = {"label": "x", "model": {}, "gains": {}, "options": {}}
+    same_recipe = ControllerRecipe(**recipe, v_max_v=3.0)
+    built = {
+        "LimitOptions": (lambda **kw: LimitOptions(**kw), LimitOptions(v_max_v=3.0)),
+        "ClosedLoopSettings": (lambda **kw: ClosedLoopSettings(**kw), ClosedLoopSettings(v_max_v=3.0)),
+        "ModelPlantBoard": (lambda **kw: ModelPlantBoard(model, **kw), ModelPlantBoard(model, v_max_v=3.0)),
+        "ControllerRecipe": (lambda **kw: ControllerRecipe(**recipe, **kw), same_recipe),
+        "SafetyMonitor": (lambda **kw: SafetyMonitor(SafetyLimits(), dt_s=0.055, **kw), None),
+        "GridProblem": (lambda **kw: GridProblem(model, dt_s=0.055, **kw), None),
+    }
+    documented = _doc_row("| Python | `ControlLaw.v_max`")
+    for cls_name, (make, same) in built.items():
+        assert f"{cls_name}.v_max" in documented or f"{cls_name}(v_max=)" in documented, cls_name
+        with pytest.warns(DeprecationWarning, match=f"{cls_name}.*v_max= is deprecated"):
+            old = make(v_max=3.0)
+        if same is not None:
+            assert old == same
+        with pytest.warns(DeprecationWarning, match=f"{cls_name}.v_max is deprecated .* {cls_name}.v_max_v"):
+            assert old.v_max == 3.0
+        with pytest.raises(TypeError, match="both v_max= \\(deprecated\\) and v_max_v="):
+            make(v_max=3.0, v_max_v=3.0)
+    # A session needs a board; its alias reads whatever holds v_max_v.
+    assert "Session.v_max" in documented
+    with pytest.warns(DeprecationWarning, match="Session.v_max is deprecated"):
+        assert Session.v_max.fget(SimpleNamespace(v_max_v=3.3)) == 3.3
+
+
+def test_old_synthetic_v_max_key_in_a_job_file(tmp_path: Path) -> None:
+    from thermo_casadi.identify.job import load_job
+
+    def job(key: str) -> Path:
+        path = tmp_path / f"{key}.yaml"
+        data = {"synthetic": {key: 3.0, "duration_s": 20, "seed": 3}}
+        path.write_text(json.dumps({"datasets": {"estimation": [data]}, "structures": [{"n": 1, "m": 1}]}))
+        return path
+
+    with pytest.warns(UserDeprecation, match="'v_max' is deprecated .* use 'v_max_v'"):
+        old = load_job(job("v_max"))
+    new = load_job(job("v_max_v"))
+    assert np.array_equal(old.estimation[0].voltage_v, new.estimation[0].voltage_v)
+    assert old.estimation[0].voltage_v.max() <= 3.0
 
 
 def test_as_dict_and_as_json_are_to_dict() -> None:

@@ -210,7 +210,7 @@ def test_csv_log_is_durable_and_never_torn(tmp_path: Path) -> None:
 
 
 def test_safety_monitor_flags_and_rates() -> None:
-    mon = SafetyMonitor(SafetyLimits(), v_max=3.5, dt_s=DT)
+    mon = SafetyMonitor(SafetyLimits(), v_max_v=3.5, dt_s=DT)
     mon.check(60.0, 1.0)
     mon.check(60.0, 1.0, Reading.of_model(60.0, 1.0, status=Status.HEATER_ON | Status.FAN_ON))
     for status, text in [
@@ -230,10 +230,10 @@ def test_safety_monitor_flags_and_rates() -> None:
 def test_rate_check_uses_the_boards_elapsed_time_after_a_host_stall() -> None:
     # 20 C in one 55 ms sample is 364 C/s: a sensor fault. The same 20 C over a 0.4 s stall of
     # the host (the board's clock says 0.4 s passed) is 50 C/s of ordinary heating.
-    stalled = SafetyMonitor(SafetyLimits(), v_max=3.5, dt_s=DT)
+    stalled = SafetyMonitor(SafetyLimits(), v_max_v=3.5, dt_s=DT)
     stalled.check(60.0, 3.0, Reading.of_model(60.0, 3.0, k=0, dt_s=DT))
     stalled.check(80.0, 3.0, replace(Reading.of_model(80.0, 3.0, k=1, dt_s=DT), board_time_s=0.4))
-    jump = SafetyMonitor(SafetyLimits(), v_max=3.5, dt_s=DT)
+    jump = SafetyMonitor(SafetyLimits(), v_max_v=3.5, dt_s=DT)
     jump.check(60.0, 3.0, Reading.of_model(60.0, 3.0, k=0, dt_s=DT))
     with pytest.raises(SafetyTrip, match="faster than the chip can"):
         jump.check(80.0, 3.0, Reading.of_model(80.0, 3.0, k=1, dt_s=DT))

@@ -188,13 +188,13 @@ def run_demo(
     t0 = time.perf_counter()
     say("[4/6] C code generation and compilation of the controller")
     with Session.open("sim", plant=plant_config) as session:
-        v_max = session.v_max
+        v_max_v = session.v_max_v
     prepared: dict[str, PreparedController] = {}
     for law in COMPARED if compare else ("default",):
         if law == "mpc":  # its own QP on the identified model; no PI gains
-            prepared[law] = prepare_controller("mpc", out / "04_codegen" / law, model=model, v_max=v_max)
+            prepared[law] = prepare_controller("mpc", out / "04_codegen" / law, model=model, v_max_v=v_max_v)
             continue
-        ctl = build_named(law, model, gains, v_max)
+        ctl = build_named(law, model, gains, v_max_v)
         prepared[law] = compile_prepared(
             ctl, out / "04_codegen" / law, law, {"gains_file": "03_tune/gains.json"}
         )

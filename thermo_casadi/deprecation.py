@@ -11,6 +11,8 @@ tools cover them:
 * :func:`warn_renamed` for an old CLI flag, YAML key or CSV column read;
 * :func:`renamed_kwargs` for an old keyword argument of a function or a
   dataclass constructor;
+* :func:`renamed_fields` for an old attribute of a class (and, where the
+  constructor takes it, the old keyword argument);
 * :func:`alias_getattr` for an old module attribute (a class or function
   that has a new name), as a module-level ``__getattr__``.
 """
@@ -18,11 +20,13 @@ tools cover them:
 from __future__ import annotations
 
 import functools
+import inspect
 import warnings
 from collections.abc import Callable, Mapping
 from typing import Any, TypeVar
 
 F = TypeVar("F", bound=Callable[..., Any])
+C = TypeVar("C", bound=type)
 
 
 class UserDeprecation(FutureWarning):
@@ -124,6 +128,44 @@ def renamed_method(old: str, new: str) -> Callable[..., Any]:
     return method
 
 
+def _renamed_property(cls_name: str, old: str, new: str) -> property:
+    def get(self: Any) -> Any:
+        warn_renamed(f"{cls_name}.{old}", f"{cls_name}.{new}")
+        return getattr(self, new)
+
+    return property(get, doc=f"Deprecated name of :attr:`{new}`.")
+
+
+def renamed_fields(renames: Mapping[str, str]) -> Callable[[C], C]:
+    """Class decorator: old attribute names (old -> new) that warn and read the new one.
+
+    Where the constructor has a parameter under the new name (a dataclass
+    field), the old keyword is accepted too, as :func:`renamed_kwargs` does.
+    Put it above ``@dataclass`` so that it sees the generated ``__init__``.
+
+    Parameters
+    ----------
+    renames
+        Old attribute name -> new attribute name.
+
+    Returns
+    -------
+    callable
+        The decorator; it returns the same class.
+    """
+
+    def decorate(cls: C) -> C:
+        params = inspect.signature(cls.__init__).parameters
+        init_renames = {old: new for old, new in renames.items() if new in params}
+        for old, new in renames.items():
+            setattr(cls, old, _renamed_property(cls.__name__, old, new))
+        if init_renames:
+            cls.__init__ = renamed_kwargs(init_renames)(cls.__init__)  # type: ignore[misc]
+        return cls
+
+    return decorate
+
+
 def alias_getattr(
     module_name: str, aliases: Mapping[str, tuple[str, Callable[[], Any]]]
 ) -> Callable[[str], Any]:
@@ -155,6 +197,7 @@ def alias_getattr(
 __all__ = [
     "UserDeprecation",
     "alias_getattr",
+    "renamed_fields",
     "renamed_kwargs",
     "renamed_method",
     "warn_renamed",

@@ -27,6 +27,7 @@ import numpy as np
 
 from . import __version__
 from .board.driver import DEFAULT_BAUDRATE, Board, open_board
+from .deprecation import renamed_fields
 from .model import HammersteinModel
 from .pcr.program import Program
 from .pcr.runfolder import RunFolderLock, new_run_folder
@@ -49,6 +50,7 @@ def _is_sim(device: str) -> bool:
     return device in ("sim", "fw") or device.lower().startswith(("sim://", "fw://"))
 
 
+@renamed_fields({"v_max": "v_max_v"})
 class Session:
     """A connection to one board, for running programs.
 
@@ -123,7 +125,7 @@ class Session:
         self.board.close()
 
     @property
-    def v_max(self) -> float:
+    def v_max_v(self) -> float:
         """The heater limit in V, from the board's calibration."""
         return float(self.board.calibration.v_max_v)
 
@@ -161,7 +163,9 @@ class Session:
         workdir = Path(workdir) if workdir else Path(tempfile.mkdtemp(prefix="thermo_casadi_codegen_"))
         if model is not None and abs(model.dt_s - self.dt_s) > 1e-12:
             model = model.replace(dt_s=self.dt_s)
-        return prepare_controller(controller, workdir, law=law, model=model, v_max=self.v_max, force=force)
+        return prepare_controller(
+            controller, workdir, law=law, model=model, v_max_v=self.v_max_v, force=force
+        )
 
     def run(
         self,
@@ -281,7 +285,7 @@ class Session:
         ctl = prepared.controller
         settings = RunSettings(
             dt_s=self.dt_s,
-            v_max_v=self.v_max,
+            v_max_v=self.v_max_v,
             realtime=self.realtime,
             fan_policy=fan_policy,  # type: ignore[arg-type]
             final_hold_s=final_hold_s,
@@ -324,7 +328,7 @@ class Session:
             preview, hold_tol = int(ctl.settings.horizon), float(ctl.settings.hold_tol_c)
         else:
             preview, hold_tol = 0, 0.01
-        return true_plant_basis(simulator.config, self.v_max, self.dt_s, preview, hold_tol)
+        return true_plant_basis(simulator.config, self.v_max_v, self.dt_s, preview, hold_tol)
 
     def _heater_resistance(self, temperature_c: np.ndarray) -> np.ndarray:
         """The Pt film is the heater too: its resistance at each temperature (calibration's CVD)."""

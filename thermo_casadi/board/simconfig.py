@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from ..config import ConfigReader
-from ..deprecation import renamed_kwargs, warn_renamed
+from ..deprecation import renamed_fields
 from ..errors import ConfigError
 from ..model import HammersteinModel, default_model, load_model, model_from_reader
 from ..plant import HammersteinPlant, NetworkParams, Plant, ThermalNetworkPlant
@@ -53,6 +53,7 @@ NETWORK_KEYS = (
 )
 
 
+@renamed_fields({"sample_time_s": "dt_s"})
 @dataclass(frozen=True)
 class SimConfig:
     """Everything a simulated board needs.
@@ -119,12 +120,6 @@ class SimConfig:
             return ThermalNetworkPlant(self.network)
         raise ConfigError(f"plant {self.name}: kind {self.kind!r} without its parameters")
 
-    @property
-    def sample_time_s(self) -> float:
-        """Deprecated name of :attr:`dt_s`."""
-        warn_renamed("SimConfig.sample_time_s", "SimConfig.dt_s")
-        return self.dt_s
-
     def replace(self, **changes: Any) -> SimConfig:
         """A copy with some fields changed (e.g. ``faults=...``)."""
         from dataclasses import replace
@@ -155,7 +150,6 @@ class SimConfig:
         return out
 
 
-SimConfig.__init__ = renamed_kwargs({"sample_time_s": "dt_s"})(SimConfig.__init__)  # type: ignore[method-assign]
 #: Old plant-file keys, read under the new name with a warning (``docs/file-formats.md``).
 RENAMED_KEYS = {"sample_time_s": "dt_s"}
 
@@ -191,7 +185,7 @@ def plant_file_dict(config: SimConfig) -> dict[str, Any]:
 
 
 def default_sim_config() -> SimConfig:
-    """Paper model 4, v_max 3.5 V, noise 0.02 C, ambient 25 C: ``configs/plants/paper_model4.yaml``."""
+    """Paper model 4, v_max_v 3.5 V, noise 0.02 C, ambient 25 C: ``configs/plants/paper_model4.yaml``."""
     return SimConfig(kind="hammerstein", model=default_model(), name="paper_model4", source="built-in")
 
 
@@ -218,20 +212,20 @@ def sim_config_from_reader(reader: ConfigReader, name: str = "plant") -> SimConf
     label = reader.string("name", name)
     sensor.check_range(f"{where} (plant {label})" if where else f"plant {label}")
     faults = faults_from_reader(reader.section("faults")) if reader.has("faults") else Faults()
-    v_max = reader.number("v_max_v", 3.5, minimum=0.0, exclusive_minimum=True)
-    if v_max > sensor.dac_full_scale_v:
+    v_max_v = reader.number("v_max_v", 3.5, minimum=0.0, exclusive_minimum=True)
+    if v_max_v > sensor.dac_full_scale_v:
         raise reader.error(
-            "v_max_v", v_max, f"<= the DAC full scale sensor.dac_full_scale_v = {sensor.dac_full_scale_v}"
+            "v_max_v", v_max_v, f"<= the DAC full scale sensor.dac_full_scale_v = {sensor.dac_full_scale_v}"
         )
     # the host's calibration knows the supply it drives: the plant's limit, unless set explicitly
     if not (reader.has("sensor") and reader.section("sensor").has("v_max_v")):
-        sensor = sensor.replace(v_max_v=v_max)
+        sensor = sensor.replace(v_max_v=v_max_v)
     return SimConfig(
         kind=kind,
         model=model,
         network=network,
         noise_std_c=reader.number("noise_std_c", 0.02, minimum=0.0),
-        v_max_v=v_max,
+        v_max_v=v_max_v,
         seed=reader.integer("seed", 0, minimum=0),
         supply_quadratic_per_v=reader.number("supply_quadratic_per_v", 0.0, minimum=-0.1, maximum=0.1),
         dt_s=reader.number("dt_s", 0.055, minimum=0.001, maximum=10.0),

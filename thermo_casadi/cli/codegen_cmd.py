@@ -103,7 +103,7 @@ def run(args: argparse.Namespace) -> int:
     check_model_for_control(model, str(model_path or gains_path or ""))
     if "dt_s" in gains_data and abs(float(gains_data["dt_s"]) - model.dt_s) > 1e-12:
         model = model.replace(dt_s=float(gains_data["dt_s"]))  # run at the sample time that was tuned
-    v_max = (
+    v_max_v = (
         args.v_max
         if args.v_max is not None
         else reader.number("v_max_v", DEFAULT_V_MAX, minimum=0, exclusive_minimum=True)
@@ -133,7 +133,7 @@ def run(args: argparse.Namespace) -> int:
     if preset is not None:
         fields["delay_samples"] = preset.delay_samples
     controller = build_controller(
-        model, Gains(gains_data["kc"], gains_data["ti_s"]), v_max, ControllerOptions(**fields)
+        model, Gains(gains_data["kc"], gains_data["ti_s"]), v_max_v, ControllerOptions(**fields)
     )
     compiler = args.compiler or (reader.string("compiler") if reader.has("compiler") else None)
     extra = {
@@ -147,7 +147,7 @@ def run(args: argparse.Namespace) -> int:
     g = controller.gains
     print(
         f"controller {controller.name}: {fields['kind']}, anti-windup {fields['anti_windup']}, integral "
-        f"{fields['discretisation']}, v_max {v_max:g} V, kc {g.kc:.4g}, ti {g.ti_s:.4g} s, parameters "
+        f"{fields['discretisation']}, v_max_v {v_max_v:g} V, kc {g.kc:.4g}, ti {g.ti_s:.4g} s, parameters "
         f"{fields['parameters']} ({controller.params.size} values), model {model.name}, dt {model.dt_s:g} s"
     )
     files = [out / manifest["c_file"], out / manifest["h_file"]]

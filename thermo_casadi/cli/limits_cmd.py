@@ -72,7 +72,7 @@ def _run(args: argparse.Namespace) -> int:
 
     model = resolve_model(args.file)
     options = LimitOptions(
-        v_max=args.v_max,
+        v_max_v=args.v_max,
         band_c=args.band,
         dt_s=model.dt_s if args.dt is None else args.dt,
         tail_s=args.tail,

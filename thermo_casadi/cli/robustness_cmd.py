@@ -113,7 +113,9 @@ def run(args: argparse.Namespace) -> int:
         nominal = spread.base
         nominal_model = nominal.model
     model = load_model(args.model) if args.model else nominal_model
-    recipe = resolve_controller(args.controller, model=model, v_max=nominal.sensor.v_max_v, dt_s=nominal.dt_s)
+    recipe = resolve_controller(
+        args.controller, model=model, v_max_v=nominal.sensor.v_max_v, dt_s=nominal.dt_s
+    )
     if args.tune:
         recipe = _tune(args, recipe, program, spec, spread, base)
     settings = StudySettings(

@@ -54,7 +54,7 @@ class ClosedLoopResult:
 
     @property
     def saturation(self) -> np.ndarray:
-        """+1 where the heater was at ``v_max``, -1 at zero, 0 otherwise."""
+        """+1 where the heater was at ``v_max_v``, -1 at zero, 0 otherwise."""
         return self.diagnostics["saturation"]
 
 

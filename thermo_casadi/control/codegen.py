@@ -563,7 +563,7 @@ def build_and_load(
         "state_names": list(controller.state_names),
         "diagnostic_names": list(DIAGNOSTIC_NAMES),
         "dt_s": controller.dt_s,
-        "v_max_v": controller.v_max,
+        "v_max_v": controller.v_max_v,
         "options": controller.options,
         "gains": {"kc": controller.gains.kc, "ti_s": controller.gains.ti_s},
         "model": controller.model.to_dict(),

@@ -14,14 +14,14 @@ Controllers
 -----------
 ``linearizing`` (paper Fig. 9a)
     PI on ``e = r - y`` gives a demand ``q``; it is clipped to the reachable range
-    ``[0, q(u(v_max))]``, inverted to ``u`` (:func:`.inversion.invert_q`), turned
+    ``[0, q(u(v_max_v))]``, inverted to ``u`` (:func:`.inversion.invert_q`), turned
     into ``v = sqrt(u)`` (``input: v2``), ``v = u`` (``input: v``) or, for
     ``input: power``, the exact ``v = sqrt(P R(y) / 1000)`` with the film
-    resistance ``R(y)`` the board measures now (``u_max = 1000 v_max^2 / R(y)``
+    resistance ``R(y)`` the board measures now (``u_max = 1000 v_max_v^2 / R(y)``
     then depends on the temperature too; the film law is baked in;
     ``model_following`` with ``delay_samples: 1`` uses ``y`` plus the model
     copy's predicted rise until the command acts), saturated to
-    ``[0, v_max]`` in volts, and mapped back to the ``q`` actually applied, which
+    ``[0, v_max_v]`` in volts, and mapped back to the ``q`` actually applied, which
     is what the anti-windup sees.
 ``linear_v`` (paper Fig. 12 baseline)
     The same PI acting on ``v`` directly, with the ITSE gains converted at one
@@ -73,7 +73,7 @@ from typing import Any, Literal
 import casadi as ca
 import numpy as np
 
-from ..deprecation import alias_getattr
+from ..deprecation import alias_getattr, renamed_fields, renamed_kwargs
 from ..errors import ConfigError
 from ..model import HammersteinModel
 from ..model.film import MW_PER_W
@@ -194,6 +194,7 @@ class ControllerOptions:
             raise ConfigError(f"name = {self.name!r}: expected a C identifier (letters, digits, _)")
 
 
+@renamed_fields({"v_max": "v_max_v"})
 @dataclass(frozen=True)
 class ControlLaw:
     """A built law: the symbolic ``casadi.Function`` plus the numbers to call it with.
@@ -216,7 +217,7 @@ class ControlLaw:
         The model whose polynomial and DC gain the law uses.
     gains
         The PI gains in the law (for ``linear_v``: converted to volts per C).
-    v_max
+    v_max_v
         Heater limit in volts.
     options
         How it was built.
@@ -228,7 +229,7 @@ class ControlLaw:
     param_values: Mapping[str, float]
     model: HammersteinModel
     gains: Gains
-    v_max: float
+    v_max_v: float
     options: ControllerOptions
     _cache: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
@@ -324,23 +325,23 @@ def _film_ohm(model: HammersteinModel, y):
     return ca.fmax(model.require_film().resistance(y), 1e-6)
 
 
-def _check_v_max(model: HammersteinModel, v_max: float) -> float:
-    if isinstance(v_max, bool) or not isinstance(v_max, int | float) or not (0 < v_max < math.inf):
-        raise ConfigError(f"v_max = {v_max!r}: expected a finite number of volts > 0")
+def _check_v_max(model: HammersteinModel, v_max_v: float) -> float:
+    if isinstance(v_max_v, bool) or not isinstance(v_max_v, int | float) or not (0 < v_max_v < math.inf):
+        raise ConfigError(f"v_max_v = {v_max_v!r}: expected a finite number of volts > 0")
     _, _, p = model.structure.split(model.theta)
     # power: the most the heater can deliver is at the film's lowest resistance (0 C)
     r_low = model.require_film().r0_ohm if model.structure.input == "power" else None
-    u_max = float(_u_of_v(model.structure.input, float(v_max), r_low))
+    u_max = float(_u_of_v(model.structure.input, float(v_max_v), r_low))
     u_top = increasing_range([float(c) for c in p])
     if u_max >= u_top:
         raise ConfigError(
-            f"v_max = {v_max!r}: u = {u_max:.4g} lies beyond u = {u_top:.4g}, where the polynomial "
-            f"of model {model.name!r} stops increasing and cannot be inverted; lower v_max"
+            f"v_max_v = {v_max_v!r}: u = {u_max:.4g} lies beyond u = {u_top:.4g}, where the polynomial "
+            f"of model {model.name!r} stops increasing and cannot be inverted; lower v_max_v"
         )
     dc = model.dc_gain()
     if not (math.isfinite(dc) and dc > 0):
         raise ConfigError(f"model {model.name!r}: DC gain {dc!r} must be finite and > 0 for the PI law")
-    return float(v_max)
+    return float(v_max_v)
 
 
 def _reference_step(tau, dt: float, ref, target):
@@ -484,10 +485,11 @@ def _init(model: HammersteinModel, options: ControllerOptions, r, y, P):
     return z0
 
 
+@renamed_kwargs({"v_max": "v_max_v"})
 def build_controller(
     model: HammersteinModel,
     gains: Gains | Mapping[str, float],
-    v_max: float,
+    v_max_v: float,
     options: ControllerOptions | None = None,
 ) -> ControlLaw:
     """Build a controller (the law as one CasADi function) for ``model``.
@@ -500,7 +502,7 @@ def build_controller(
     gains
         ITSE gains in the ``q`` domain (``Gains`` or ``{"kc", "ti_s"}``). For
         ``kind="linear_v"`` they are converted at ``options.operating_point_c``.
-    v_max
+    v_max_v
         Heater voltage limit in volts; must lie where the polynomial increases.
     options
         :class:`ControllerOptions` (default: linearizing, conditional anti-windup,
@@ -513,11 +515,11 @@ def build_controller(
     Raises
     ------
     ConfigError
-        For gains, ``v_max`` or options a user can fix.
+        For gains, ``v_max_v`` or options a user can fix.
     """
     options = options or ControllerOptions()
     gains = _check_gains(gains)
-    v_max = _check_v_max(model, v_max)
+    v_max_v = _check_v_max(model, v_max_v)
     structure = model.structure
     _, _, p = structure.split(model.theta)
     p = [float(c) for c in p]
@@ -542,7 +544,7 @@ def build_controller(
     values = {
         "kc": gains.kc,
         "ti_s": gains.ti_s,
-        "v_max_v": v_max,
+        "v_max_v": v_max_v,
         "tt_s": float(tt),
         "ambient_c": float(model.ambient_c),
         "dc_gain": float(model.dc_gain()),
@@ -578,11 +580,12 @@ def build_controller(
     )
     params = np.array(list(values.values())) if options.parameters == "passed" else np.zeros(0)
     params.setflags(write=False)
-    return ControlLaw(function, init_function, params, values, model, gains, v_max, options)
+    return ControlLaw(function, init_function, params, values, model, gains, v_max_v, options)
 
 
+@renamed_kwargs({"v_max": "v_max_v"})
 def linearizing_pi(
-    model: HammersteinModel, gains: Gains | Mapping[str, float], v_max: float, **options: Any
+    model: HammersteinModel, gains: Gains | Mapping[str, float], v_max_v: float, **options: Any
 ) -> ControlLaw:
     """The paper's linearizing PI (Fig. 9a).
 
@@ -592,7 +595,7 @@ def linearizing_pi(
         Model whose polynomial is inverted.
     gains
         ITSE gains (``Gains`` or ``{"kc", "ti_s"}``).
-    v_max
+    v_max_v
         Heater limit in V.
     **options
         Further :class:`ControllerOptions` fields (``anti_windup``, ``discretisation`` ...).
@@ -601,13 +604,14 @@ def linearizing_pi(
     -------
     ControlLaw
     """
-    return build_controller(model, gains, v_max, ControllerOptions(kind="linearizing", **options))
+    return build_controller(model, gains, v_max_v, ControllerOptions(kind="linearizing", **options))
 
 
+@renamed_kwargs({"v_max": "v_max_v"})
 def linear_pi_on_v(
     model: HammersteinModel,
     gains: Gains | Mapping[str, float],
-    v_max: float,
+    v_max_v: float,
     operating_point_c: float = 55.0,
     **options: Any,
 ) -> ControlLaw:
@@ -619,7 +623,7 @@ def linear_pi_on_v(
         Model whose local gain converts the gains.
     gains
         ITSE gains in the q domain.
-    v_max
+    v_max_v
         Heater limit in V.
     operating_point_c
         Temperature the gains are converted at (default 55 C).
@@ -633,15 +637,16 @@ def linear_pi_on_v(
     return build_controller(
         model,
         gains,
-        v_max,
+        v_max_v,
         ControllerOptions(kind="linear_v", operating_point_c=operating_point_c, **options),
     )
 
 
+@renamed_kwargs({"v_max": "v_max_v"})
 def model_following_pi(
     model: HammersteinModel,
     gains: Gains | Mapping[str, float],
-    v_max: float,
+    v_max_v: float,
     reference_tau_s: float = 0.1,
     **options: Any,
 ) -> ControlLaw:
@@ -653,7 +658,7 @@ def model_following_pi(
         The model copied inside the law.
     gains
         ITSE gains of the feedback PI.
-    v_max
+    v_max_v
         Heater limit in V.
     reference_tau_s
         Time constant of the critically damped reference, in s.
@@ -667,7 +672,7 @@ def model_following_pi(
     return build_controller(
         model,
         gains,
-        v_max,
+        v_max_v,
         ControllerOptions(kind="model_following", reference_tau_s=reference_tau_s, **options),
     )
 

@@ -20,6 +20,7 @@ from collections.abc import Mapping
 from dataclasses import replace
 from typing import Any
 
+from ..deprecation import renamed_kwargs
 from ..errors import ConfigError
 from ..model import HammersteinModel
 from .law import ControlLaw, ControllerOptions, Gains, build_controller
@@ -52,11 +53,12 @@ def preset_options(name: str, **overrides: Any) -> ControllerOptions:
     return replace(PRESETS[name], **overrides) if overrides else PRESETS[name]
 
 
+@renamed_kwargs({"v_max": "v_max_v"})
 def build_named(
     name: str,
     model: HammersteinModel,
     gains: Gains | Mapping[str, float],
-    v_max: float,
+    v_max_v: float,
     **overrides: Any,
 ) -> ControlLaw:
     """Build the named controller for ``model`` (see the module docstring).
@@ -69,7 +71,7 @@ def build_named(
         The model the law uses.
     gains
         PI gains.
-    v_max
+    v_max_v
         Heater limit in V.
     **overrides
         :class:`~thermo_casadi.control.law.ControllerOptions` fields to change.
@@ -80,4 +82,4 @@ def build_named(
     """
     if name == "default" and model.structure.input == "power" and "reference_tau_s" not in overrides:
         overrides = {**overrides, "reference_tau_s": POWER_REFERENCE_TAU_S}
-    return build_controller(model, gains, v_max, preset_options(name, **overrides))
+    return build_controller(model, gains, v_max_v, preset_options(name, **overrides))

@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from ..config import ConfigReader
-from ..deprecation import renamed_kwargs, warn_renamed, warn_user_renamed
+from ..deprecation import renamed_fields, warn_user_renamed
 from ..errors import ConfigError
 from . import signals
 
@@ -33,7 +33,7 @@ DITHER_KEYS = ("amplitude_v2", "bit_s", "order", "seed")
 class PISettings:
     """A simple PI on ``u = v^2`` with conditional-integration anti-windup.
 
-    ``u = kc (e + I / ti)``, ``v = sqrt(clip(u + dither, 0, v_max^2))``; the
+    ``u = kc (e + I / ti)``, ``v = sqrt(clip(u + dither, 0, v_max_v^2))``; the
     integral ``I`` stops while ``u`` is clipped and ``e`` drives it further out.
     """
 
@@ -46,6 +46,7 @@ class PISettings:
     dither_seed: int = 1
 
 
+@renamed_fields({"sample_time_s": "dt_s"})
 @dataclass(frozen=True)
 class ExperimentConfig:
     """One experiment.
@@ -80,12 +81,6 @@ class ExperimentConfig:
     pi: PISettings | None = None
     description: str = ""
     source: str = ""
-
-    @property
-    def sample_time_s(self) -> float:
-        """Deprecated name of :attr:`dt_s`."""
-        warn_renamed("ExperimentConfig.sample_time_s", "ExperimentConfig.dt_s")
-        return self.dt_s
 
     @property
     def mode(self) -> str:
@@ -144,9 +139,6 @@ class ExperimentConfig:
         return out
 
 
-ExperimentConfig.__init__ = renamed_kwargs({"sample_time_s": "dt_s"})(  # type: ignore[method-assign]
-    ExperimentConfig.__init__
-)
 #: Old experiment-file keys, read under the new name with a warning (``docs/file-formats.md``).
 RENAMED_KEYS = {"sample_time_s": "dt_s"}
 

@@ -118,7 +118,7 @@ def run_experiment(
     v_plan = config.voltage_plan(dt) if config.pi is None else None
     sp_plan = config.setpoint_plan(dt) if config.pi is not None else np.full(n, math.nan)
     dither = config.dither_plan(dt) if config.pi is not None else np.zeros(n)
-    v_max = board.calibration.v_max_v
+    v_max_v = board.calibration.v_max_v
     names = (
         "t_s",
         "voltage_v",
@@ -193,7 +193,7 @@ def run_experiment(
                     pi = config.pi
                     e = float(sp_plan[k + 1]) - r.temperature_c
                     v_cmd, integral = _pi_step(
-                        pi.kc_v2_per_c, pi.ti_s, integral, e, dt, v_max**2, dither[k + 1]
+                        pi.kc_v2_per_c, pi.ti_s, integral, e, dt, v_max_v**2, dither[k + 1]
                     )
     except KeyboardInterrupt:
         stop_reason = "interrupted"

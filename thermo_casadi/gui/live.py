@@ -186,14 +186,14 @@ class LiveRun:
                     "mpc",
                     self.out_root / "codegen" / "mpc",
                     model=self.model,
-                    v_max=self.session.v_max,
+                    v_max_v=self.session.v_max_v,
                 )
                 return self._compiled[key]
             options = preset_options(name)
             if not anti_windup:
                 options = replace(options, anti_windup="none", name=f"{options.name}_naw")
             # tuned on the model once; the user's kc / ti are applied by retune
-            ctl = build_controller(self.model, self._tuned_gains(), self.session.v_max, options)
+            ctl = build_controller(self.model, self._tuned_gains(), self.session.v_max_v, options)
             workdir = self.out_root / "codegen" / options.name
             self._compiled[key] = compile_prepared(ctl, workdir, name, {"gui": True})
         return self._compiled[key]

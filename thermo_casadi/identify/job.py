@@ -72,6 +72,8 @@ SELECTION_KEYS = ("rule", "within_percent", "metric")
 SELECTION_RULES = ("lowest", "simplest")
 SELECTION_METRICS = ("auto", "validation", "estimation")
 SYNTHETIC_KEYS = ("plant", "write", *(f.name for f in fields(ClosedLoopSettings) if f.repr))
+#: Old ``synthetic:`` keys, read under the new name with a warning (``docs/file-formats.md``).
+RENAMED_SYNTHETIC_KEYS = {"v_max": "v_max_v"}
 EXPERIMENT_KEYS = ("config", "plant", "noise_std_c", "seed", "write")
 DATASET_SOURCES = ("experiment", "synthetic")
 #: Statuses (see :mod:`.diagnose`) that keep a model from being selected while another one is usable.
@@ -408,6 +410,7 @@ def _datasets(reader: ConfigReader, key: str, generated: list) -> tuple[Dataset,
 
 
 def _synthetic(reader: ConfigReader, default_name: str) -> tuple[Dataset, str]:
+    reader = reader.renamed(RENAMED_SYNTHETIC_KEYS)
     reader.check_keys(SYNTHETIC_KEYS)
     kwargs: dict[str, Any] = {}
     for f in fields(ClosedLoopSettings):

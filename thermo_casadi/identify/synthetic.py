@@ -8,7 +8,7 @@ board has:
 * a plant :class:`~thermo_casadi.model.HammersteinModel` (default: paper model 4),
   stepped by its exact zero-order hold;
 * a PI on the *voltage* (not the linearizing one: that needs the model we
-  are about to identify) with clamping anti-windup and ``0 <= v <= v_max``;
+  are about to identify) with clamping anti-windup and ``0 <= v <= v_max_v``;
 * a 12-bit DAC (the voltage is held at ``code * v_full / 4095``);
 * Gaussian sensor noise and a 16-bit ADC over ``adc_range_c``;
 * set-point steps of random level and hold time, starting with the heater
@@ -24,10 +24,12 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from ..dataset import Dataset
+from ..deprecation import renamed_fields
 from ..errors import ConfigError
 from ..model import HammersteinModel, paper_model
 
 
+@renamed_fields({"v_max": "v_max_v"})
 @dataclass(frozen=True)
 class ClosedLoopSettings:
     """Settings of :func:`closed_loop_dataset`.
@@ -40,7 +42,7 @@ class ClosedLoopSettings:
         Length of the record (s).
     kc_v_per_c, ti_s
         Gain (V per C) and integral time (s) of the rough PI on the voltage.
-    v_max
+    v_max_v
         Heater voltage limit (V).
     v_full_scale
         DAC full scale (V), 12 bits.
@@ -60,7 +62,7 @@ class ClosedLoopSettings:
     duration_s: float = 300.0
     kc_v_per_c: float = 0.08
     ti_s: float = 2.0
-    v_max: float = 3.5
+    v_max_v: float = 3.5
     v_full_scale: float = 5.0
     adc_range_c: tuple[float, float] = (0.0, 150.0)
     noise_std_c: float = 0.05
@@ -75,7 +77,7 @@ class ClosedLoopSettings:
             "duration_s": self.duration_s > 0,
             "kc_v_per_c": self.kc_v_per_c > 0,
             "ti_s": self.ti_s > 0,
-            "v_max": 0 < self.v_max <= self.v_full_scale,
+            "v_max_v": 0 < self.v_max_v <= self.v_full_scale,
             "noise_std_c": self.noise_std_c >= 0,
             "adc_range_c": self.adc_range_c[0] < self.adc_range_c[1],
             "setpoint_range_c": self.setpoint_range_c[0] <= self.setpoint_range_c[1],
@@ -147,9 +149,9 @@ def closed_loop_dataset(
         v = cfg.kc_v_per_c * (error + integral / cfg.ti_s)
         if k < warm:
             v = 0.0
-        elif 0.0 < v < cfg.v_max or (v >= cfg.v_max and error < 0) or (v <= 0 and error > 0):
+        elif 0.0 < v < cfg.v_max_v or (v >= cfg.v_max_v and error < 0) or (v <= 0 and error > 0):
             integral += error * dt  # clamping anti-windup: integrate only when it helps leave saturation
-        v = min(cfg.v_max, max(0.0, v))
+        v = min(cfg.v_max_v, max(0.0, v))
         dcode = round(v / cfg.v_full_scale * dac_max)
         v_held = dcode * cfg.v_full_scale / dac_max
         t_meas[k], volts[k], dac[k], adc[k] = measured, v_held, dcode, code

@@ -16,7 +16,7 @@ weights ``w_j`` and the heater applied last ``q_{-1}``::
 unconstrained tail (control Riccati equation for ``sum (C e)^2 + rho_t e_q^2``),
 so a short horizon still accounts for the slow mode's creep without having
 to settle it inside the horizon. Constraints: ``0 <= q_j <= q_hi``
-(``q(v_max)``, scaled by an estimated gain error), ``s >= 0`` and the soft
+(``q(v_max_v)``, scaled by an estimated gain error), ``s >= 0`` and the soft
 output band ``lo_j - s <= y_j <= hi_j + s`` (the controller sets the band:
 stay on the current hold until the program moves on, do not overshoot the
 target). ``mu1`` is an exact penalty: the band holds whenever it can.

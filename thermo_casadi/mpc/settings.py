@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from ..deprecation import renamed_kwargs, warn_renamed
+from ..deprecation import renamed_fields
 from ..errors import ConfigError
 
 #: CasADi conic plugins the controller accepts (all ship with the PyPI wheel 3.8).
@@ -14,6 +14,7 @@ QP_SOLVERS: tuple[str, ...] = ("daqp", "qrqp", "osqp", "highs", "proxqp")
 CODEGEN_SOLVERS: tuple[str, ...] = ("daqp", "qrqp")
 
 
+@renamed_fields({"v_max": "v_max_v"})
 @dataclass(frozen=True)
 class MpcSettings:
     """Tuning of :class:`~thermo_casadi.mpc.controller.MpcController`.
@@ -68,12 +69,6 @@ class MpcSettings:
     solver: str = "daqp"
     codegen: bool = False
 
-    @property
-    def v_max(self) -> float:
-        """Deprecated name of :attr:`v_max_v`."""
-        warn_renamed("MpcSettings.v_max", "MpcSettings.v_max_v")
-        return self.v_max_v
-
     def __post_init__(self) -> None:
         for key in (
             "v_max_v",
@@ -108,6 +103,3 @@ class MpcSettings:
                 f"mpc.codegen = true with solver {self.solver!r}: C generation is supported for "
                 f"{', '.join(CODEGEN_SOLVERS)}"
             )
-
-
-MpcSettings.__init__ = renamed_kwargs({"v_max": "v_max_v"})(MpcSettings.__init__)  # type: ignore[method-assign]

@@ -19,7 +19,7 @@ Ratios settle / minimum below 1 came out of that. Here the limit is solved
 The problem is a linear program on the sample grid in the model input ``q``
 (``x_{k+1} = Ad x_k + Bd q_k``): enter ``+-band`` at sample ``N`` and stay
 there for a tail; bisection on ``N``. For a power input the heater bound is
-``q_k <= 1000 v_max^2 / R(y_k)`` -- it falls as the film heats. ``1 / R`` is
+``q_k <= 1000 v_max_v^2 / R(y_k)`` -- it falls as the film heats. ``1 / R`` is
 convex in ``T``, so its tangent at a guess lies below it: the LP with the
 tangent bound is an inner approximation (every solution it finds can be
 applied). The guess is the last feasible solution of the bisection (a ramp
@@ -34,6 +34,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from ..deprecation import renamed_kwargs
 from ..errors import ThermoCasadiError
 from ..model import HammersteinModel
 from ..model.discretize import augmented_norm, squarings_for, zoh
@@ -77,14 +78,14 @@ class LinearPlant:
         return x_unit * (temperature_c - self.ambient_c) / float(self.C @ x_unit)
 
 
-def _power_bound(film: Film, v_max: float, poly: Callable[[np.ndarray], np.ndarray] | None = None):
-    """``q_max(y)`` and its slope for a power input ``P = 1000 v_max^2 / R(y)`` (then ``q = poly(P)``)."""
+def _power_bound(film: Film, v_max_v: float, poly: Callable[[np.ndarray], np.ndarray] | None = None):
+    """``q_max(y)`` and its slope for a power input ``P = 1000 v_max_v^2 / R(y)`` (then ``q = poly(P)``)."""
 
     def bound(y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         y = np.asarray(y, dtype=float)
         r = film.resistance(y)
         dr = film.r0_ohm * (film.a_per_c + 2 * film.b_per_c2 * y)
-        p = MW_PER_W * v_max**2 / r
+        p = MW_PER_W * v_max_v**2 / r
         dp = -p * dr / r
         if poly is None:
             return p, dp
@@ -94,14 +95,15 @@ def _power_bound(film: Film, v_max: float, poly: Callable[[np.ndarray], np.ndarr
     return bound
 
 
-def model_plant(model: HammersteinModel, v_max: float, dt_s: float | None = None) -> LinearPlant:
+@renamed_kwargs({"v_max": "v_max_v"})
+def model_plant(model: HammersteinModel, v_max_v: float, dt_s: float | None = None) -> LinearPlant:
     """The controller's model as a :class:`LinearPlant` (used where the true plant is unknown).
 
     Parameters
     ----------
     model
         Hammerstein model (``v``, ``v2`` or ``power`` input).
-    v_max
+    v_max_v
         Heater limit in V.
     dt_s
         Sample time (default: the model's).
@@ -110,9 +112,9 @@ def model_plant(model: HammersteinModel, v_max: float, dt_s: float | None = None
     Ad, Bd = m.discretise()
     _, _, C = m.state_space()
     if m.structure.input == "power":
-        bound = _power_bound(m.require_film(), v_max, lambda p: np.asarray(m.q_of_v(p), dtype=float))
+        bound = _power_bound(m.require_film(), v_max_v, lambda p: np.asarray(m.q_of_v(p), dtype=float))
     else:
-        q_max = float(m.q_of_v(v_max))
+        q_max = float(m.q_of_v(v_max_v))
 
         def bound(y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
             y = np.asarray(y, dtype=float)
@@ -123,8 +125,9 @@ def model_plant(model: HammersteinModel, v_max: float, dt_s: float | None = None
     )
 
 
+@renamed_kwargs({"v_max": "v_max_v"})
 def network_plant(
-    A: np.ndarray, b_per_w: np.ndarray, ambient_c: float, film: Film, v_max: float, dt_s: float, name: str
+    A: np.ndarray, b_per_w: np.ndarray, ambient_c: float, film: Film, v_max_v: float, dt_s: float, name: str
 ) -> LinearPlant:
     """A thermal network ``d(dT)/dt = A dT + b P`` (node 1 the film) as a :class:`LinearPlant` in mW.
 
@@ -135,8 +138,8 @@ def network_plant(
     ambient_c
         Ambient temperature.
     film
-        The film: the heater bound is ``1000 v_max^2 / R(T1)``.
-    v_max, dt_s
+        The film: the heater bound is ``1000 v_max_v^2 / R(T1)``.
+    v_max_v, dt_s
         Heater limit (V) and sample time (s; exact zero-order hold in ``P``).
     name
         Label.
@@ -151,7 +154,7 @@ def network_plant(
     Ad, Bd = zoh(ca.DM(A), ca.DM(B), dt_s, squarings_for(augmented_norm(A, B, dt_s)))
     C = np.zeros(n)
     C[0] = 1.0
-    bound = _power_bound(film, v_max)
+    bound = _power_bound(film, v_max_v)
     return LinearPlant(np.asarray(Ad), np.asarray(Bd).ravel(), C, float(ambient_c), float(dt_s), bound, name)
 
 

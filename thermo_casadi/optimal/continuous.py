@@ -23,6 +23,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from ..deprecation import renamed_kwargs
 from ..errors import ThermoCasadiError
 from ..model import HammersteinModel
 from ..model.discretize import augmented_norm, squarings_for, zoh
@@ -58,11 +59,12 @@ class ContinuousSolution:
     success: bool
 
 
+@renamed_kwargs({"v_max": "v_max_v"})
 def solve_continuous(
     model: HammersteinModel,
     t0_c: float,
     t1_c: float,
-    v_max: float,
+    v_max_v: float,
     guess: GridSolution,
     *,
     band_c: float | None,
@@ -78,7 +80,7 @@ def solve_continuous(
         Hammerstein model; its ``dt_s`` is the tail's sample time.
     t0_c, t1_c
         From the steady state at ``t0_c`` to ``t1_c``.
-    v_max
+    v_max_v
         Heater limit in V.
     guess
         The sample-grid solution of the same problem (initial guess; its time
@@ -99,7 +101,7 @@ def solve_continuous(
     A, B = ca.DM(A_np), ca.DM(B_np)
     C = np.asarray(C_np).ravel()
     dt = float(model.dt_s)
-    qmax = q_max(model, v_max)
+    qmax = q_max(model, v_max_v)
     gain = model.dc_gain()
     x0 = np.linalg.solve(-A_np, B_np.ravel() * (t0_c - model.ambient_c) / gain)
     x1 = np.linalg.solve(-A_np, B_np.ravel() * (t1_c - model.ambient_c) / gain)
@@ -121,11 +123,11 @@ def solve_continuous(
     opti.subject_to(X[:, 0] == x0)
     for i in range(N):
         opti.subject_to(X[:, i + 1] == ca.mtimes(Ad_h, X[:, i]) + Bd_h * q_of(W[i]))
-    upper = v_max if use_v else qmax
+    upper = v_max_v if use_v else qmax
     opti.subject_to(opti.bounded(0, W, upper))
     opti.subject_to(opti.bounded(0, T, t_upper))
-    v_start = float(v_of_q_array(model, np.array([(t0_c - model.ambient_c) / gain]), v_max)[0])
-    v_end = float(v_of_q_array(model, np.array([(t1_c - model.ambient_c) / gain]), v_max)[0])
+    v_start = float(v_of_q_array(model, np.array([(t0_c - model.ambient_c) / gain]), v_max_v)[0])
+    v_end = float(v_of_q_array(model, np.array([(t1_c - model.ambient_c) / gain]), v_max_v)[0])
     if use_v:
         ds = slew_v_per_s * h
         opti.subject_to(opti.bounded(-ds, W[0] - v_start, ds))
@@ -194,11 +196,11 @@ def solve_continuous(
         node_t = np.concatenate([node_t, T_opt + np.arange(1, M + 1) * dt])
         temps = np.concatenate([temps, (C @ xt + model.ambient_c)[1:]])
     if use_v:
-        v = np.clip(w, 0.0, v_max)
+        v = np.clip(w, 0.0, v_max_v)
         q = np.asarray(model.q_of_v(v), dtype=float)
     else:
         q = np.clip(w, 0.0, qmax)
-        v = v_of_q_array(model, q, v_max)
+        v = v_of_q_array(model, q, v_max_v)
     return ContinuousSolution(
         time_s=T_opt,
         t_s=t_int,

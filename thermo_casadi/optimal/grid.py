@@ -6,7 +6,7 @@ sequence ``q_0 .. q_{H-1}``::
 
     y_k = ambient + C Ad^k x0 + sum_{j<k} C Ad^(k-1-j) Bd q_j
 
-With ``0 <= q_k <= q(v_max)`` a fixed number of samples ``N`` is feasible
+With ``0 <= q_k <= q(v_max_v)`` a fixed number of samples ``N`` is feasible
 or not by a linear program, and feasibility only grows with ``N``, so the
 minimum is found by bisection on ``N``. Two targets:
 
@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from ..deprecation import renamed_fields
 from ..errors import ThermoCasadiError
 from ..model import HammersteinModel
 from .inverse import q_max, v_of_q_array
@@ -149,6 +150,7 @@ def _bisect(
     return hi, best, solves
 
 
+@renamed_fields({"v_max": "v_max_v"})
 class GridProblem:
     """Minimum-time transitions of one model, heater limit and sample time.
 
@@ -156,8 +158,8 @@ class GridProblem:
     ----------
     model
         The Hammerstein model (its ``dt_s`` unless ``dt_s`` is given).
-    v_max
-        Heater limit in V (``0 <= v <= v_max``).
+    v_max_v
+        Heater limit in V (``0 <= v <= v_max_v``).
     dt_s
         Sample time in s.
     slew_v_per_s
@@ -167,15 +169,15 @@ class GridProblem:
     def __init__(
         self,
         model: HammersteinModel,
-        v_max: float,
+        v_max_v: float,
         dt_s: float | None = None,
         slew_v_per_s: float | None = None,
     ) -> None:
         self.model = model if dt_s is None else model.replace(dt_s=float(dt_s))
-        self.v_max = float(v_max)
+        self.v_max_v = float(v_max_v)
         self.dt_s = float(self.model.dt_s)
         self.slew = None if slew_v_per_s is None else float(slew_v_per_s)
-        self.q_max = q_max(self.model, self.v_max)
+        self.q_max = q_max(self.model, self.v_max_v)
         self.Ad, self.Bd = self.model.discretise()
         _, _, C = self.model.state_space()
         self.C = np.asarray(C).ravel()
@@ -183,12 +185,12 @@ class GridProblem:
 
     # -- steady states -----------------------------------------------------------
     def q_steady(self, temperature_c: float) -> float:
-        """``q`` that holds ``temperature_c``; raises if outside ``[ambient, T(v_max)]``."""
+        """``q`` that holds ``temperature_c``; raises if outside ``[ambient, T(v_max_v)]``."""
         q = (float(temperature_c) - self.model.ambient_c) / self.gain
         if not 0.0 <= q <= self.q_max:
             t_hi = self.model.ambient_c + self.gain * self.q_max
             raise ThermoCasadiError(
-                f"temperature {temperature_c} C cannot be held with 0 <= v <= {self.v_max} V: "
+                f"temperature {temperature_c} C cannot be held with 0 <= v <= {self.v_max_v} V: "
                 f"the reachable range is {self.model.ambient_c:.2f} .. {t_hi:.2f} C"
             )
         return q
@@ -296,7 +298,7 @@ class GridProblem:
         sol = solver(
             x0=x0,
             lbx=np.concatenate([np.zeros(H), [0.0]]),
-            ubx=np.concatenate([np.full(H, self.v_max), [np.inf]]),
+            ubx=np.concatenate([np.full(H, self.v_max_v), [np.inf]]),
             lbg=np.concatenate([np.ravel(x) for x in lbg]),
             ubg=np.concatenate([np.ravel(x) for x in ubg]),
         )
@@ -350,7 +352,7 @@ class GridProblem:
         return None if z is None else z[:nq]
 
     def _v_steady(self, temperature_c: float) -> float:
-        return float(v_of_q_array(self.model, np.array([self.q_steady(temperature_c)]), self.v_max)[0])
+        return float(v_of_q_array(self.model, np.array([self.q_steady(temperature_c)]), self.v_max_v)[0])
 
     def _solution(self, n: int, q: np.ndarray, x0: np.ndarray, solves: int) -> GridSolution:
         q = np.clip(np.asarray(q, dtype=float), 0.0, self.q_max)
@@ -361,7 +363,7 @@ class GridProblem:
             time_s=n * self.dt_s,
             t_s=np.arange(q.size + 1) * self.dt_s,
             q=q,
-            voltage_v=v_of_q_array(self.model, q, self.v_max),
+            voltage_v=v_of_q_array(self.model, q, self.v_max_v),
             temperature_c=y,
             lp_solves=solves,
         )

@@ -12,10 +12,12 @@ import math
 
 import numpy as np
 
+from ..deprecation import renamed_kwargs
 from ..model import HammersteinModel
 
 
-def u_max_of(model: HammersteinModel, v_max: float, temperature_c: float | None = None) -> float:
+@renamed_kwargs({"v_max": "v_max_v"})
+def u_max_of(model: HammersteinModel, v_max_v: float, temperature_c: float | None = None) -> float:
     """Model input at full heater voltage; for ``input: power`` at the film temperature given.
 
     Without a temperature, a power model gets its largest value (at 0 C, where
@@ -23,16 +25,17 @@ def u_max_of(model: HammersteinModel, v_max: float, temperature_c: float | None 
     """
     if model.structure.input == "power":
         film = model.require_film()
-        return float(film.power_mw(v_max, 0.0 if temperature_c is None else temperature_c))
-    return float(model.structure.u_of_v(v_max))
+        return float(film.power_mw(v_max_v, 0.0 if temperature_c is None else temperature_c))
+    return float(model.structure.u_of_v(v_max_v))
 
 
-def q_max(model: HammersteinModel, v_max: float, temperature_c: float | None = None) -> float:
-    """``q`` at full heater voltage ``v_max`` (power models: at ``temperature_c``, see :func:`u_max_of`)."""
+@renamed_kwargs({"v_max": "v_max_v"})
+def q_max(model: HammersteinModel, v_max_v: float, temperature_c: float | None = None) -> float:
+    """``q`` at full heater voltage ``v_max_v`` (power models: at ``temperature_c``, see :func:`u_max_of`)."""
     return float(
-        model.q_of_v(u_max_of(model, v_max, temperature_c))
+        model.q_of_v(u_max_of(model, v_max_v, temperature_c))
         if model.structure.input == "power"
-        else model.q_of_v(v_max)
+        else model.q_of_v(v_max_v)
     )
 
 
@@ -80,8 +83,9 @@ def _dacc(p: list[float], u: float) -> float:
     return sum(i * c * u ** (i - 1) for i, c in enumerate(p, start=1))
 
 
-def v_of_q(model: HammersteinModel, q: float, v_max: float, temperature_c: float | None = None) -> float:
-    """Heater voltage in ``[0, v_max]`` that produces ``q`` (saturating outside the range).
+@renamed_kwargs({"v_max": "v_max_v"})
+def v_of_q(model: HammersteinModel, q: float, v_max_v: float, temperature_c: float | None = None) -> float:
+    """Heater voltage in ``[0, v_max_v]`` that produces ``q`` (saturating outside the range).
 
     Parameters
     ----------
@@ -89,22 +93,23 @@ def v_of_q(model: HammersteinModel, q: float, v_max: float, temperature_c: float
         The model (its polynomial; for ``input: power`` its film).
     q
         Demanded ``q``.
-    v_max
+    v_max_v
         Heater limit in V.
     temperature_c
         Film temperature over the sample, for a power model (``v = sqrt(P R(T) / 1000)``);
         without one it uses 0 C.
     """
-    u_max = u_max_of(model, v_max, temperature_c)
+    u_max = u_max_of(model, v_max_v, temperature_c)
     u = u_of_q(model, q, u_max)
     if model.structure.input == "power":
         t = 0.0 if temperature_c is None else temperature_c
         v = float(model.require_film().voltage_for(u, t))
     else:
         v = math.sqrt(u) if model.structure.input == "v2" else u
-    return min(max(v, 0.0), v_max)
+    return min(max(v, 0.0), v_max_v)
 
 
-def v_of_q_array(model: HammersteinModel, q: np.ndarray, v_max: float) -> np.ndarray:
+@renamed_kwargs({"v_max": "v_max_v"})
+def v_of_q_array(model: HammersteinModel, q: np.ndarray, v_max_v: float) -> np.ndarray:
     """:func:`v_of_q` element-wise."""
-    return np.array([v_of_q(model, float(x), v_max) for x in np.ravel(q)])
+    return np.array([v_of_q(model, float(x), v_max_v) for x in np.ravel(q)])

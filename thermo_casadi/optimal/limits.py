@@ -14,6 +14,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Any
 
+from ..deprecation import renamed_fields, renamed_kwargs
 from ..errors import ConfigError
 from ..model import HammersteinModel
 from .continuous import ContinuousSolution, solve_continuous
@@ -35,14 +36,15 @@ TAIL_S = 16.0
 MAX_S = 30.0
 
 
+@renamed_fields({"v_max": "v_max_v"})
 @dataclass(frozen=True)
 class LimitOptions:
     """What limits a transition, and how far the search looks.
 
     Attributes
     ----------
-    v_max
-        Heater limit in V (``0 <= v <= v_max``).
+    v_max_v
+        Heater limit in V (``0 <= v <= v_max_v``).
     band_c
         Half width of the band to enter and stay in, C.
     dt_s
@@ -57,7 +59,7 @@ class LimitOptions:
         Also solve the free-final-time problems (IPOPT).
     """
 
-    v_max: float = 3.5
+    v_max_v: float = 3.5
     band_c: float = 0.5
     dt_s: float = 0.055
     tail_s: float = TAIL_S
@@ -66,7 +68,7 @@ class LimitOptions:
     continuous: bool = True
 
     def __post_init__(self) -> None:
-        for key in ("v_max", "band_c", "dt_s", "tail_s", "max_s"):
+        for key in ("v_max_v", "band_c", "dt_s", "tail_s", "max_s"):
             value = getattr(self, key)
             if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
                 raise ConfigError(f"{key} = {value!r}: expected a finite number")
@@ -153,7 +155,7 @@ def transition_limit(
     model
         The Hammerstein model of the chip.
     from_c, to_c
-        Temperatures in C; both must be holdable with ``0 <= v <= v_max``.
+        Temperatures in C; both must be holdable with ``0 <= v <= v_max_v``.
     options
         Heater limit, band, sample time, tail, slew (default :class:`LimitOptions`).
 
@@ -167,7 +169,7 @@ def transition_limit(
         If a temperature cannot be held or the target is not reachable within ``max_s``.
     """
     opt = options or LimitOptions()
-    problem = GridProblem(model, opt.v_max, opt.dt_s, opt.slew_v_per_s)
+    problem = GridProblem(model, opt.v_max_v, opt.dt_s, opt.slew_v_per_s)
     band = problem.band(from_c, to_c, opt.band_c, opt.tail_s, opt.max_s)
     exact = problem.exact(from_c, to_c, opt.max_s)
     c_band = c_exact = None
@@ -177,14 +179,14 @@ def transition_limit(
             m,
             from_c,
             to_c,
-            opt.v_max,
+            opt.v_max_v,
             band,
             band_c=opt.band_c,
             tail_s=opt.tail_s,
             slew_v_per_s=opt.slew_v_per_s,
         )
         c_exact = solve_continuous(
-            m, from_c, to_c, opt.v_max, exact, band_c=None, slew_v_per_s=opt.slew_v_per_s
+            m, from_c, to_c, opt.v_max_v, exact, band_c=None, slew_v_per_s=opt.slew_v_per_s
         )
     return TransitionLimit(float(from_c), float(to_c), opt, band, exact, c_band, c_exact)
 
@@ -196,17 +198,18 @@ def _model_key(model: HammersteinModel) -> tuple:
 _CACHE: dict[tuple, float] = {}
 
 
+@renamed_kwargs({"v_max": "v_max_v"})
 def minimum_times(
     model: HammersteinModel,
     pairs: Iterable[tuple[float, float]] = PCR_TRANSITIONS,
-    v_max: float = 3.5,
+    v_max_v: float = 3.5,
     band_c: float = 0.5,
     dt_s: float = 0.055,
     tail_s: float = TAIL_S,
 ) -> dict[tuple[float, float], float]:
     """Sample-grid minimum times to enter ``+-band_c`` of the target and stay there.
 
-    Cached per ``(model, v_max, band_c, dt_s, tail_s)`` and transition, so a
+    Cached per ``(model, v_max_v, band_c, dt_s, tail_s)`` and transition, so a
     report that asks for the same transitions again pays nothing.
 
     Parameters
@@ -215,7 +218,7 @@ def minimum_times(
         The Hammerstein model.
     pairs
         ``(from_c, to_c)`` transitions (default: the six PCR transitions).
-    v_max, band_c, dt_s, tail_s
+    v_max_v, band_c, dt_s, tail_s
         Heater limit (V), band (C), sample time (s), tail (s).
 
     Returns
@@ -223,13 +226,21 @@ def minimum_times(
     dict
         ``{(from_c, to_c): seconds}``.
     """
-    LimitOptions(v_max=v_max, band_c=band_c, dt_s=dt_s, tail_s=tail_s)  # validates
+    LimitOptions(v_max_v=v_max_v, band_c=band_c, dt_s=dt_s, tail_s=tail_s)  # validates
     out: dict[tuple[float, float], float] = {}
     problem: GridProblem | None = None
     for a, b in pairs:
-        key = (_model_key(model), float(v_max), float(band_c), float(dt_s), float(tail_s), float(a), float(b))
+        key = (
+            _model_key(model),
+            float(v_max_v),
+            float(band_c),
+            float(dt_s),
+            float(tail_s),
+            float(a),
+            float(b),
+        )
         if key not in _CACHE:
-            problem = problem or GridProblem(model, v_max, dt_s)
+            problem = problem or GridProblem(model, v_max_v, dt_s)
             _CACHE[key] = problem.band(float(a), float(b), band_c, tail_s, MAX_S).time_s
         out[(float(a), float(b))] = _CACHE[key]
     return out

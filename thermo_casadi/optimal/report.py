@@ -41,7 +41,7 @@ def plot_limits(limits: Sequence[TransitionLimit], path: str | Path, title: str)
         ax_t.set_ylim(lo - pad, hi + pad)
         for ax in (ax_t, ax_v):
             ax.set_xlim(0.0, t_end)
-        ax_v.set_ylim(-0.1, lim.options.v_max * 1.08)
+        ax_v.set_ylim(-0.1, lim.options.v_max_v * 1.08)
         ax_t.set_title(f"{lim.from_c:g} -> {lim.to_c:g} C")
         ax_t.set_ylabel("temperature (C)")
         ax_v.set_ylabel("heater voltage (V)")

@@ -15,11 +15,13 @@ from typing import Any
 import numpy as np
 
 from ..board.driver import Reading
+from ..deprecation import renamed_fields, renamed_kwargs
 from ..model import HammersteinModel
 from ..optimal.limits import minimum_times
 from .metrics import transition_metrics
 
 
+@renamed_fields({"v_max": "v_max_v"})
 @dataclass
 class ModelPlantBoard:
     """Lock-step board on a model, with the timing of :mod:`thermo_casadi.board.simulated`.
@@ -32,8 +34,8 @@ class ModelPlantBoard:
     ----------
     plant
         The plant's model (may differ from the controller's).
-    v_max
-        The power stage's limit; commands are clipped to ``[0, v_max]``.
+    v_max_v
+        The power stage's limit; commands are clipped to ``[0, v_max_v]``.
     noise_c
         Standard deviation of the measurement noise, C.
     seed
@@ -43,7 +45,7 @@ class ModelPlantBoard:
     """
 
     plant: HammersteinModel
-    v_max: float = 3.5
+    v_max_v: float = 3.5
     noise_c: float = 0.0
     seed: int = 0
     start_c: float | None = None
@@ -67,7 +69,7 @@ class ModelPlantBoard:
 
     def exchange(self, voltage_v: float) -> Reading:
         """Read the temperature now, then hold ``voltage_v`` over the coming sample."""
-        v = min(max(float(voltage_v), 0.0), self.v_max)
+        v = min(max(float(voltage_v), 0.0), self.v_max_v)
         true = float(self.C @ self.x) + self.plant.ambient_c
         self.true_temperature_c.append(true)
         self.applied_v.append(v)
@@ -87,10 +89,11 @@ class ModelPlantBoard:
         """The model has no fan input."""
 
 
+@renamed_kwargs({"v_max": "v_max_v"})
 def limit_ratios(
     log: dict[str, np.ndarray],
     model: HammersteinModel,
-    v_max: float,
+    v_max_v: float,
     band_c: float,
     *,
     true_temperature_c: np.ndarray | None = None,
@@ -106,7 +109,7 @@ def limit_ratios(
         Run log columns (``t_s``, ``target_c``, ``temperature_c``).
     model
         The model whose physical limit the run is compared with (the plant's).
-    v_max, band_c
+    v_max_v, band_c
         Heater limit and band of the limit and of the settling time.
     true_temperature_c
         Noise-free plant temperature per logged sample (simulation only).
@@ -125,7 +128,7 @@ def limit_ratios(
     starts = np.concatenate([[0], np.flatnonzero(np.abs(np.diff(target)) > 1e-9) + 1])
     ends = np.append(starts[1:], t.size)
     pairs = [(float(target[a - 1]), float(target[a])) for a in starts if a > 0]
-    limits = minimum_times(model, pairs, v_max=v_max, band_c=band_c, dt_s=model.dt_s)
+    limits = minimum_times(model, pairs, v_max_v=v_max_v, band_c=band_c, dt_s=model.dt_s)
     rows = []
     for a, b in zip(starts, ends, strict=True):
         if a == 0 and skip_first:

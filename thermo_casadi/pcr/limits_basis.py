@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from ..deprecation import renamed_kwargs
 from ..model import HammersteinModel
 from ..model.film import Film
 from ..optimal.actual import LinearPlant, model_plant, network_plant
@@ -63,8 +64,9 @@ def _first_temperature(log: Mapping[str, np.ndarray], ambient_c: float) -> float
     return ambient_c if abs(first - ambient_c) < 1.0 else first
 
 
+@renamed_kwargs({"v_max": "v_max_v"})
 def model_basis(
-    model: HammersteinModel, v_max: float, dt_s: float, preview: int = 0, hold_tol_c: float = 0.01
+    model: HammersteinModel, v_max_v: float, dt_s: float, preview: int = 0, hold_tol_c: float = 0.01
 ) -> LimitsBasis:
     """Limits on the controller's model; its state replayed from the logged heater drive.
 
@@ -72,13 +74,13 @@ def model_basis(
     ----------
     model
         The controller's model.
-    v_max, dt_s
+    v_max_v, dt_s
         Heater limit (V) and sample time (s).
     preview, hold_tol_c
         The controller's preview in samples, and its hold band during it (C).
     """
     m = model.replace(dt_s=dt_s)
-    plant = model_plant(m, v_max)
+    plant = model_plant(m, v_max_v)
 
     def replay(log: Mapping[str, np.ndarray]) -> tuple[np.ndarray, None]:
         v = np.nan_to_num(np.asarray(log["voltage_v"], dtype=float))
@@ -98,8 +100,9 @@ def model_basis(
     return LimitsBasis({True: plant, False: plant}, "model", model.name, preview, hold_tol_c, replay)
 
 
+@renamed_kwargs({"v_max": "v_max_v"})
 def true_plant_basis(
-    sim: Any, v_max: float, dt_s: float, preview: int = 0, hold_tol_c: float = 0.01
+    sim: Any, v_max_v: float, dt_s: float, preview: int = 0, hold_tol_c: float = 0.01
 ) -> LimitsBasis:
     """Limits on the simulated board's own plant (:class:`~thermo_casadi.board.simconfig.SimConfig`).
 
@@ -110,13 +113,13 @@ def true_plant_basis(
     ----------
     sim
         The simulated board's configuration (Hammerstein or thermal-network plant).
-    v_max, dt_s
+    v_max_v, dt_s
         Heater limit (V) and sample time (s).
     preview, hold_tol_c
         The controller's preview in samples, and its hold band during it (C).
     """
     if sim.kind == "hammerstein":
-        base = model_basis(sim.model, v_max, dt_s, preview, hold_tol_c)
+        base = model_basis(sim.model, v_max_v, dt_s, preview, hold_tol_c)
         plant = base.plants[True]
 
         def replay_h(log: Mapping[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
@@ -129,7 +132,7 @@ def true_plant_basis(
     plants = {}
     for fan in (True, False):
         A, b = p.linear_matrices(fan)
-        plants[fan] = network_plant(A, b, p.ambient_c, film, v_max, dt_s, sim.name)
+        plants[fan] = network_plant(A, b, p.ambient_c, film, v_max_v, dt_s, sim.name)
 
     def replay_n(log: Mapping[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
         live = sim.build_plant()

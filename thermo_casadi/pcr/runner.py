@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from .. import __version__
-from ..deprecation import renamed_kwargs, warn_renamed
+from ..deprecation import renamed_fields
 from ..interfaces import Controller
 from ..model import HammersteinModel
 from ..runtime.clock import Clock, MonotonicClock, SimulatedClock
@@ -43,6 +43,7 @@ from .runlog import control_samples, read_run_log
 from .sequencer import ProgramSequencer, sequencer_preview
 
 
+@renamed_fields({"v_max": "v_max_v"})
 @dataclass(frozen=True)
 class RunSettings:
     """How to run a program.
@@ -82,15 +83,6 @@ class RunSettings:
     heater_resistance_ohm: float | Callable[[Any], Any] | None = None
     limits_model: HammersteinModel | None = None
     limits_basis: LimitsBasis | None = None
-
-    @property
-    def v_max(self) -> float:
-        """Deprecated name of :attr:`v_max_v`."""
-        warn_renamed("RunSettings.v_max", "RunSettings.v_max_v")
-        return self.v_max_v
-
-
-RunSettings.__init__ = renamed_kwargs({"v_max": "v_max_v"})(RunSettings.__init__)  # type: ignore[method-assign]
 
 
 @dataclass(frozen=True)

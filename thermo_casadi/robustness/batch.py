@@ -203,7 +203,7 @@ class _Board:
         )
         self.dt = configs[0].dt_s
         self.noise = GaussStreams([c.seed for c in configs], [c.noise_std_c for c in configs])
-        self.v_max = np.array([c.v_max_v for c in configs], dtype=float)
+        self.v_max_v = np.array([c.v_max_v for c in configs], dtype=float)
         self.quad = np.array([c.supply_quadratic_per_v for c in configs], dtype=float)
         self.overtemp_code = self.sensor.celsius_to_codes(
             np.array([c.overtemp_c for c in configs], dtype=float), self.film
@@ -228,7 +228,7 @@ class _Board:
         applied = np.where(self.latched, 0, self.dac)
         v = applied * self.sensor.volts_per_code
         v = v + self.quad * v * v
-        self.plant.step(np.minimum(np.maximum(v, 0.0), self.v_max), self.dt, self.fan)
+        self.plant.step(np.minimum(np.maximum(v, 0.0), self.v_max_v), self.dt, self.fan)
         # (the firmware checks the cutoff again after the step; the next exchange's first check sees
         # the same temperature before anything acts on the latch, so it is done once, there)
         return adc, applied, latched

@@ -15,6 +15,7 @@ from typing import Any
 from ..config import ConfigReader
 from ..control.law import ControlLaw, ControllerOptions, Gains, build_controller
 from ..control.presets import CONTROLLER_NAMES, build_named
+from ..deprecation import renamed_fields, renamed_kwargs
 from ..errors import ConfigError
 from ..model import HammersteinModel, default_model, model_from_reader
 from ..runtime.prepare import paper_tuned_gains, read_gains
@@ -22,6 +23,7 @@ from ..runtime.prepare import paper_tuned_gains, read_gains
 _BUILT: dict[str, ControlLaw] = {}
 
 
+@renamed_fields({"v_max": "v_max_v"})
 @dataclass(frozen=True)
 class ControllerRecipe:
     """Everything that makes a controller law (JSON-ready, picklable).
@@ -34,7 +36,7 @@ class ControllerRecipe:
         The law's model as its YAML mapping.
     gains
         ``{"kc", "ti_s"}`` in the q domain (as tuned).
-    v_max
+    v_max_v
         Heater limit in V.
     options
         :class:`~thermo_casadi.control.law.ControllerOptions` fields.
@@ -45,7 +47,7 @@ class ControllerRecipe:
     label: str
     model: dict[str, Any]
     gains: dict[str, float]
-    v_max: float
+    v_max_v: float
     options: dict[str, Any]
     params: tuple[float, ...] | None = None
 
@@ -77,7 +79,7 @@ def recipe_of(controller: ControlLaw, label: str, gains: Gains, params: Any = No
         label=label,
         model=controller.model.to_dict(),
         gains={"kc": gains.kc, "ti_s": gains.ti_s},
-        v_max=float(controller.v_max),
+        v_max_v=float(controller.v_max_v),
         options=asdict(controller.options),
         params=None if params is None else tuple(float(x) for x in params),
     )
@@ -94,14 +96,15 @@ def build_from_recipe(recipe: ControllerRecipe) -> ControlLaw:
     if built is None:
         model = load_law_model(recipe)
         built = build_controller(
-            model, Gains(**recipe.gains), recipe.v_max, ControllerOptions(**recipe.options)
+            model, Gains(**recipe.gains), recipe.v_max_v, ControllerOptions(**recipe.options)
         )
         _BUILT[recipe.key] = built
     return built
 
 
+@renamed_kwargs({"v_max": "v_max_v"})
 def resolve_controller(
-    spec: str | None, *, model: HammersteinModel | None = None, v_max: float = 3.5, dt_s: float = 0.055
+    spec: str | None, *, model: HammersteinModel | None = None, v_max_v: float = 3.5, dt_s: float = 0.055
 ) -> ControllerRecipe:
     """A recipe from what a user names: a preset name, a ``gains.json`` or a codegen folder.
 
@@ -113,7 +116,7 @@ def resolve_controller(
         ``NAME:gains.json`` (that preset with those gains), or a codegen folder.
     model
         The law's model (default: the gains file's, else paper model 4).
-    v_max
+    v_max_v
         Heater limit in V.
     dt_s
         The loop's sample time.
@@ -150,7 +153,7 @@ def resolve_controller(
     model = (model or default_model()).replace(dt_s=dt_s)
     if path is None:
         gains = paper_tuned_gains(model)
-    controller = build_named(name, model, gains, v_max)
+    controller = build_named(name, model, gains, v_max_v)
     return recipe_of(controller, label, gains)
 
 
@@ -165,7 +168,7 @@ def _from_codegen_dir(folder: Path) -> ControllerRecipe:
             label=f"{manifest['options'].get('name', 'codegen')} ({folder})",
             model=dict(manifest["model"]),
             gains={"kc": float(manifest["gains"]["kc"]), "ti_s": float(manifest["gains"]["ti_s"])},
-            v_max=float(manifest["v_max_v"]),
+            v_max_v=float(manifest["v_max_v"]),
             options=dict(manifest["options"]),
             params=tuple(float(x) for x in manifest["params"]) if manifest.get("params") else None,
         )

@@ -41,6 +41,7 @@ import numpy as np
 from ..board.simconfig import SimConfig, default_sim_config, load_sim_config
 from ..config import ConfigReader
 from ..control.inversion import increasing_range
+from ..deprecation import renamed_kwargs
 from ..errors import ConfigError
 from ..model import HammersteinModel, Structure
 from ..plant import NetworkParams
@@ -252,7 +253,8 @@ def chip_parameters(config: SimConfig) -> dict[str, Any]:
     return out
 
 
-def check_chip(config: SimConfig, v_max: float) -> str | None:
+@renamed_kwargs({"v_max": "v_max_v"})
+def check_chip(config: SimConfig, v_max_v: float) -> str | None:
     """Why a drawn chip cannot be run (``None`` if it can): unstable, gain <= 0, polynomial not invertible."""
     model = config.model
     if model is None:
@@ -266,9 +268,9 @@ def check_chip(config: SimConfig, v_max: float) -> str | None:
     if not (math.isfinite(dc) and dc > 0):
         return f"DC gain {dc:.4g} <= 0"
     _, _, p = model.structure.split(model.theta)
-    u_max = v_max * v_max if model.structure.input == "v2" else v_max
+    u_max = v_max_v * v_max_v if model.structure.input == "v2" else v_max_v
     if u_max >= increasing_range([float(c) for c in p]):
-        return f"q(u) stops increasing below u = {u_max:.3g} (cannot be inverted up to v_max)"
+        return f"q(u) stops increasing below u = {u_max:.3g} (cannot be inverted up to v_max_v)"
     return None
 
 

@@ -167,7 +167,7 @@ def run_study(
     model = load_law_model(recipe)
     targets = [s.temperature_c for s in program.flatten() if s.pause is None]
     pairs = [p for p in program_pairs(targets) if abs(p[1] - p[0]) > settings.band_c]
-    min_times = minimum_times(model, pairs, v_max=recipe.v_max, band_c=settings.band_c, dt_s=model.dt_s)
+    min_times = minimum_times(model, pairs, v_max_v=recipe.v_max_v, band_c=settings.band_c, dt_s=model.dt_s)
     execution = execution or plan_execution(settings.scheduler, settings.workers)
     if execution.note:
         log(f"robustness: running in a single process ({execution.note})")

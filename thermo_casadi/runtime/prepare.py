@@ -35,7 +35,7 @@ from ..control.gainsfile import read_gains_json
 from ..control.law import ControlLaw, ControllerOptions, Gains, build_controller
 from ..control.presets import CONTROLLER_NAMES, build_named
 from ..control.tuning import TuneOptions, tune_itse
-from ..deprecation import alias_getattr, warn_renamed
+from ..deprecation import alias_getattr, renamed_kwargs, warn_renamed
 from ..errors import CodegenError, ConfigError
 from ..interfaces import Controller
 from ..model import HammersteinModel, default_model, model_from_reader
@@ -109,7 +109,7 @@ def compile_prepared(
         "anti_windup": controller.options.anti_windup,
         "delay_samples": controller.options.delay_samples,
         "gains": {"kc": controller.gains.kc, "ti_s": controller.gains.ti_s},
-        "v_max_v": controller.v_max,
+        "v_max_v": controller.v_max_v,
         "model": controller.model.to_dict(),
         "backend": backend,
         "codegen_dir": str(workdir) if manifest else None,
@@ -154,13 +154,14 @@ def parse_controller_spec(spec: str | Path | None) -> tuple[str, Path | None]:
     return "default", path
 
 
+@renamed_kwargs({"v_max": "v_max_v"})
 def prepare_controller(
     spec: str | Path | None,
     workdir: str | Path,
     *,
     law: str | None = None,
     model: HammersteinModel | None = None,
-    v_max: float = 3.5,
+    v_max_v: float = 3.5,
     force: bool = False,
 ) -> PreparedController:
     """Build, generate, compile and load the controller a user asked for.
@@ -181,7 +182,7 @@ def prepare_controller(
         Deprecated: the name, for a ``spec`` that is a path (write ``NAME:gains.json``).
     model
         Model for the law (default: the model in ``gains.json``, else paper model 4).
-    v_max
+    v_max_v
         Heater limit in V (the board's).
     force
         Run gains that fail the closed-loop check (``run --force``).
@@ -203,7 +204,7 @@ def prepare_controller(
         return _from_codegen_dir(path, force)
     spec = path
     if name == "mpc":
-        return _mpc(spec, workdir, model, v_max)
+        return _mpc(spec, workdir, model, v_max_v)
     if spec is not None:
         gains, gains_model = read_gains(Path(spec))
         check_model_for_control(model or gains_model or default_model(), "" if model else str(spec))
@@ -214,7 +215,7 @@ def prepare_controller(
         check_model_for_control(model)
         gains = paper_tuned_gains(model)
         source = {"gains_file": None, "tuned": "ITSE, tau 0.2 s, horizon 1.25 s, integral before output"}
-    controller = build_named(name, model, gains, v_max)
+    controller = build_named(name, model, gains, v_max_v)
     if spec is not None:
         source["closed_loop_check"] = _loop_check(controller, str(spec), force)
     return compile_prepared(controller, workdir, name, source)
@@ -239,7 +240,7 @@ def _loop_check(controller: ControlLaw, where: str, force: bool) -> dict[str, An
 
 
 def _mpc(
-    spec: str | Path | None, workdir: Path, model: HammersteinModel | None, v_max: float
+    spec: str | Path | None, workdir: Path, model: HammersteinModel | None, v_max_v: float
 ) -> PreparedController:
     """The model predictive controller on ``model`` (or the one in ``gains.json``), QP compiled to C."""
     where = ""
@@ -252,7 +253,7 @@ def _mpc(
         warnings.simplefilter("always")
         mpc = MpcController(
             model,
-            MpcSettings(v_max_v=v_max),
+            MpcSettings(v_max_v=v_max_v),
             codegen_dir=workdir / "mpc",
             on_notice=lambda msg: warnings.warn(msg, RuntimeWarning, stacklevel=2),
         )
@@ -274,7 +275,7 @@ def _from_codegen_dir(folder: Path, force: bool = False) -> PreparedController:
         model = model_from_reader(ConfigReader(manifest["model"], source=manifest_path, prefix="model"))
         options = ControllerOptions(**{k: v for k, v in manifest["options"].items()})
         gains = Gains(manifest["gains"]["kc"], manifest["gains"]["ti_s"])
-        v_max = float(manifest["v_max_v"])
+        v_max_v = float(manifest["v_max_v"])
     except FileNotFoundError:
         raise ConfigError(
             f"{folder}: not a codegen folder (no codegen.json; run thermo-casadi codegen)"
@@ -284,7 +285,7 @@ def _from_codegen_dir(folder: Path, force: bool = False) -> PreparedController:
     # the rebuilt controller gives the layout (kind, parameter and state names, model); the
     # numbers the library runs with are the manifest's (linear_v's gains there are already in V/C)
     check_model_for_control(model, str(manifest_path))
-    controller = build_controller(model, gains, v_max, options)
+    controller = build_controller(model, gains, v_max_v, options)
     loop_check = _loop_check(controller, str(manifest_path), force)
     with warnings.catch_warnings():
         warnings.simplefilter("always")
@@ -296,7 +297,7 @@ def _from_codegen_dir(folder: Path, force: bool = False) -> PreparedController:
         "anti_windup": options.anti_windup,
         "delay_samples": options.delay_samples,
         "gains": manifest["gains"],
-        "v_max_v": v_max,
+        "v_max_v": v_max_v,
         "model": manifest["model"],
         "backend": backend,
         "codegen_dir": str(folder),

@@ -34,6 +34,7 @@ from typing import Any
 
 from ..board.driver import Reading
 from ..config import ConfigReader
+from ..deprecation import renamed_fields
 from ..errors import SafetyTrip
 
 #: The highest host trip limit accepted (C): above it the film and its bonding are at risk, and the
@@ -69,7 +70,7 @@ class SafetyLimits:
     min_rise_c
         Rise expected (heater at maximum) or not expected (heater off) over the window.
     near_max_fraction
-        Heater voltage counted as "at maximum", as a fraction of ``v_max``.
+        Heater voltage counted as "at maximum", as a fraction of ``v_max_v``.
     """
 
     max_temperature_c: float = DEFAULT_MAX_TEMPERATURE_C
@@ -113,6 +114,7 @@ class SafetyLimits:
         )
 
 
+@renamed_fields({"v_max": "v_max_v"})
 class SafetyMonitor:
     """Checks every sample; raises :class:`SafetyTrip` when an interlock fires.
 
@@ -120,15 +122,15 @@ class SafetyMonitor:
     ----------
     limits
         Thresholds.
-    v_max
+    v_max_v
         The heater's maximum voltage (for "at maximum").
     dt_s
         Sample time.
     """
 
-    def __init__(self, limits: SafetyLimits, v_max: float, dt_s: float) -> None:
+    def __init__(self, limits: SafetyLimits, v_max_v: float, dt_s: float) -> None:
         self.limits = limits
-        self.v_max = v_max
+        self.v_max_v = v_max_v
         self.dt_s = dt_s
         self._window = max(2, round(limits.runaway_window_s / dt_s))
         self._history: deque[tuple[float, float, float]] = deque(maxlen=self._window + 1)
@@ -212,7 +214,7 @@ class SafetyMonitor:
         wants_heat = all(sp - t > lim.min_rise_c for t, _, sp in self._history)
         rise = temps[-1] - temps[0]
         window = self._window * self.dt_s
-        at_max = all(v >= lim.near_max_fraction * self.v_max for v in volts)
+        at_max = all(v >= lim.near_max_fraction * self.v_max_v for v in volts)
         if at_max and wants_heat and rise < lim.min_rise_c:
             raise SafetyTrip(
                 "cannot_control",
