@@ -20,7 +20,7 @@ def test_paper_fig10_on_the_firmware_meets_the_simulated_boards_metrics(
     metrics = {}
     for device in ("sim", "fw"):
         out = tmp_path / device
-        assert main(["run", str(program), "--device", device, "--out", str(out)]) == 0
+        assert main(["run", str(program), "--device", device, "--out", str(out), "--no-plots"]) == 0
         assert "completed" in capsys.readouterr().out
         metrics[device] = json.loads((out / "metrics.json").read_text())
     sim, fw = metrics["sim"]["run"], metrics["fw"]["run"]

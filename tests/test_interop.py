@@ -2,7 +2,11 @@
 
 from __future__ import annotations
 
+import importlib
+import importlib.util
 import sys
+from collections.abc import Callable
+from types import ModuleType
 
 import numpy as np
 import pytest
@@ -10,16 +14,32 @@ import pytest
 from thermo_casadi.errors import ConfigError, MissingDependency
 from thermo_casadi.model import HammersteinModel, Structure, paper_model
 
-# the 'interop' extra (.ci/run and the README's test command install it)
-control = pytest.importorskip("control", reason="python-control missing: pip install '.[interop]'")
-scipy_signal = pytest.importorskip("scipy.signal", reason="scipy missing: pip install '.[interop]'")
+# the 'interop' extra (.ci/run and the README's test command install it); looked up without importing
+# it: python-control and scipy.signal take a second or two to import, paid by every xdist worker at
+# collection when imported here, and only by the worker that runs these tests from the fixtures below
+for _package, _name in (("control", "python-control"), ("scipy", "scipy")):
+    if importlib.util.find_spec(_package) is None:
+        pytest.skip(f"{_name} missing: pip install '.[interop]'", allow_module_level=True)
+
+
+@pytest.fixture(scope="module")
+def control() -> ModuleType:
+    """python-control."""
+    return importlib.import_module("control")
+
+
+@pytest.fixture(scope="module")
+def scipy_signal() -> ModuleType:
+    """scipy.signal."""
+    return importlib.import_module("scipy.signal")
+
 
 #: no zero (1), input v (2), the paper's choice (4), a cubic input polynomial (5)
 MODELS = [paper_model(1), paper_model(2), paper_model(4), paper_model(5)]
 
 
 @pytest.mark.parametrize("model", MODELS, ids=lambda m: m.name)
-def test_to_control_keeps_poles_zeros_dc_gain_and_names(model: HammersteinModel) -> None:
+def test_to_control_keeps_poles_zeros_dc_gain_and_names(model: HammersteinModel, control: ModuleType) -> None:
     sys_ss = model.to_control()
     assert np.allclose(np.sort_complex(control.poles(sys_ss)), np.sort_complex(model.poles()), rtol=1e-12)
     assert np.allclose(np.sort_complex(control.zeros(sys_ss)), np.sort_complex(model.zeros()), rtol=1e-9)
@@ -35,7 +55,9 @@ def test_to_control_keeps_poles_zeros_dc_gain_and_names(model: HammersteinModel)
 
 
 @pytest.mark.parametrize("model", MODELS, ids=lambda m: m.name)
-def test_discretisation_is_control_c2d_and_scipy_cont2discrete(model: HammersteinModel) -> None:
+def test_discretisation_is_control_c2d_and_scipy_cont2discrete(
+    model: HammersteinModel, control: ModuleType, scipy_signal: ModuleType
+) -> None:
     Ad, Bd = model.discretise()
     by_control = control.c2d(model.to_control(), model.dt_s, "zoh")
     assert np.allclose(by_control.A, Ad, atol=1e-14)
@@ -51,7 +73,7 @@ def test_discretisation_is_control_c2d_and_scipy_cont2discrete(model: Hammerstei
 
 @pytest.mark.filterwarnings("ignore::scipy.signal.BadCoefficients")  # ss2zpk on a zero-free numerator
 @pytest.mark.parametrize("model", MODELS, ids=lambda m: m.name)
-def test_to_scipy_keeps_poles_zeros_and_dc_gain(model: HammersteinModel) -> None:
+def test_to_scipy_keeps_poles_zeros_and_dc_gain(model: HammersteinModel, scipy_signal: ModuleType) -> None:
     s = model.to_scipy()
     zeros, poles, _ = scipy_signal.ss2zpk(s.A, s.B, s.C, s.D)
     assert np.allclose(np.sort_complex(poles), np.sort_complex(model.poles()), rtol=1e-10)
@@ -59,7 +81,7 @@ def test_to_scipy_keeps_poles_zeros_and_dc_gain(model: HammersteinModel) -> None
     assert float(-(s.C @ np.linalg.solve(s.A, s.B))[0, 0]) == pytest.approx(model.dc_gain(), rel=1e-12)
 
 
-def test_the_discrete_system_reproduces_the_models_simulation_with_its_delay() -> None:
+def test_the_discrete_system_reproduces_the_models_simulation_with_its_delay(control: ModuleType) -> None:
     model = paper_model(4).replace(structure=Structure(2, 2, "v2", True, delay=3))
     v = np.concatenate([np.zeros(5), np.full(60, 2.5), np.full(40, 1.0)])
     sim = model.simulate(v, x0="zero")
@@ -83,7 +105,7 @@ def test_from_control_round_trips_the_parameters(model: HammersteinModel) -> Non
             assert back.params[key] == pytest.approx(value, rel=1e-9, abs=1e-12), key
 
 
-def test_from_control_of_a_hand_written_transfer_function() -> None:
+def test_from_control_of_a_hand_written_transfer_function(control: ModuleType) -> None:
     # 8 C per unit q, poles at -1 and -10, a zero at -2 (b1 s + b2 over s^2 + 11 s + 10)
     g = control.tf([40.0, 80.0], [1.0, 11.0, 10.0], name="hand")
     m = HammersteinModel.from_control(g, input="v", dt_s=0.01)
@@ -96,15 +118,18 @@ def test_from_control_of_a_hand_written_transfer_function() -> None:
 @pytest.mark.parametrize(
     ("system", "message"),
     [
-        (control.tf([1.0], [1.0, 1.0], dt=0.1), "is discrete"),
-        (control.tf([1.0, 0.0], [1.0, 1.0]), "not strictly proper"),
-        (control.ss(np.eye(2) * -1, np.eye(2), np.eye(2), 0), "2 inputs and 2 outputs"),
-        ("not a system", "expected a control.StateSpace"),
+        (lambda c: c.tf([1.0], [1.0, 1.0], dt=0.1), "is discrete"),
+        (lambda c: c.tf([1.0, 0.0], [1.0, 1.0]), "not strictly proper"),
+        (lambda c: c.ss(np.eye(2) * -1, np.eye(2), np.eye(2), 0), "2 inputs and 2 outputs"),
+        (lambda c: "not a system", "expected a control.StateSpace"),
     ],
+    ids=lambda v: v if isinstance(v, str) else None,
 )
-def test_from_control_refuses_what_is_not_a_continuous_siso_lag(system: object, message: str) -> None:
+def test_from_control_refuses_what_is_not_a_continuous_siso_lag(
+    system: Callable[[ModuleType], object], message: str, control: ModuleType
+) -> None:
     with pytest.raises(ConfigError, match=message):
-        HammersteinModel.from_control(system)
+        HammersteinModel.from_control(system(control))
 
 
 def test_missing_packages_give_one_clear_line(monkeypatch: pytest.MonkeyPatch) -> None:

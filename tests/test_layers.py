@@ -91,7 +91,10 @@ def imports_of(module: str) -> set[str]:
     return found
 
 
-GRAPH = {m: imports_of(m) for m in MODULES}
+@pytest.fixture(scope="module")
+def graph() -> dict[str, set[str]]:
+    """Module -> the modules it imports (parsed once per worker that runs these tests, not at collection)."""
+    return {m: imports_of(m) for m in MODULES}
 
 
 def test_every_unit_has_a_layer() -> None:
@@ -100,13 +103,13 @@ def test_every_unit_has_a_layer() -> None:
 
 
 @pytest.mark.parametrize("module", sorted(MODULES))
-def test_imports_point_down(module: str) -> None:
+def test_imports_point_down(module: str, graph: dict[str, set[str]]) -> None:
     unit = unit_of(module)
     if unit in (None, "__main__"):  # the package root (version only) and the entry point
         return
     upward = [
         f"{target} (layer {LAYER_OF[unit_of(target)]} {unit_of(target)})"
-        for target in sorted(GRAPH[module])
+        for target in sorted(graph[module])
         if unit_of(target) is not None and LAYER_OF[unit_of(target)] > LAYER_OF[unit]
     ]
     assert not upward, f"{module} (layer {LAYER_OF[unit]} {unit}) imports upward: {', '.join(upward)}"
@@ -147,13 +150,13 @@ def _cycles(graph: dict[str, set[str]]) -> list[list[str]]:
     return found
 
 
-def test_no_circular_imports_between_modules() -> None:
-    assert _cycles(GRAPH) == []
+def test_no_circular_imports_between_modules(graph: dict[str, set[str]]) -> None:
+    assert _cycles(graph) == []
 
 
-def test_no_circular_imports_between_units() -> None:
+def test_no_circular_imports_between_units(graph: dict[str, set[str]]) -> None:
     units: dict[str, set[str]] = {}
-    for module, targets in GRAPH.items():
+    for module, targets in graph.items():
         unit = unit_of(module)
         if unit is None:
             continue

@@ -20,7 +20,7 @@ from thermo_casadi.pcr.runlog import control_samples, read_run_log
 from thermo_casadi.pcr.runner import RunSettings
 
 MODEL = paper_model(4)
-SETTINGS = RunSettings(final_hold_s=6.0)
+SETTINGS = RunSettings(final_hold_s=6.0, plots=False)  # report.png: test_pcr_runner.py
 PROGRAM_DICT = {
     "name": "mpc test",
     "stages": [

@@ -25,13 +25,15 @@ CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 PLANTS = (("chip_network.yaml", 1.25), ("chip_network_50ohm.yaml", 1.34))
 
 
-@pytest.mark.slow  # two demos (~40 s each on an idle core)
+@pytest.mark.slow  # two demos without their PNGs (~8 s each on an idle core)
 @pytest.mark.parametrize(("plant_file", "ratio_bound"), PLANTS)
 def test_fig10_targets_after_the_demo_learns_the_plant(
     plant_file: str, ratio_bound: float, tmp_path: Path
 ) -> None:
     plant = CONFIGS / "plants" / plant_file
-    result = demo.run_demo(tmp_path, plant, experiment_s=60, pcr_cycles=1, compare=False, say=lambda s: None)
+    result = demo.run_demo(
+        tmp_path, plant, experiment_s=60, pcr_cycles=1, compare=False, plots=False, say=lambda s: None
+    )
     sim = load_sim_config(plant)
     ident = result.summary["identified"]
     assert ident["structure"]["input"] == "power"  # the network's linearisation, or the power model

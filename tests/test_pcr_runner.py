@@ -64,7 +64,13 @@ def test_trip_mid_run_still_writes_metrics_and_report(tmp_path: Path) -> None:
 
 def test_compare_command_table_and_plot(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
     for name in ("a", "b"):
-        run_program(program_from_dict(SHORT), ModelBoard(), ProportionalController(), tmp_path / name)
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "report.png").write_bytes(b"an earlier run's picture")
+        settings = RunSettings(plots=False)  # compare reads log.csv and metrics.json only
+        run_program(
+            program_from_dict(SHORT), ModelBoard(), ProportionalController(), tmp_path / name, settings
+        )
+        assert (tmp_path / name / "metrics.json").exists() and not (tmp_path / name / "report.png").exists()
     assert main(["compare", str(tmp_path / "a"), str(tmp_path / "b"), "--out", str(tmp_path / "c")]) == 0
     out = capsys.readouterr().out
     assert out.splitlines()[0].startswith("run") and "overshoot C" in out

@@ -124,8 +124,9 @@ def test_faults_mid_run_end_safely(tmp_path: Path, prepared, faults: Faults, rea
                 ]
             }
         )
+    plots = faults.sensor_open_at_s is not None  # one tripped run's report.png; the rest skip the drawing
     with Session.open("sim", faults=faults) as s:
-        result = s.run(program, prepared, out_dir=tmp_path, final_hold_s=1.0)
+        result = s.run(program, prepared, out_dir=tmp_path, final_hold_s=1.0, plots=plots)
         sim = s.board.simulator
         assert (
             (result.status, result.loop.trip_reason) == ("completed", None)
@@ -164,7 +165,7 @@ def test_faults_mid_run_end_safely(tmp_path: Path, prepared, faults: Faults, rea
     if reason in ("sensor_fault", "board_fault", "cannot_control", None):  # the board answered
         assert last["record"] == "heater_off" and applied_after_run == 0
     metrics = json.loads((tmp_path / "metrics.json").read_text())
-    assert (metrics["trip"] or {}).get("reason") == reason and (tmp_path / "report.png").exists()
+    assert (metrics["trip"] or {}).get("reason") == reason and (tmp_path / "report.png").exists() == plots
 
 
 def test_run_command_end_to_end(
@@ -188,7 +189,9 @@ def test_run_command_end_to_end(
 @pytest.mark.slow
 def test_run_reports_achieved_over_minimum_time_and_the_mpc_law(tmp_path: Path, repo: Path) -> None:
     program = repo / "configs" / "pcr" / "paper_fig10.yaml"
-    assert main(["run", str(program), "--controller", "mpc", "--out", str(tmp_path / "mpc")]) == 0
+    assert (
+        main(["run", str(program), "--controller", "mpc", "--out", str(tmp_path / "mpc"), "--no-plots"]) == 0
+    )
     metrics = json.loads((tmp_path / "mpc" / "metrics.json").read_text())
     by_pair = {(t["from_c"], t["to_c"]): t for t in metrics["transitions"] if not t["warmup"]}
     # the physical limit of the true plant (model 4 at 3.5 V) for entering +-0.5 C and staying, from

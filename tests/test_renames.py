@@ -261,11 +261,27 @@ def test_prepared_controller_and_law_keyword(tmp_path: Path) -> None:
     assert prepared.description["name"] == "paper" and prepared.description["kind"] == "linearizing"
 
 
-def test_run_with_the_old_law_flag_still_runs_the_named_controller(tmp_path: Path, repo: Path) -> None:
+def test_run_with_the_old_law_flag_still_runs_the_named_controller(
+    tmp_path: Path, repo: Path, capsys: pytest.CaptureFixture
+) -> None:
     program = repo / "configs" / "pcr" / "paper_fig10.yaml"
+    (tmp_path / "report.png").write_bytes(b"an earlier run's picture")
+    argv = [
+        "run",
+        str(program),
+        "--law",
+        "linear_pi",
+        "--out",
+        str(tmp_path),
+        "--final-hold",
+        "0",
+        "--no-plots",
+    ]
     with pytest.warns(UserDeprecation, match="--law"):
-        code = main(["run", str(program), "--law", "linear_pi", "--out", str(tmp_path), "--final-hold", "0"])
+        code = main(argv)
     assert code == 0
+    # --no-plots: no report.png, and not an earlier run's either
+    assert not (tmp_path / "report.png").exists() and "report.png" not in capsys.readouterr().out
     run = (tmp_path / "run.yaml").read_text()
     assert "kind: linear_v" in run
     assert json.loads((tmp_path / "metrics.json").read_text())["status"] == "completed"

@@ -184,7 +184,15 @@ def test_worst_chip_replays_with_run_plant(tmp_path, capsys):
     assert "in spec:" in (out / "summary.txt").read_text(encoding="utf-8")
     assert (
         main(
-            ["run", str(program), "--plant", str(out / "worst_plant.yaml"), "--out", str(tmp_path / "replay")]
+            [
+                "run",
+                str(program),
+                "--plant",
+                str(out / "worst_plant.yaml"),
+                "--out",
+                str(tmp_path / "replay"),
+                "--no-plots",
+            ]
         )
         == 0
     )

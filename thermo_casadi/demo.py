@@ -98,6 +98,7 @@ def run_demo(
     pcr_cycles: int | None = None,
     compare: bool = True,
     network: bool = True,
+    plots: bool = True,
     say: Callable[[str], None] = print,
 ) -> DemoResult:
     """Run the whole pipeline on the simulated board and write every step's artefacts.
@@ -116,6 +117,9 @@ def run_demo(
         Also run the paper's PI, without anti-windup, and the linear PI on Fig. 10.
     network
         Also record with the fan off and fit the gray-box thermal network.
+    plots
+        Draw the PNGs (fits, residual tests, run reports, comparison); ``False``
+        writes every other artefact, in about half the time.
     say
         Where progress lines go.
     """
@@ -151,6 +155,7 @@ def run_demo(
         models=tuple(ModelSpec(name, s) for name, s in DEMO_STRUCTURES),
         options=FitOptions(initial_state="zero", ambient_c=None, solver="lm"),
         selection=Selection(rule="simplest", within_percent=5.0, metric="validation"),
+        plots=plots,
     )
     job_result = run_job(job, out / "02_identify")
     chosen = next(r for r in job_result.results if r.name == job_result.selected)
@@ -162,7 +167,7 @@ def run_demo(
         power = next((r.model for r in job_result.results if r.structure.input == "power"), None)
         try:
             net_result = fit_network([est, fan_off], validation=[val], start_model=power, name="network")
-            write_network_outputs(net_result, out / "02_identify" / "network")
+            write_network_outputs(net_result, out / "02_identify" / "network", plots=plots)
         except IdentificationError as exc:
             net_error = str(exc)
             say(f"      network: not fitted ({exc})")
@@ -218,7 +223,7 @@ def run_demo(
     for key, program in programs.items():
         with Session.open("sim", plant=plant_config) as session:
             result = session.run(
-                program, prepared["default"], out_dir=out / "05_runs" / key, final_hold_s=5.0
+                program, prepared["default"], out_dir=out / "05_runs" / key, final_hold_s=5.0, plots=plots
             )
         runs[key] = _run_summary(program, result)
         say(f"      {program.name}: {result.status}, {_rates(result.metrics['run'])}")
@@ -234,15 +239,20 @@ def run_demo(
         for law in COMPARED[1:]:
             with Session.open("sim", plant=plant_config) as session:
                 result = session.run(
-                    programs["fig10"], prepared[law], out_dir=out / "06_compare" / law, final_hold_s=5.0
+                    programs["fig10"],
+                    prepared[law],
+                    out_dir=out / "06_compare" / law,
+                    final_hold_s=5.0,
+                    plots=plots,
                 )
             compared[law] = _run_summary(programs["fig10"], result)["metrics"]
             logs.append((law, read_run_log(out / "06_compare" / law / "log.csv")))
-        plot_comparison(
-            logs,
-            out / "06_compare" / "compare.png",
-            "Fig. 10 set points: our default controller vs the paper's Figs. 10-12, and the MPC",
-        )
+        if plots:
+            plot_comparison(
+                logs,
+                out / "06_compare" / "compare.png",
+                "Fig. 10 set points: our default controller vs the paper's Figs. 10-12, and the MPC",
+            )
     stage("compare", t0)
 
     truth = plant_config.model if plant_config.kind == "hammerstein" else None

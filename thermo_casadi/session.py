@@ -184,6 +184,7 @@ class Session:
         force: bool = False,
         safety_from: str | None = None,
         allow_targets_over_limit: bool = False,
+        plots: bool = True,
     ) -> RunResult:
         """Run ``program`` and write the run folder ``out_dir``.
 
@@ -225,6 +226,9 @@ class Session:
         allow_targets_over_limit
             Skip the check of the targets against the trip limit: only to test
             the over-temperature interlock itself.
+        plots
+            Draw ``report.png`` (``False``: the log, events, ``run.yaml`` and
+            ``metrics.json`` only).
 
         Raises
         ------
@@ -257,6 +261,7 @@ class Session:
                 sequencer,
                 report_limits,
                 force,
+                plots,
             )
         finally:
             lock.release()
@@ -275,6 +280,7 @@ class Session:
         sequencer: ProgramSequencer | None,
         report_limits: bool,
         force: bool,
+        plots: bool = True,
     ) -> RunResult:
         """The body of :meth:`run`, with the folder locked."""
         prepared = (
@@ -293,6 +299,7 @@ class Session:
             heater_resistance_ohm=self._heater_resistance,
             limits_model=ctl.model if report_limits else None,
             limits_basis=self._limits_basis(ctl) if report_limits else None,
+            plots=plots,
         )
         if not self.realtime:
             self.board.configure_watchdog(LOCKSTEP_WATCHDOG_S)

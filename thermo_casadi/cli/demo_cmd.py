@@ -23,6 +23,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--out", type=values.folder, default=Path("out/demo"), help="output folder (default out/demo)"
     )
     p.add_argument("--no-compare", action="store_true", help="skip the paper-controller comparison")
+    p.add_argument("--no-plots", action="store_true", help="write no PNGs (every other artefact as always)")
     p.set_defaults(func=run)
 
 
@@ -30,7 +31,7 @@ def run(args: argparse.Namespace) -> int:
     """Run the demo; 0 when every run completed."""
     from ..demo import run_demo
 
-    result = run_demo(args.out, args.plant, compare=not args.no_compare)
+    result = run_demo(args.out, args.plant, compare=not args.no_compare, plots=not args.no_plots)
     print(f"\nartefacts in {result.out_dir}/ (summary.json, summary.txt, 01_experiment .. 06_compare)")
     ok = all(r["status"] == "completed" for r in result.summary["runs"].values())
     return 0 if ok else 3

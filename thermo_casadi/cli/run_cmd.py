@@ -70,6 +70,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         type=values.folder,
         help="run folder (default: a new out/runs/<UTC time>_<program>)",
     )
+    p.add_argument(
+        "--no-plots", action="store_true", help="write no report.png (the log and metrics as always)"
+    )
     p.set_defaults(func=run, law=None)
 
 
@@ -134,6 +137,7 @@ def run(args: argparse.Namespace) -> int:
                 safety_from="--max-c" if args.max_c is not None else None,
                 on_sample=progress,
                 sequencer=sequencer,
+                plots=not args.no_plots,
             )
         finally:
             signal.signal(signal.SIGTERM, previous)
@@ -177,5 +181,6 @@ def _report(result: RunResult) -> int:
         print(
             f"SAFETY TRIP: {result.loop.trip_reason}: {result.loop.trip_detail} (heater off)", file=sys.stderr
         )
-    print(f"wrote {result.out_dir}/ (log.csv, events.jsonl, run.yaml, metrics.json, report.png)")
+    png = ", report.png" if (result.out_dir / "report.png").exists() else ""
+    print(f"wrote {result.out_dir}/ (log.csv, events.jsonl, run.yaml, metrics.json{png})")
     return {"completed": 0, "stopped": 0, "tripped": 3, "interrupted": 130}.get(result.status, 1)

@@ -552,12 +552,13 @@ def plot_network_fit(result: NetworkFitResult, path: str | Path) -> Path:
     return save_figure(fig, path)
 
 
-def write_network_outputs(result: NetworkFitResult, out_dir: str | Path) -> Path:
-    """``network.json``, ``network_model.yaml`` and ``network_fit.png`` in ``out_dir``."""
+def write_network_outputs(result: NetworkFitResult, out_dir: str | Path, *, plots: bool = True) -> Path:
+    """``network.json``, ``network_model.yaml`` and (``plots``) ``network_fit.png`` in ``out_dir``."""
     from ..serialize import write_json, write_yaml
 
     out = Path(out_dir)
     write_json(out / "network.json", result.summary())
     write_yaml(out / "network_model.yaml", result.model.to_dict())
-    plot_network_fit(result, out / "network_fit.png")
+    if plots:
+        plot_network_fit(result, out / "network_fit.png")
     return out

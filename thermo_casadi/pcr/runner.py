@@ -72,6 +72,9 @@ class RunSettings:
     limits_basis
         What the minimum times are computed on (:mod:`.limits_basis`): the true
         plant on the simulated board, with the controller's preview.
+    plots
+        Draw ``report.png`` (about a second of matplotlib per run); ``False``
+        writes the log, events, ``run.yaml`` and ``metrics.json`` only.
     """
 
     dt_s: float = 0.055
@@ -83,6 +86,7 @@ class RunSettings:
     heater_resistance_ohm: float | Callable[[Any], Any] | None = None
     limits_model: HammersteinModel | None = None
     limits_basis: LimitsBasis | None = None
+    plots: bool = True
 
 
 @dataclass(frozen=True)
@@ -215,6 +219,8 @@ def write_run_outputs(
 ) -> dict[str, Any]:
     """Compute ``metrics.json`` from ``log.csv`` as written and draw ``report.png``.
 
+    The plot is left out when ``settings.plots`` is ``False``.
+
     The metrics and the plot use the control samples (the trip and heater-off
     rows at the end left out, see :func:`~.runlog.control_samples`).
 
@@ -263,9 +269,11 @@ def write_run_outputs(
     if controller_stats is not None:
         metrics["controller"] = controller_stats
     write_json(out / "metrics.json", metrics)
-    if log["t_s"].size:
+    if settings.plots and log["t_s"].size:
         suffix = "" if result.ok else f"  [{result.status}: {result.trip_reason or ''}]"
         plot_run(log, out / "report.png", f"{title}{suffix}", metrics)
+    elif not settings.plots:  # an earlier run's picture in a reused folder would describe another run
+        (out / "report.png").unlink(missing_ok=True)
     return metrics
 
 
