@@ -124,7 +124,7 @@ def test_faults_mid_run_end_safely(tmp_path: Path, prepared, faults: Faults, rea
                 ]
             }
         )
-    plots = faults.sensor_open_at_s is not None  # one tripped run's report.png; the rest skip the drawing
+    plots = faults.sensor_open_at_s < 1e9  # one tripped run's report.png; the rest skip the drawing
     with Session.open("sim", faults=faults) as s:
         result = s.run(program, prepared, out_dir=tmp_path, final_hold_s=1.0, plots=plots)
         sim = s.board.simulator
