@@ -94,6 +94,12 @@ def test_slew_limit_slows_the_transition_and_is_respected() -> None:
     v0 = v_of_q(FIRST_ORDER, (35.0 - 25.0) / FIRST_ORDER.dc_gain(), V_MAX)
     dv = np.diff(np.concatenate([[v0], slew.voltage_v]))
     assert np.max(np.abs(dv)) <= 4.0 * DT + 1e-5
+    # the exact problem too (its search starts at one sample, where the slew NLP once failed to build)
+    free = GridProblem(FIRST_ORDER, V_MAX).exact(35.0, 55.0, 20.0)
+    slew = GridProblem(FIRST_ORDER, V_MAX, slew_v_per_s=4.0).exact(35.0, 55.0, 20.0)
+    assert slew.samples > free.samples
+    dv = np.diff(np.concatenate([[v0], slew.voltage_v]))
+    assert np.max(np.abs(dv)) <= 4.0 * DT + 1e-5
 
 
 def test_unreachable_and_bad_input_are_clear_errors() -> None:

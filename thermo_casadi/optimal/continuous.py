@@ -121,8 +121,9 @@ def solve_continuous(
     W = opti.variable(N)
     X = opti.variable(st.n, N + 1)
     opti.subject_to(X[:, 0] == x0)
-    for i in range(N):
-        opti.subject_to(X[:, i + 1] == ca.mtimes(Ad_h, X[:, i]) + Bd_h * q_of(W[i]))
+    # all N steps as one matrix constraint: the same rows in the same order as one per step
+    # (column-major), built in one go instead of N symbolic expressions
+    opti.subject_to(X[:, 1:] == ca.mtimes(Ad_h, X[:, :-1]) + ca.mtimes(Bd_h, q_of(W).T))
     upper = v_max_v if use_v else qmax
     opti.subject_to(opti.bounded(0, W, upper))
     opti.subject_to(opti.bounded(0, T, t_upper))
@@ -143,8 +144,7 @@ def solve_continuous(
         Wt = opti.variable(M)
         Xt = opti.variable(st.n, M + 1)
         opti.subject_to(Xt[:, 0] == X[:, N])
-        for i in range(M):
-            opti.subject_to(Xt[:, i + 1] == ca.mtimes(ca.DM(Ad), Xt[:, i]) + ca.DM(Bd) * q_of(Wt[i]))
+        opti.subject_to(Xt[:, 1:] == ca.mtimes(ca.DM(Ad), Xt[:, :-1]) + ca.mtimes(ca.DM(Bd), q_of(Wt).T))
         y_tail = ca.mtimes(ca.DM(C).T, Xt) + model.ambient_c
         opti.subject_to(opti.bounded(t1_c - band_c, y_tail.T, t1_c + band_c))
         opti.subject_to(opti.bounded(0, Wt, upper))

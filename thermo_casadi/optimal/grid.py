@@ -277,7 +277,7 @@ class GridProblem:
         s = ca.MX.sym("s")
         q = st.q_of_u(st.u_of_v(v), theta)
         lin = ca.mtimes(ca.DM(G), q)
-        v_prev = ca.vertcat(self._v_steady(t0_c), v[:-1])
+        v_prev = ca.vertcat(self._v_steady(t0_c), v[:-1, 0])  # [:-1, 0]: 0x1 when H is 1 ([:-1] gives 1x0)
         dv = v - v_prev
         g = [lin + s, lin - s, dv]
         lbg = [lo, -np.inf * np.ones(lo.size), -self.slew * self.dt_s * np.ones(H)]
