@@ -7,7 +7,9 @@ points; this script then reads ``DIR/05_runs/fig10/log.csv`` (and the MPC's
 
 * validation ISE of the selected model over the noise floor ``N sigma^2`` (target <= 1.5);
 * per transition: settling (+-0.5 C, measured) over the minimum time on the true plant from its
-  actual state at the change, with the controller's preview (target <= 1.25);
+  actual state when the controller can first act on the change, with the controller's preview
+  (target <= 1.25; the MPC sees 51 samples beyond the current one, the default controller none,
+  and the loop's one-sample delay applies to both: ``pcr.limits_basis``);
 * the largest noise-free error from the minimum time + 1 s to the end of the hold (<= 0.1 C) and
   the noise-free overshoot (<= 0.3 C). The noise-free temperature is the plant file's own
   integrator replayed on the logged heater voltages and fan states (the plant is deterministic;
@@ -15,7 +17,11 @@ points; this script then reads ``DIR/05_runs/fig10/log.csv`` (and the MPC's
 
 Usage::
 
-    python scripts/network_targets.py [--reuse] [--out out/targets] [PLANT.yaml ...]
+    python scripts/network_targets.py [--reuse] [--out out/targets] [--markdown] [PLANT.yaml ...]
+
+``--markdown`` prints, instead of the plain report, one markdown table per plant (a header line
+``**<plant name>** (...)`` then the table) and a last line ``all targets met`` or ``some targets
+NOT met``; the exit status is 0 when every target is met, 1 otherwise, in both modes.
 """
 
 from __future__ import annotations
@@ -36,7 +42,8 @@ from thermo_casadi.pcr.runlog import read_run_log  # noqa: E402
 from thermo_casadi.pcr.runner import add_limit_ratios  # noqa: E402
 
 PLANTS = ("configs/plants/chip_network.yaml", "configs/plants/chip_network_50ohm.yaml")
-MPC_PREVIEW = 50  # the MPC's horizon (MpcSettings.horizon): the samples of program it sees ahead
+MPC_PREVIEW = 51  # at sample k the MPC sees the targets up to k + horizon + 1 (MpcSettings.horizon 50)
+TARGETS = {"ratio": 1.25, "error_c": 0.1, "overshoot_c": 0.3, "ise_ratio": 1.5}
 
 
 def _met(ok: bool) -> str:
@@ -52,48 +59,97 @@ def measure(log_path: Path, plant_file: str, preview: int) -> dict:
     return metrics
 
 
-def report(plant_file: str, out: Path) -> bool:
-    """Print the figures of one plant; True when every target is met."""
+def plant_figures(plant_file: str, out: Path) -> dict:
+    """Everything one plant's report needs: identification, and per controller the transitions."""
     sim = load_sim_config(REPO / plant_file)
-    summary = json.loads((out / "summary.json").read_text())
-    ident = summary["identified"]
-    ratio_ise = (ident["validation_rmse_c"] / sim.noise_std_c) ** 2
-    ok = ratio_ise <= 1.5
-    print(f"\n== {sim.name} ({plant_file}) -- demo folder {out}")
-    print(
-        f"selected model: {ident['selected']} ({ident['structure']['input']} input); validation ISE / "
-        f"noise floor N sigma^2 = {ratio_ise:.3f}  (target <= 1.5: {_met(ratio_ise <= 1.5)})"
-    )
+    ident = json.loads((out / "summary.json").read_text())["identified"]
     runs = [("default", out / "05_runs" / "fig10" / "log.csv", 0)]
     if (out / "06_compare" / "mpc" / "log.csv").exists():
         runs.append(("mpc", out / "06_compare" / "mpc" / "log.csv", MPC_PREVIEW))
+    laws = []
     for law, path, preview in runs:
         m = measure(path, plant_file, preview)
-        print(f"  {law} (preview {preview} samples), from {path.relative_to(out)}:")
+        run = m["run"]
+        checks = {
+            "ratio": run["worst_time_ratio"] <= TARGETS["ratio"],
+            "error_c": run["worst_true_error_after_min_1s_c"] <= TARGETS["error_c"],
+            "overshoot_c": run["worst_true_overshoot_c"] <= TARGETS["overshoot_c"],
+        }
+        moves = [t for t in m["transitions"] if not t["warmup"] and t.get("min_time_s") is not None]
+        laws.append(
+            {
+                "law": law,
+                "log": path.relative_to(out),
+                "preview": preview,
+                "moves": moves,
+                "run": run,
+                "checks": checks,
+            }
+        )
+    ise_ratio = (ident["validation_rmse_c"] / sim.noise_std_c) ** 2
+    return {
+        "plant": plant_file,
+        "name": sim.name,
+        "folder": out,
+        "selected": ident["selected"],
+        "input": ident["structure"]["input"],
+        "ise_ratio": ise_ratio,
+        "laws": laws,
+        "ok": ise_ratio <= TARGETS["ise_ratio"] and all(all(x["checks"].values()) for x in laws),
+    }
+
+
+def report(fig: dict) -> None:
+    """The plain-text report of one plant."""
+    print(f"\n== {fig['name']} ({fig['plant']}) -- demo folder {fig['folder']}")
+    print(
+        f"selected model: {fig['selected']} ({fig['input']} input); validation ISE / noise floor "
+        f"N sigma^2 = {fig['ise_ratio']:.3f}  (target <= 1.5: {_met(fig['ise_ratio'] <= 1.5)})"
+    )
+    for law in fig["laws"]:
+        print(f"  {law['law']} (preview {law['preview']} samples), from {law['log']}:")
         print("    transition     settle_s  min_s   ratio  err(min+1s)_c  overshoot_c")
-        for t in m["transitions"]:
-            if t["warmup"] or t.get("min_time_s") is None:
-                continue
+        for t in law["moves"]:
             print(
                 f"    {t['from_c']:4.0f} -> {t['to_c']:4.0f}  {t['settle_s']:7.3f}  {t['min_time_s']:5.3f}  "
                 f"{t['time_ratio']:5.2f}  {t['true_error_after_min_1s_c']:12.3f}  "
                 f"{t['true_overshoot_c']:10.3f}"
             )
-        run = m["run"]
-        checks = {
-            "settle / min <= 1.25": run["worst_time_ratio"] <= 1.25,
-            "error from min+1 s <= 0.1 C": run["worst_true_error_after_min_1s_c"] <= 0.1,
-            "overshoot <= 0.3 C": run["worst_true_overshoot_c"] <= 0.3,
-        }
+        run, c = law["run"], law["checks"]
         print(
             f"    worst: ratio {run['worst_time_ratio']:.3f}, error "
             f"{run['worst_true_error_after_min_1s_c']:.3f} C, overshoot "
-            f"{run['worst_true_overshoot_c']:.3f} C -> "
-            + ", ".join(f"{k}: {_met(v)}" for k, v in checks.items())
+            f"{run['worst_true_overshoot_c']:.3f} C -> settle / min <= 1.25: {_met(c['ratio'])}, "
+            f"error from min+1 s <= 0.1 C: {_met(c['error_c'])}, overshoot <= 0.3 C: {_met(c['overshoot_c'])}"
         )
-        if law == "default":
-            ok = ok and all(checks.values())
-    return ok
+
+
+def markdown(fig: dict) -> str:
+    """One plant as a header line and a markdown table (one row per controller and transition)."""
+    lines = [
+        f"**{fig['name']}** (`{fig['plant']}`): selected model {fig['selected']} ({fig['input']} input), "
+        f"validation ISE / noise floor {fig['ise_ratio']:.3f} "
+        f"(target <= 1.5: {_met(fig['ise_ratio'] <= 1.5)})",
+        "",
+        "| controller | transition | settle (s) | min (s) | ratio "
+        "| error from min + 1 s (°C) | overshoot (°C) |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for law in fig["laws"]:
+        for t in law["moves"]:
+            lines.append(
+                f"| {law['law']} | {t['from_c']:.0f} -> {t['to_c']:.0f} | {t['settle_s']:.3f} | "
+                f"{t['min_time_s']:.3f} | {t['time_ratio']:.2f} | {t['true_error_after_min_1s_c']:.3f} | "
+                f"{t['true_overshoot_c']:.3f} |"
+            )
+        run, c = law["run"], law["checks"]
+        verdict = "all met" if all(c.values()) else "NOT met: " + ", ".join(k for k, v in c.items() if not v)
+        lines.append(
+            f"| **{law['law']} worst** | | | | **{run['worst_time_ratio']:.2f}** | "
+            f"**{run['worst_true_error_after_min_1s_c']:.3f}** | "
+            f"**{run['worst_true_overshoot_c']:.3f}** ({verdict}) |"
+        )
+    return "\n".join(lines)
 
 
 def main() -> int:
@@ -102,6 +158,7 @@ def main() -> int:
     ap.add_argument("plants", nargs="*", default=list(PLANTS))
     ap.add_argument("--out", default="out/targets", help="parent folder of the demo runs")
     ap.add_argument("--reuse", action="store_true", help="read existing demo folders instead of running")
+    ap.add_argument("--markdown", action="store_true", help="print markdown tables (for scripts/figures.py)")
     args = ap.parse_args()
     all_ok = True
     for plant in args.plants:
@@ -109,8 +166,13 @@ def main() -> int:
         if not args.reuse:
             cmd = [sys.executable, "-m", "thermo_casadi", "demo", "--plant", plant, "--out", str(out)]
             subprocess.run(cmd, check=True, cwd=REPO, stdout=subprocess.DEVNULL)
-        all_ok = report(plant, out) and all_ok
-    print("\nall targets met" if all_ok else "\nsome targets NOT met (see above)")
+        fig = plant_figures(plant, out)
+        if args.markdown:
+            print(markdown(fig) + "\n")
+        else:
+            report(fig)
+        all_ok = fig["ok"] and all_ok
+    print(("\n" if not args.markdown else "") + ("all targets met" if all_ok else "some targets NOT met"))
     return 0 if all_ok else 1
 
 

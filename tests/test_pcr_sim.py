@@ -198,7 +198,8 @@ def test_run_reports_achieved_over_minimum_time_and_the_mpc_law(tmp_path: Path, 
     assert metrics["run"]["limits_basis"] == {
         "kind": "true_plant",
         "name": "paper_model4",
-        "preview_samples": 50,
+        "preview_samples": 51,
+        "first_action_samples": -50,
     }
     assert by_pair[(55.0, 95.0)]["min_time_s"] == pytest.approx(1.045, abs=0.06)
     assert by_pair[(95.0, 55.0)]["min_time_s"] == pytest.approx(1.65, abs=0.06)

@@ -324,8 +324,8 @@ class Session:
         from .mpc.controller import MpcController
         from .pcr.limits_basis import true_plant_basis
 
-        if isinstance(ctl, MpcController):  # it sees `horizon` samples of the program ahead
-            preview, hold_tol = int(ctl.settings.horizon), float(ctl.settings.hold_tol_c)
+        if isinstance(ctl, MpcController):  # at sample k it sees the targets up to k + horizon + 1
+            preview, hold_tol = int(ctl.settings.horizon) + 1, float(ctl.settings.hold_tol_c)
         else:
             preview, hold_tol = 0, 0.01
         return true_plant_basis(simulator.config, self.v_max_v, self.dt_s, preview, hold_tol)

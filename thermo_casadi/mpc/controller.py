@@ -201,8 +201,14 @@ class MpcController:
         r0 = r_now if self._r1 is None else self._r1
         lo, hi = self._bands(r0, r, y_next)
         w = np.ones(r.size)
-        # a power model's heater limit falls as the film heats: the limit at the predicted temperature
-        q_top = self.qp.q_max if not self._power else q_max(self.model, self.settings.v_max_v, y_next)
+        # a power model's heater limit falls as the film heats: the limit over the acting sample, at
+        # its mid temperature (the film heats during it; 1/R there is the sample's mean to 2nd order)
+        q_top = self.qp.q_max
+        if self._power:
+            q_top = q_max(self.model, self.settings.v_max_v, y_next)
+            q_top = q_max(
+                self.model, self.settings.v_max_v, self._mid_temperature(x, y_next, scale * q_top + d)
+            )
         params = self.qp.layout.pack(x, d, scale * self.pending[-1], scale * q_top, r, w, lo, hi)
         # warm start: last plan shifted by one sample
         x0 = np.concatenate([self._z[1:-1], self._z[-2:-1], [0.0]])
@@ -221,9 +227,10 @@ class MpcController:
         self._z, self._lam_x, self._lam_a = z, lam_x, lam_a
         self.max_slack_c = max(self.max_slack_c, float(z[-1]))
         q = min(max(float(z[0]) / scale, 0.0), q_top)
-        if self._power:  # exact: v = sqrt(P R(T) / 1000) at the temperature the command will act at
-            v = v_of_q(self.model, q, self.settings.v_max_v, y_next)
-            q_new = float(self.model.q_of_v(self.model.require_film().power_mw(v, y_next)))
+        if self._power:  # exact: v = sqrt(P R(T) / 1000) at the film's mean over the acting sample
+            y_act = self._mid_temperature(x, y_next, scale * q + d)
+            v = v_of_q(self.model, q, self.settings.v_max_v, y_act)
+            q_new = float(self.model.q_of_v(self.model.require_film().power_mw(v, y_act)))
         else:
             v = v_of_q(self.model, q, self.settings.v_max_v)
             q_new = float(self.model.q_of_v(v))
@@ -234,6 +241,12 @@ class MpcController:
         tol = 1e-6 * max(1.0, q_top)
         saturated = 1 if q >= q_top - tol else (-1 if q <= tol else 0)
         return ControlOutput(voltage_v=v, q=q_new, integral=delta, saturated=saturated)
+
+    def _mid_temperature(self, x: np.ndarray, y_start: float, q_eff: float) -> float:
+        """Film temperature halfway through the sample the command acts over (``x``: state at its start)."""
+        f = self.filter
+        y_end = float(f.C[: f.n] @ (f.Ad @ x + f.Bd * q_eff)) + self.model.ambient_c
+        return 0.5 * (y_start + y_end)
 
     # -- statistics ---------------------------------------------------------------------
     def run_stats(self) -> dict[str, Any]:
@@ -256,6 +269,7 @@ class MpcController:
             "kind": "mpc",
             "model": self.model.name,
             "settings": self.settings,
+            "weight_scale": self.qp.weight_scale,
             "kalman_gain_at_55c": self.filter.stationary_gain(
                 (55.0 - self.model.ambient_c) / self.model.dc_gain()
             ),

@@ -12,6 +12,13 @@ weights ``w_j`` and the heater applied last ``q_{-1}``::
     sum_j w_j (y_j - r_j)^2 + rho sum_j (q_j - q_{j-1})^2
         + w_N (x_N - x_ss)' P (x_N - x_ss) + mu1 s + mu2 s^2
 
+``rho`` (and the tail's ``rho_t``) are the settings' weights times
+``(K / K_4)^2``, ``K`` the model's DC gain and ``K_4`` paper model 4's
+(:data:`~thermo_casadi.mpc.settings.WEIGHT_REFERENCE_GAIN`): an input in mW
+of heater power moves ~10x fewer degrees per unit than model 4's v^2, and
+unscaled weights made such an MPC ~80-130x more reluctant to move the heater
+(a 0.2 C error lingering for seconds on the slow 50-ohm chip).
+
 ``x_ss`` is the steady state of ``r_N`` and ``P`` the cost-to-go of the best
 unconstrained tail (control Riccati equation for ``sum (C e)^2 + rho_t e_q^2``),
 so a short horizon still accounts for the slow mode's creep without having
@@ -37,7 +44,7 @@ import numpy as np
 from ..model import HammersteinModel
 from ..optimal.grid import prediction_matrices
 from ..optimal.inverse import q_max
-from .settings import MpcSettings
+from .settings import WEIGHT_REFERENCE_GAIN, MpcSettings
 
 #: A bound this large is no bound (kept finite so every solver and the C code treat it alike).
 FREE = 1e6
@@ -156,11 +163,13 @@ class MpcQp:
             Gamma[:, j] = P_pow @ Bd.ravel()
             P_pow = P_pow @ Ad
         Phi = P_pow
-        P_tail = lqr_tail(Ad, Bd, C, settings.weight_tail_input)
+        # the weights are per q^2 of a model with model 4's gain: the same per C in any input unit
+        self.weight_scale = (self.gain / WEIGHT_REFERENCE_GAIN) ** 2
+        P_tail = lqr_tail(Ad, Bd, C, settings.weight_tail_input * self.weight_scale)
         x_per_q = np.linalg.solve(-A, B.ravel())  # steady state per unit q
         self._F, self._G = F, G
 
-        rho = settings.weight_move
+        rho = settings.weight_move * self.weight_scale
         G1 = ca.DM(G[1:])
         D = np.eye(N) - np.eye(N, k=-1)
         p = ca.MX.sym("p", self.layout.size)

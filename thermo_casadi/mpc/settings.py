@@ -8,6 +8,11 @@ from dataclasses import dataclass
 from ..deprecation import renamed_fields
 from ..errors import ConfigError
 
+#: DC gain (C per unit of the model input q) of paper model 4, the model the default weights were
+#: tuned on. The input weights are scaled by ``(K / WEIGHT_REFERENCE_GAIN)^2`` for a model of DC gain
+#: ``K``: a move that shifts the steady-state temperature by 1 C costs the same whatever q's unit is
+#: (V, V^2 or, for ``input: power``, mW -- where q is ~10x larger per C than v^2 on model 4).
+WEIGHT_REFERENCE_GAIN = 7.957295
 #: CasADi conic plugins the controller accepts (all ship with the PyPI wheel 3.8).
 QP_SOLVERS: tuple[str, ...] = ("daqp", "qrqp", "osqp", "highs", "proxqp")
 #: Plugins whose solver the generated C can contain (qrqp inline; daqp via the wheel's libdaqp).
@@ -27,10 +32,12 @@ class MpcSettings:
     horizon
         Prediction horizon in samples (one free ``q`` per sample).
     weight_move
-        Weight of ``(q_k - q_{k-1})^2`` relative to a squared error of 1 C^2.
+        Weight of ``(q_k - q_{k-1})^2`` relative to a squared error of 1 C^2, for a model
+        with paper model 4's DC gain; scaled by ``(K / WEIGHT_REFERENCE_GAIN)^2`` for a
+        model of DC gain ``K`` (so it means the same in any input unit).
     weight_tail_input
         Input weight ``rho_t`` of the infinite tail behind the horizon
-        (terminal cost from the control Riccati equation), per q^2.
+        (terminal cost from the control Riccati equation), per q^2, scaled likewise.
     hold_tol_c
         Soft band around the current target for predicted samples *before*
         the next previewed target change: the transition may start early

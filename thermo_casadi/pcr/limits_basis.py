@@ -4,8 +4,15 @@ A run's ``time_ratio`` (settling / minimum time) compares the controller
 with the physical limit of the *same* situation (see
 :mod:`thermo_casadi.optimal.actual`): the limit starts from the plant's
 actual state when the controller could first act on the change, and gets the
-preview the controller gets. The state comes from replaying the run's logged
-heater voltages (and fan) through the plant, which is deterministic:
+preview the controller gets. "First act" includes the loop's one-sample delay
+(:mod:`thermo_casadi.runtime.loop`: the command computed from sample ``k``
+reaches the heater at ``k + 1``): a controller that sees ``preview`` samples of
+the program beyond the current one first moves the heater ``preview - 1``
+samples before the change; one without preview (``0``) one sample *after* it
+-- over the change sample the heater still runs the command sent before the
+change was known, and the replayed state includes it. The state comes from
+replaying the run's logged heater voltages (and fan) through the plant, which
+is deterministic:
 
 * on the simulated board, through the **true plant** (the plant file), which
   also gives the noise-free temperature of every sample (``true_c``);
@@ -25,6 +32,9 @@ from ..model import HammersteinModel
 from ..model.film import Film
 from ..optimal.actual import LinearPlant, model_plant, network_plant
 
+#: The runtime loop's delay: the command computed from reading ``k`` acts from sample ``k + 1``.
+LOOP_DELAY_SAMPLES = 1
+
 
 @dataclass(frozen=True)
 class LimitsBasis:
@@ -39,11 +49,15 @@ class LimitsBasis:
     name
         Label recorded in ``metrics.json``.
     preview
-        Samples of the program the controller sees ahead (0: none).
+        Samples of the program the controller sees beyond the current one when it
+        computes a command (0: none; the MPC: ``horizon + 1``).
     hold_tol_c
         During the preview the output stays this close to the old set point.
     replay
         ``log -> (states per sample, noise-free temperature per sample or None)``.
+    delay_samples
+        Samples from the reading a command is computed from to the heater acting on it
+        (the loop's round trip: 1).
     """
 
     plants: Mapping[bool, LinearPlant]
@@ -52,6 +66,12 @@ class LimitsBasis:
     preview: int
     hold_tol_c: float
     replay: Any
+    delay_samples: int = LOOP_DELAY_SAMPLES
+
+    @property
+    def lead_samples(self) -> int:
+        """How many samples before the set-point change the heater can first act on it (< 0: after)."""
+        return self.preview - self.delay_samples
 
     def states(self, log: Mapping[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray | None]:
         """``(x_k for every logged sample, true temperature or None)``."""

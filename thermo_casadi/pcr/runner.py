@@ -269,12 +269,69 @@ def write_run_outputs(
     return metrics
 
 
+def first_action_sample(basis: LimitsBasis, k: int, n_samples: int) -> int:
+    """The first sample whose heater input can answer a set-point change at sample ``k``.
+
+    ``basis.lead_samples`` before it (the preview less the loop's delay): for a
+    controller without preview one sample *after* the change -- over the
+    change sample the heater still runs the command sent before the change
+    was known (the replayed state includes it).
+    """
+    return min(max(0, k - basis.lead_samples), n_samples - 1)
+
+
+def transition_limit_s(
+    basis: LimitsBasis,
+    states: np.ndarray,
+    k: int,
+    fan_on: bool,
+    from_c: float,
+    to_c: float,
+    band_c: float,
+    n_samples: int,
+) -> float:
+    """Minimum time (s, from the change at sample ``k``) of one transition of a run.
+
+    Parameters
+    ----------
+    basis
+        Plant, preview and loop delay.
+    states
+        The plant's state at every logged sample (``basis.states``).
+    k
+        Sample of the set-point change.
+    fan_on
+        Fan state then.
+    from_c, to_c, band_c
+        Old and new set point, settling band.
+    n_samples
+        Samples in the log.
+
+    Raises
+    ------
+    ThermoCasadiError
+        If the band cannot be reached within the search's 10 s.
+    """
+    from ..optimal.actual import minimum_time_from
+
+    k0 = first_action_sample(basis, k, n_samples)
+    plant = basis.plants[fan_on]
+    lead = k - k0
+    limit = minimum_time_from(
+        plant, states[k0], from_c, to_c, band_c=band_c, preview=max(lead, 0), hold_tol_c=basis.hold_tol_c
+    )
+    return limit.time_s + max(-lead, 0) * plant.dt_s  # counted from the change
+
+
 def add_limit_ratios(metrics: dict[str, Any], basis: LimitsBasis, log: Mapping[str, Any]) -> None:
     """Per transition: ``min_time_s`` (the physical limit) and ``time_ratio`` = settle / min.
 
     The limit is solved on ``basis`` from the plant's state when the
-    controller could first act on the change (``preview`` samples before it)
-    and with that preview (:func:`~thermo_casadi.optimal.actual.minimum_time_from`).
+    controller could first act on the change (``basis.lead_samples`` before
+    it: the preview less the loop's one-sample delay, so one sample *after*
+    the change for a controller without preview) and with that preview
+    (:func:`~thermo_casadi.optimal.actual.minimum_time_from`); the time is
+    counted from the change.
     With the true plant known (simulated board), every transition also gets
     the noise-free figures ``true_overshoot_c`` and ``true_error_after_min_1s_c``
     (largest error from the minimum time + 1 s to the end of the hold). The
@@ -291,7 +348,6 @@ def add_limit_ratios(metrics: dict[str, Any], basis: LimitsBasis, log: Mapping[s
         The run's log columns (``t_s``, ``temperature_c``, ``voltage_v``, ``fan``).
     """
     from ..errors import ThermoCasadiError
-    from ..optimal.actual import minimum_time_from
 
     band = metrics["run"]["band_c"]
     t = np.asarray(log["t_s"], dtype=float)
@@ -305,20 +361,14 @@ def add_limit_ratios(metrics: dict[str, Any], basis: LimitsBasis, log: Mapping[s
         if tr["warmup"] or abs(tr["to_c"] - tr["from_c"]) <= band:
             continue
         k = int(np.searchsorted(t, tr["t_start_s"] - 1e-9))
-        k0 = max(0, k - basis.preview)
+        k0 = first_action_sample(basis, k, t.size)
         # PCR cycles meet nearly the same state again: one solve per state to 0.01 C
         key = (bool(fan[k]), tuple(np.round(states[k0], 2)), tr["from_c"], tr["to_c"], k - k0)
         if key not in solved:
             try:
-                solved[key] = minimum_time_from(
-                    basis.plants[bool(fan[k])],
-                    states[k0],
-                    tr["from_c"],
-                    tr["to_c"],
-                    band_c=band,
-                    preview=k - k0,
-                    hold_tol_c=basis.hold_tol_c,
-                ).time_s
+                solved[key] = transition_limit_s(
+                    basis, states, k, bool(fan[k]), tr["from_c"], tr["to_c"], band, t.size
+                )
             except ThermoCasadiError:
                 solved[key] = None
         t_min = solved[key]
@@ -346,7 +396,12 @@ def add_limit_ratios(metrics: dict[str, Any], basis: LimitsBasis, log: Mapping[s
     run["worst_time_ratio"] = max(ratios) if ratios else None
     run["mean_time_ratio"] = sum(ratios) / len(ratios) if ratios else None
     run["limits_model"] = basis.name
-    run["limits_basis"] = {"kind": basis.kind, "name": basis.name, "preview_samples": basis.preview}
+    run["limits_basis"] = {
+        "kind": basis.kind,
+        "name": basis.name,
+        "preview_samples": basis.preview,
+        "first_action_samples": -basis.lead_samples,
+    }
     if true_c is not None:
         run["worst_true_overshoot_c"] = max(true_over) if true_over else None
         run["worst_true_error_after_min_1s_c"] = max(true_err) if true_err else None
