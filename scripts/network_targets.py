@@ -87,7 +87,14 @@ def plant_figures(plant_file: str, out: Path) -> dict:
             }
         )
     ise_ratio = (ident["validation_rmse_c"] / sim.noise_std_c) ** 2
+    # every candidate the demo fitted, on the same validation record: (RMSE / sigma)^2 = ISE / N sigma^2
+    fits = json.loads((out / "02_identify" / "result.json").read_text())["models"]
+    models = [(m["name"], m["validation"][0]["rmse_c"]) for m in fits]
+    network = json.loads((out / "summary.json").read_text()).get("network") or {}
+    if "validation_rmse_c" in network:
+        models.append(("network", network["validation_rmse_c"]))
     return {
+        "models": [(name, rmse, (rmse / sim.noise_std_c) ** 2) for name, rmse in models],
         "plant": plant_file,
         "name": sim.name,
         "folder": out,
@@ -106,6 +113,7 @@ def report(fig: dict) -> None:
         f"selected model: {fig['selected']} ({fig['input']} input); validation ISE / noise floor "
         f"N sigma^2 = {fig['ise_ratio']:.3f}  (target <= 1.5: {_met(fig['ise_ratio'] <= 1.5)})"
     )
+    print("  candidates (validation record): " + ", ".join(f"{n} {r:.2f}x" for n, _, r in fig["models"]))
     for law in fig["laws"]:
         print(f"  {law['law']} (preview {law['preview']} samples), from {law['log']}:")
         print("    transition     settle_s  min_s   ratio  err(min+1s)_c  overshoot_c")
@@ -130,6 +138,13 @@ def markdown(fig: dict) -> str:
         f"**{fig['name']}** (`{fig['plant']}`): selected model {fig['selected']} ({fig['input']} input), "
         f"validation ISE / noise floor {fig['ise_ratio']:.3f} "
         f"(target <= 1.5: {_met(fig['ise_ratio'] <= 1.5)})",
+        "",
+        "| model (demo candidate) | validation RMSE (°C) | validation ISE / noise floor |",
+        "|---|---|---|",
+        *(
+            f"| {name}{' (selected)' if name == fig['selected'] else ''} | {rmse:.4f} | {ratio:.2f} |"
+            for name, rmse, ratio in fig["models"]
+        ),
         "",
         "| controller | transition | settle (s) | min (s) | ratio "
         "| error from min + 1 s (°C) | overshoot (°C) |",
