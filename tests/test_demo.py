@@ -50,6 +50,20 @@ def test_demo_end_to_end_learns_the_plant_and_meets_the_targets(tmp_path: Path, 
     assert "network:    not applicable" in result.text  # a Hammerstein plant has no thermal nodes
 
 
+def test_progress_line_of_the_network_fit_on_a_hammerstein_plant() -> None:
+    from types import SimpleNamespace
+
+    fit = SimpleNamespace(
+        estimated={"C1_j_per_k": 6.3e-4},
+        std={"C1_j_per_k": 4.7e-6},
+        validation=({"rmse_c": 1.6561},),
+        status="at_bound",
+    )
+    line = demo._network_line(fit, hammerstein_plant=True)
+    assert "C1_j_per_k" not in line and "a candidate only" in line and "status at_bound" in line
+    assert "C1_j_per_k=0.00063+-4.7e-06" in demo._network_line(fit)
+
+
 def test_demo_command_help_and_bad_plant(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
     bad = tmp_path / "plant.yaml"
     bad.write_text("kind: hammerstien\n")

@@ -167,7 +167,7 @@ def run_demo(
             net_error = str(exc)
             say(f"      network: not fitted ({exc})")
         if net_result is not None:
-            say("      " + _network_line(net_result))
+            say("      " + _network_line(net_result, plant_config.kind == "hammerstein"))
             # the network has 7 free parameters: selected only if clearly better on validation (5 %)
             if net_result.validation[0]["ise_c2s"] < 0.95 * chosen.validation[0]["ise_c2s"]:
                 selected, model = "network", net_result.power_model()
@@ -310,10 +310,13 @@ def network_truth(params: Any) -> dict[str, float]:
     }
 
 
-def _network_line(result: Any) -> str:
-    est = ", ".join(f"{k}={v:.4g}+-{result.std[k]:.2g}" for k, v in result.estimated.items())
+def _network_line(result: Any, hammerstein_plant: bool = False) -> str:
     val = result.validation[0] if result.validation else {}
-    return f"network: {est}; validation RMSE {val.get('rmse_c', float('nan')):.4f} C"
+    tail = f"validation RMSE {val.get('rmse_c', float('nan')):.4f} C, status {result.status}"
+    if hammerstein_plant:  # no thermal nodes behind the data: the estimates would mean nothing
+        return f"network: a candidate only ({tail}); the plant is a Hammerstein model, not a thermal network"
+    est = ", ".join(f"{k}={v:.4g}+-{result.std[k]:.2g}" for k, v in result.estimated.items())
+    return f"network: {est}; {tail}"
 
 
 def _rates(run: dict[str, Any]) -> str:
