@@ -23,6 +23,14 @@ def wait_for(predicate, timeout_s: float = 120.0) -> None:  # a hang guard, not 
 
 @pytest.fixture
 def live(tmp_path: Path):
+    # no report.png (a second of matplotlib per run); the emergency-stop test's run draws it
+    run = LiveRun(realtime=False, out_root=tmp_path, plots=False)
+    yield run
+    run.close()
+
+
+@pytest.fixture
+def live_with_report(tmp_path: Path):
     run = LiveRun(realtime=False, out_root=tmp_path)
     yield run
     run.close()
@@ -62,7 +70,8 @@ def test_gain_and_controller_changes_apply_while_running(live: LiveRun) -> None:
         live.set_tuning(controller="mpc9")
 
 
-def test_emergency_stop_turns_the_heater_off_within_one_sample(live: LiveRun) -> None:
+def test_emergency_stop_turns_the_heater_off_within_one_sample(live_with_report: LiveRun) -> None:
+    live = live_with_report
     live.start()
     wait_for(lambda: latest(live).get("t_s", 0) > 5)
     sim = live.session.board.simulator
@@ -79,7 +88,7 @@ def test_emergency_stop_turns_the_heater_off_within_one_sample(live: LiveRun) ->
 
 
 def test_a_trip_is_reported_with_the_heater_off(tmp_path: Path) -> None:
-    live = LiveRun(realtime=False, out_root=tmp_path, faults=Faults(sensor_open_at_s=3.0))
+    live = LiveRun(realtime=False, out_root=tmp_path, faults=Faults(sensor_open_at_s=3.0), plots=False)
     try:
         live.start()
         wait_for(lambda: not live.running)

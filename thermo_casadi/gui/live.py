@@ -122,6 +122,8 @@ class LiveRun:
         Each run writes a folder ``out_root/<time stamp>`` like ``thermo-casadi run``.
     program
         Initial schedule (default: hold 55 C).
+    plots
+        Draw each run's ``report.png`` when it ends (``False``: the rest of the folder only).
     """
 
     def __init__(
@@ -134,8 +136,10 @@ class LiveRun:
         model: HammersteinModel | None = None,
         out_root: str | Path = "out/gui",
         program: Program | None = None,
+        plots: bool = True,
     ) -> None:
         self.device = device
+        self.plots = plots
         self._open_args = {"plant": plant, "faults": faults, "realtime": realtime}
         self.model = model or default_model()
         self.out_root = Path(out_root)
@@ -276,6 +280,7 @@ class LiveRun:
                 final_hold_s=None,
                 on_sample=self._on_sample,
                 sequencer=self.sequencer,
+                plots=self.plots,
             )
         except Exception as exc:  # shown in the status line; the loop already made the heater safe
             self._error = f"{type(exc).__name__}: {exc}"
