@@ -3,7 +3,9 @@
 Writes ``control_antiwindup.png`` (Figs. 10 vs 11: with and without anti-windup
 on a saturating profile), ``control_linearization.png`` (Fig. 12: linearizing
 PI vs a linear PI on v tuned at 55 C) and ``control_figures.json`` (the numbers
-quoted in docs/control.md) into ``--out`` (default docs/img).
+quoted in docs/control.md, also the default controller and the paper's PI on
+Fig. 10's set points in the board's one-sample-delay loop) into ``--out``
+(default docs/img).
 
     python scripts/control_figures.py [--out docs/img]
 """
@@ -23,11 +25,14 @@ from thermo_casadi.control import (
     simulate_closed_loop,
     step_metrics,
 )
+from thermo_casadi.control.presets import build_named
 from thermo_casadi.model import default_model
+from thermo_casadi.pcr.metrics import run_metrics
 from thermo_casadi.plotting import new_figure, save_figure
 from thermo_casadi.serialize import write_json
 
 GAINS = Gains(0.2107, 0.2242)  # the paper's
+ITSE_GAINS = Gains(0.2049, 0.2276)  # ours on model 4 (thermo-casadi tune configs/tune/paper_model4.yaml)
 
 
 def per_step(res, band_c: float = 0.5) -> list[dict]:
@@ -92,12 +97,15 @@ def linearization(model, out: Path) -> dict:
     ax_big.legend(loc="lower right", fontsize=8)
     k = round(1.0 / model.dt_s)
     styles = {55: "-", 72: "--", 95: ":"}
+    normalised: dict[str, dict[int, np.ndarray]] = {}
     for name, ctl, color in (("linearizing", nl, "tab:blue"), ("linear_v", lv, "tab:orange")):
         summary["small_steps"][name] = {}
+        normalised[name] = {}
         for level in (55, 72, 95):
             rs = setpoint_steps([level, level + 2], [1.0, 4.0], model.dt_s)
             res = simulate_closed_loop(model, ctl, rs)
             y = (res.temperature_c[k:] - level) / 2.0
+            normalised[name][level] = y
             m = step_metrics(res, k, rs.size, band_c=0.2)
             summary["small_steps"][name][str(level)] = m.__dict__
             ax_small.plot(
@@ -110,7 +118,43 @@ def linearization(model, out: Path) -> dict:
     )
     ax_small.legend(loc="lower right", fontsize=8, ncol=2)
     save_figure(fig, out / "control_linearization.png")
+    # the design is the linearizing loop at 55 C: how far each loop's normalised step is from it
+    design = normalised["linearizing"][55]
+    summary["linearizing_spread"] = max(
+        float(np.max(np.abs(y - design))) for y in normalised["linearizing"].values()
+    )
+    summary["rms_deviation"] = {
+        str(level): float(np.sqrt(np.mean((y - design) ** 2))) for level, y in normalised["linear_v"].items()
+    }
     return summary
+
+
+def fig10_in_the_loop(model) -> dict:
+    """Fig. 10's set points (10 s each) in the board's loop (one-sample delay): default and paper PI.
+
+    The paper's PI also without the delay, and the default blind to it, to show what the
+    delay costs them.
+    """
+    r = setpoint_steps([55, 95, 55, 72, 95, 72, 55], [10.0] * 7, model.dt_s)
+    laws = {
+        "default": build_named("default", model, ITSE_GAINS, 3.5),
+        "paper": build_named("paper", model, GAINS, 3.5),
+    }
+    out = {}
+    cases = [
+        ("default", laws["default"], 1),
+        ("paper", laws["paper"], 1),
+        ("paper_no_delay", laws["paper"], 0),
+        # the default blind to the delay: its model copy does not predict a sample ahead
+        ("default_blind", build_named("default", model, ITSE_GAINS, 3.5, delay_samples=0), 1),
+    ]
+    for name, ctl, delay in cases:
+        res = simulate_closed_loop(model, ctl, r, delay_samples=delay)
+        log = {"t_s": res.t_s, "target_c": res.setpoint_c, "temperature_c": res.temperature_c}
+        run = run_metrics({**log, "voltage_v": res.voltage_v})["run"]
+        keep = ("mean_heating_c_per_s", "mean_cooling_c_per_s", "worst_overshoot_c", "worst_error_after_s_c")
+        out[name] = {k: run[k] for k in keep}
+    return out
 
 
 def main() -> None:
@@ -118,7 +162,11 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=Path("docs/img"))
     args = parser.parse_args()
     model = default_model()
-    data = {"antiwindup": antiwindup(model, args.out), "linearization": linearization(model, args.out)}
+    data = {
+        "antiwindup": antiwindup(model, args.out),
+        "linearization": linearization(model, args.out),
+        "fig10_delay": fig10_in_the_loop(model),
+    }
     write_json(args.out / "control_figures.json", data)
     for aw, steps in data["antiwindup"]["steps"].items():
         print(f"{aw:17s} overshoot per step (C): " + ", ".join(f"{s['overshoot_c']:.2f}" for s in steps))
