@@ -188,13 +188,13 @@ def run_demo(
     t0 = time.perf_counter()
     say("[4/6] C code generation and compilation of the controller")
     with Session.open("sim", plant=plant_config) as session:
-        v_max = session.v_max
+        v_max_v = session.v_max_v
     prepared: dict[str, PreparedController] = {}
     for law in COMPARED if compare else ("default",):
         if law == "mpc":  # its own QP on the identified model; no PI gains
-            prepared[law] = prepare_controller("mpc", out / "04_codegen" / law, model=model, v_max=v_max)
+            prepared[law] = prepare_controller("mpc", out / "04_codegen" / law, model=model, v_max_v=v_max_v)
             continue
-        ctl = build_named(law, model, gains, v_max)
+        ctl = build_named(law, model, gains, v_max_v)
         prepared[law] = compile_prepared(
             ctl, out / "04_codegen" / law, law, {"gains_file": "03_tune/gains.json"}
         )
@@ -369,7 +369,15 @@ def format_summary(summary: dict[str, Any]) -> str:
         + f" 1/s; DC gain {ident['dc_gain']:.3f}"
     )
     net = summary.get("network")
-    if net and "estimated" in net:
+    if net and "estimated" in net and truth:
+        # a Hammerstein plant has no thermal nodes (and its heater ignores the fan): nothing to compare
+        lines.append(
+            f"network:    not applicable -- plant {summary['plant']} is a Hammerstein model, not a thermal "
+            "network, so C1, C2, G12, G1a, G2a and the fan factor have no true values; the two-node fit "
+            f"was only a candidate (validation RMSE {net['validation_rmse_c']:.4f} C, selected: "
+            f"{ident['selected']})"
+        )
+    elif net and "estimated" in net:
         truth_net = net.get("truth") or {}
         lines.append(
             "network:    "
