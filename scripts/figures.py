@@ -132,6 +132,7 @@ class Run:
 
     tmp: Path
     commands: list[str] = field(default_factory=list)
+    last_stderr: str = ""
 
     def cmd(
         self,
@@ -155,6 +156,7 @@ class Run:
         t0 = time.perf_counter()
         proc = subprocess.run(argv, cwd=cwd, capture_output=True, text=True, timeout=timeout, env=env)
         wall = time.perf_counter() - t0
+        self.last_stderr = proc.stderr
         if check and proc.returncode != 0:
             raise RuntimeError(f"{' '.join(argv)} exited {proc.returncode}:\n{proc.stderr[-3000:]}")
         return wall, proc.stdout, proc.returncode
@@ -960,10 +962,20 @@ def run_run30(r: Run) -> dict:
 
 
 def render_gui(d: dict, rec: dict) -> dict[str, str]:
-    return {}
+    if d.get("status") is None:
+        run = "the run folder had no metrics yet when the window closed"
+    else:
+        trip = f" ({d['trip']['reason']}: {d['trip']['detail']})" if d.get("trip") else ""
+        late = d.get("jitter_ms") or {}
+        run = (
+            f"the run behind it ended `{d['status']}`{trip}, loop lateness p99 "
+            f"{late.get('p99', float('nan')):.2f} ms, max {late.get('max', float('nan')):.1f} ms, "
+            f"{d.get('overruns')} overrun(s)"
+        )
+    return {"figure:gui_shot": f"taken {rec['at']} on {where(rec, short=True)}; {run}"}
 
 
-@section("gui", "timing", (), ("gui.png",))
+@section("gui", "timing", ("figure:gui_shot",), ("gui.png",))
 def run_gui(r: Run) -> dict:
     if shutil.which("Xvfb") is None:
         raise RuntimeError("Xvfb not installed")
@@ -982,7 +994,16 @@ def run_gui(r: Run) -> dict:
     finally:
         xvfb.terminate()
         xvfb.wait(5)
-    return {}
+    found = sorted((r.tmp / "gui").glob("*/metrics.json"))
+    if not found:
+        return {"status": None}
+    metrics = json.loads(found[-1].read_text())
+    return {
+        "status": metrics.get("status"),
+        "trip": metrics.get("trip"),
+        "jitter_ms": metrics["run"].get("jitter_ms"),
+        "overruns": metrics["run"].get("overruns"),
+    }
 
 
 # ---- issue 8's MPC targets (optimal.md)
@@ -1023,11 +1044,36 @@ def render_mpc_targets(d: dict, rec: dict) -> dict[str, str]:
             f"{fmt(true.get('worst_true_error_after_min_1s_c'), 3)} °C |"
         )
     mpc = next(r for r in nominal if r["controller"] == "mpc")
+    tr = mpc["transitions"]
+    ratio = max(t["ratio"] for t in tr)
+    over = max(t["overshoot_c"] for t in tr)
+    hold = max(t["hold_error_c"] for t in tr)
+    true_hold = mpc["true"]["worst_true_error_after_min_1s_c"]
+    final = max(
+        abs(t["final_error_c"]) for r in d["runs"] if r["controller"] == "mpc" for t in r["transitions"]
+    )
+
+    def yes(ok: bool) -> str:
+        return "yes" if ok else "**no**"
+
+    against = [
+        "| target | MPC, this run | met? |",
+        "|---|---|---|",
+        f"| each transition within 1.25 x its minimum time | worst {ratio:.2f} | {yes(ratio <= 1.25)} |",
+        f"| overshoot <= 0.3 C | worst {over:.2f} C measured | {yes(over <= 0.3)} |",
+        f"| hold error <= 0.05 C from 1.25 t_min on | worst {hold:.2f} C *measured*; "
+        f"{true_hold:.3f} C on the plant's noise-free temperature (from t_min + 1 s) | "
+        f"measured: {yes(hold <= 0.05)}; noise-free: "
+        f"{yes(true_hold <= 0.05)} |",
+        f"| no steady offset when plant != model | final error <= {final:.3f} C on every hold of every plant "
+        f"above | {yes(final <= 0.02)} (<= 0.02 C) |",
+    ]
     lims = mpc["run_limits"]
     ratios = [t["time_ratio"] for t in lims]
     return {
         "figures:mpc_targets": "\n".join(rows),
         "figures:mpc_mismatch": "\n".join(mism),
+        "figures:mpc_against": "\n".join(against),
         "figure:mpc_actual_limits": (
             f"reaches {min(ratios):.2f}-{max(ratios):.2f} on every Fig. 10 transition of model 4: "
             + ", ".join(f"{t['from_c']:.0f} -> {t['to_c']:.0f} C {t['min_time_s']:.3f} s" for t in lims)
@@ -1041,7 +1087,13 @@ def render_mpc_targets(d: dict, rec: dict) -> dict[str, str]:
 @section(
     "mpc_targets",
     "seeded",
-    ("figures:mpc_targets", "figures:mpc_mismatch", "figure:mpc_actual_limits", "figure:actual_limit_9555"),
+    (
+        "figures:mpc_targets",
+        "figures:mpc_mismatch",
+        "figures:mpc_against",
+        "figure:mpc_actual_limits",
+        "figure:actual_limit_9555",
+    ),
     ("mpc_compare.png",),
 )
 def run_mpc_targets(r: Run) -> dict:
@@ -1161,12 +1213,14 @@ def render_robustness(d: dict, rec: dict) -> dict[str, str]:
         "figures:robust_mass_r0": "\n".join(mass),
         "figure:robust_paper_overshoot": f"{p['overshoot']['p5']:.1f}-{p['overshoot']['max']:.1f} °C",
         "figure:robust_network": (
-            f"**{n['in_spec']} of {n['run']}** chips in spec (hold error from 3 s "
+            f"no result: the command refuses the batch before it runs (`{n['refused']}`)"
+            if "refused" in n
+            else f"**{n['in_spec']} of {n['run']}** chips in spec (hold error from 3 s "
             f"{n['hold']['p5']:.2f}-{n['hold']['max']:.2f} °C, p5 to max)"
         ),
         "figure:robust_shipped": (
-            "the same gains"
-            if abs(t["shipped_kc"] - t["kc"]) < 1e-9 and abs(t["shipped_ti"] - t["ti_s"]) < 1e-9
+            f"the same gains to 0.1 % (shipped kc {t['shipped_kc']:.4f}, ti {t['shipped_ti']:.4f} s)"
+            if abs(t["shipped_kc"] / t["kc"] - 1) < 1e-3 and abs(t["shipped_ti"] / t["ti_s"] - 1) < 1e-3
             else f"kc {t['shipped_kc']:.3f}, ti {t['shipped_ti']:.3f} s "
             f"(this run found kc {t['kc']:.3f}, ti {t['ti_s']:.3f} s)"
         ),
@@ -1199,7 +1253,13 @@ def run_robustness(r: Run) -> dict:
             "--seed",
             str(seed),
         ]
-        r.tc("robustness", *args, *extra, "--workers", "1", "--out", str(out))
+        _, _, status = r.tc("robustness", *args, *extra, "--workers", "1", "--out", str(out), check=False)
+        if status != 0:  # a refusal is a result too (its one-line message), anything else a failure
+            lines = [line for line in r.last_stderr.splitlines() if line.startswith("thermo-casadi: error:")]
+            if status != 2 or not lines:
+                raise RuntimeError(f"robustness {name} exited {status}:\n{r.last_stderr[-2000:]}")
+            studies[name] = {"refused": lines[-1].removeprefix("thermo-casadi: error: ")}
+            continue
         studies[name] = _robust_summary((out / "summary.txt").read_text())
     tuned = json.loads((r.tmp / "after" / "tuned_gains.json").read_text())
     shipped = json.loads((REPO / "configs" / "robustness" / "robust_default_gains.json").read_text())
@@ -1337,7 +1397,7 @@ def render_bench_board(d: dict, rec: dict) -> dict[str, str]:
         ).group(1)
     )
     late = d["json"]["run_loop_lateness_ms"]
-    rows = ["| case | p50 (ms) | p99 (ms) | max (ms) | samples > 2 ms |", "|---|---|---|---|---|"]
+    rows = ["| case | run | p50 (ms) | p99 (ms) | max (ms) | samples > 2 ms |", "|---|---|---|---|---|---|"]
     label = {
         "idle_realtime": "no load added, real-time measures",
         "idle_baseline": "no load added, measures off (baseline)",
@@ -1346,16 +1406,24 @@ def render_bench_board(d: dict, rec: dict) -> dict[str, str]:
     }
     for key, text in label.items():
         x = late[key]
+        run = x.get("status", "?") + (f" ({x['trip']})" if x.get("trip") else "")
         rows.append(
-            f"| {text} | {x['p50']:.3f} | {x['p99']:.3f} | {x['max']:.3f} | {x['over_2ms']} of "
-            f"{x['samples']} |"
+            f"| {text} | {run} | {x['p50']:.3f} | {x['p99']:.3f} | {x['max']:.3f} | "
+            f"{x['over_2ms']} of {x['samples']} |"
         )
-    met = late["loaded_realtime"]["p99"] < 2.0
+    loaded = late["loaded_realtime"]
+    met = loaded["p99"] < 2.0 and loaded.get("status") == "completed"
+    why = (
+        ""
+        if loaded.get("status") == "completed"
+        else f" (the run ended {loaded.get('status')} after {loaded['samples']} samples)"
+    )
     return {
         "figures:bench_board": _bench_block("bench_board", d),
         "figure:lockstep_rate": f"{rate:,.0f} closed-loop samples/s on {where(rec, short=True)}",
         "figures:run_loop_lateness": "\n".join(rows)
-        + f"\n\nIssue 14's target, loaded p99 < 2 ms: **{'met' if met else 'not met'}** in this run.",
+        + f"\n\nIssue 14's target, loaded p99 < 2 ms over a whole run: **{'met' if met else 'not met'}** "
+        f"in this run{why}.",
     }
 
 
@@ -1488,7 +1556,8 @@ def main() -> None:
             print(f"  {name}: {time.perf_counter() - t0:.0f} s (load {os.getloadavg()[0]:.1f})", flush=True)
     changed = rewrite_pages(store)
     print("rewrote " + (", ".join(str(p.relative_to(REPO)) for p in changed) or "nothing"))
-    images = sorted({img for n in (args.only or names) for img in SECTIONS[n].images})
+    ran = [n for n in (args.only or names) if n not in args.skip and n not in failed]
+    images = sorted({img for n in ran for img in SECTIONS[n].images})
     if images and not args.rewrite_only:
         print("look at: " + ", ".join(f"docs/img/{i}" for i in images))
     if failed:
