@@ -11,8 +11,11 @@ between markers, and one *section* of this script produces it:
   timings (this machine, at this load).
 
 A section runs its commands (the demo, ``thermo-casadi run / identify /
-tune / limits / experiment / model step / firmware build``, the
-``scripts/*.py`` that print figures, every ``scripts/bench_*.py``), keeps
+tune / limits / experiment / model step / codegen / robustness / firmware
+build``, the ``scripts/*.py`` that print figures -- ``control_figures``,
+``mpc_targets``, ``network_targets``, ``board_numbers``, ``firmware_cycles``,
+``s51_uart_speed``, ``real_record_example`` -- and every
+``scripts/bench_*.py``), keeps
 what they printed or wrote in ``docs/img/figures.json`` (with the machine:
 host, CPU, cores, OS, versions, commit, load average at start and end),
 copies its images into ``docs/img/``, and the markers of every page are then
@@ -20,7 +23,7 @@ rewritten from ``figures.json``. ``tests/test_figures.py`` checks that every
 marker has exactly one producer here and the other way round, and that the
 pages agree with ``figures.json``.
 
-    python scripts/figures.py [--note "shared by 4 developers"]   # everything, ~15 min on 2 cores
+    python scripts/figures.py [--note "shared by 4 developers"]   # everything, ~20 min on 2 cores
     python scripts/figures.py --only bench_board --only bench_pcr   # some sections; the others keep theirs
     python scripts/figures.py --skip gui                            # all but some
     python scripts/figures.py --rewrite-only                        # only the pages, from figures.json
@@ -1278,6 +1281,88 @@ def run_robustness(r: Run) -> dict:
             "shipped_ti": shipped["ti_s"],
         },
     }
+
+
+# ---- issue 13's targets on the thermal-network plants (scripts/network_targets.py; control.md,
+# identification.md): the tables are the script's own --markdown output
+
+NETWORK_PLANTS = ("chip_network", "chip_network_50ohm")
+
+#: (key in the demo's summary, label, scale to the label's unit, digits)
+NETWORK_ROWS = (
+    ("C1_j_per_k", "C1 (mJ/K)", 1e3, 5),
+    ("C2_j_per_k", "C2 (mJ/K)", 1e3, 3),
+    ("G12_w_per_k", "G12 (mW/K)", 1e3, 4),
+    ("G1a_w_per_k", "G1a (mW/K, fan off)", 1e3, 5),
+    ("G2a_w_per_k", "G2a (mW/K, fan off)", 1e3, 5),
+    ("fan_factor", "fan_factor", 1.0, 5),
+    ("ambient_c", "ambient (°C)", 1.0, 3),
+)
+
+
+def _network_models(markdown: str, plant: str) -> dict[str, float]:
+    """The demo candidates' validation ISE / floor of one plant, from network_targets' tables."""
+    part = markdown.split(f"**{plant}**", 1)[1].split("\n\n**", 1)[0]
+    rows = re.findall(r"^\| (\w+)(?: \(selected\))? \| [\d.]+ \| ([\d.]+) \|$", part, re.M)
+    return {name: float(ratio) for name, ratio in rows}
+
+
+def render_network(d: dict, rec: dict) -> dict[str, str]:
+    md = d["markdown"]
+    ise = {p: _network_models(md, p) for p in NETWORK_PLANTS}
+    label = {
+        "network": "**network** (7 free)",
+        "power_m1": "`input: power`, n=2, m=1",
+        "v2_m1": "v², n=2, m=1",
+        "v2_m2": "v², n=2, m=2 (the paper's model 4 structure)",
+        "v2_m3": "v², n=2, m=3",
+    }
+    rows = [
+        "| model | `chip_network.yaml` (100 Ω) val. ISE / floor "
+        "| `chip_network_50ohm.yaml` (50 Ω, C2 x3, 20 °C) |",
+        "|---|---|---|",
+    ]
+    selected = dict(re.findall(r"^\*\*(\w+)\*\* \(`[^`]+`\): selected model (\w+)", md, re.M))
+    for name, text in label.items():
+        cells = []
+        for p in NETWORK_PLANTS:
+            x = ise[p].get(name)
+            cell = "-" if x is None else f"{x:.2f}" if x < 10 else f"{x:.0f}"
+            cells.append(f"**{cell}** (selected)" if selected.get(p) == name else cell)
+        rows.append(f"| {text} | {cells[0]} | {cells[1]} |")
+    est = [
+        "| parameter | 100-Ω chip: estimate | truth | 50-Ω chip: estimate | truth |",
+        "|---|---|---|---|---|",
+    ]
+    for key, text, scale, digits in NETWORK_ROWS:
+        cells = []
+        for p in NETWORK_PLANTS:
+            n = d["networks"][p]
+            cells += [
+                f"{n['estimated'][key] * scale:.{digits}f} ± {n['std'][key] * scale:.2g}",
+                f"{n['truth'][key] * scale:g}",
+            ]
+        est.append(f"| {text} | " + " | ".join(cells) + " |")
+    body = md.strip().replace("\nall targets met", "\n**All targets met.**")
+    body = body.replace("\nsome targets NOT met", "\n**Some targets are NOT met.**")
+    return {
+        "figures:network_targets": body,
+        "figures:network_ise": "\n".join(rows),
+        "figures:network_estimates": "\n".join(est),
+    }
+
+
+@section("network", "mixed", ("figures:network_targets", "figures:network_ise", "figures:network_estimates"))
+def run_network(r: Run) -> dict:
+    out = r.tmp / "targets"
+    _, md, status = r.script("network_targets", "--markdown", "--out", str(out), check=False)
+    if status not in (0, 1):
+        raise RuntimeError(f"network_targets exited {status}:\n{r.last_stderr[-2000:]}")
+    networks = {}
+    for plant in NETWORK_PLANTS:
+        net = json.loads((out / plant / "summary.json").read_text())["network"]
+        networks[plant] = {k: net[k] for k in ("estimated", "std", "truth")}
+    return {"markdown": md, "networks": networks}
 
 
 # ---- the benchmarks: each script's comparison against its baseline, verbatim
