@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
@@ -14,3 +15,47 @@ CONFIGS = REPO / "configs"
 def repo() -> Path:
     """The repository root (for shipped configs)."""
     return REPO
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Under xdist, every worker starts on its share of the ``slow`` tests.
+
+    ``--dist worksteal`` hands worker k the k-th of N equal contiguous blocks of
+    the collection, and an idle worker steals from the end of another's queue.
+    Each block here is its share of the slow tests (every N-th, in file order)
+    followed by ordinary tests, so the long tests start first on every worker
+    and no long test is left for the end, when the other worker has nothing to
+    steal. Without xdist the order is left alone.
+    """
+    workers = int(getattr(config, "workerinput", {}).get("workercount", 1))
+    if workers < 2:
+        return
+    slow = [item for item in items if item.get_closest_marker("slow")]
+    if not slow or len(slow) > len(items) // workers:  # nothing to spread, or (-m slow) nothing else
+        return
+    fast = iter([item for item in items if not item.get_closest_marker("slow")])
+    ordered: list[pytest.Item] = []
+    left = len(items)
+    for k in range(workers):
+        size = left // (workers - k)  # as worksteal's first split: len(pending) // nodes remaining
+        block = slow[k::workers]
+        block += [next(fast) for _ in range(size - len(block))]
+        ordered += block
+        left -= size
+    ordered += list(fast)  # none: the blocks add up to the collection
+    assert sorted(map(id, ordered)) == sorted(map(id, items))
+    items[:] = ordered
+
+
+def pytest_xdist_auto_num_workers(config: pytest.Config) -> int | None:
+    """``-n auto``: one worker more than the cores this process may use.
+
+    A good part of the suite's wall time is waiting, not computing: s51's
+    console (~100 ms per command), the GUI's real-time window, the driver's
+    reply timeouts in the fault tests, subprocesses starting. The extra worker
+    computes meanwhile. ``PYTEST_XDIST_AUTO_NUM_WORKERS`` still decides when set.
+    """
+    if os.environ.get("PYTEST_XDIST_AUTO_NUM_WORKERS"):
+        return None  # xdist's own rule reads it
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+    return cores + 1

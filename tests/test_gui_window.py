@@ -53,9 +53,9 @@ def test_window_runs_screenshots_and_closes_mid_run_safely(tmp_path: Path, displ
             "--screenshot",
             str(shot),
             "--screenshot-after",
-            "5",
+            "3",
             "--quit-after",
-            "6",
+            "4",  # real time from the run's start: ~70 samples, more than the 50 asserted below
             "--no-dialogs",
             "--out",
             str(out),

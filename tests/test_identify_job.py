@@ -44,6 +44,7 @@ def _job(path, **overrides):
     return path
 
 
+@pytest.mark.slow  # three fits and seven PNGs (~5 s on an idle core)
 def test_job_fits_every_structure_selects_the_simplest_good_one_and_writes_result_json(data_dir, tmp_path):
     job = load_job(_job(data_dir / "job.yaml"))
     out = tmp_path / "out"
@@ -114,6 +115,7 @@ def test_cli_without_a_job_file(data_dir, tmp_path, capsys):
             "ipopt",
             "--out",
             str(out),
+            "--no-plots",  # the job test above checks the PNGs
         ]
     )
     assert code == 0
