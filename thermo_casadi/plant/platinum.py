@@ -34,7 +34,7 @@ def cvd_resistance(t_c: Any, r0_ohm: Any = 100.0, a: Any = IEC_A, b: Any = IEC_B
         Resistance in ohm.
     """
     r = 1.0 + a * t_c + b * t_c * t_c
-    if np.ndim(t_c) == 0:
+    if isinstance(t_c, float) or np.ndim(t_c) == 0:  # a float first: np.ndim costs more than the rest
         if t_c < 0.0:
             r += IEC_C * (t_c - 100.0) * t_c**3
     else:
