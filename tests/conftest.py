@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import pytest
@@ -45,18 +44,3 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
     ordered += list(fast)  # none: the blocks add up to the collection
     assert sorted(map(id, ordered)) == sorted(map(id, items))
     items[:] = ordered
-
-
-@pytest.hookimpl(optionalhook=True)  # a hook of xdist's: without it (-p no:xdist) it is never called
-def pytest_xdist_auto_num_workers(config: pytest.Config) -> int | None:
-    """``-n auto``: one worker more than the cores this process may use.
-
-    A good part of the suite's wall time is waiting, not computing: s51's
-    console (~100 ms per command), the GUI's real-time window, the driver's
-    reply timeouts in the fault tests, subprocesses starting. The extra worker
-    computes meanwhile. ``PYTEST_XDIST_AUTO_NUM_WORKERS`` still decides when set.
-    """
-    if os.environ.get("PYTEST_XDIST_AUTO_NUM_WORKERS"):
-        return None  # xdist's own rule reads it
-    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
-    return cores + 1
