@@ -65,11 +65,11 @@ def antiwindup(model, out: Path) -> dict:
         ax_t.plot(res.t_s, res.temperature_c, color=color, label=label.get(aw, "back-calculation (Tt = ti)"))
         ax_v.step(res.t_s, res.voltage_v, where="post", color=color, lw=1, label=aw.replace("_", "-"))
     ax_t.set_ylabel("temperature (°C)")
-    ax_t.set_title(f"Anti-windup on paper model 4, v_max_v = {v_max_v} V, kc 0.2107, ti 0.2242 s")
+    ax_t.set_title(f"Anti-windup on paper model 4, v_max {v_max_v} V, kc 0.2107, ti 0.2242 s")
     ax_t.legend(loc="lower right", fontsize=8)
     ax_v.set_xlabel("time (s)")
     ax_v.set_ylabel("heater voltage v (V)")
-    ax_v.set_title("controller output (saturates at 0 and v_max_v)")
+    ax_v.set_title("controller output (saturates at 0 and v_max)")
     ax_v.legend(loc="upper right", fontsize=8)
     save_figure(fig, out / "control_antiwindup.png")
     return {"v_max_v": v_max_v, "steps": results}
@@ -93,7 +93,7 @@ def linearization(model, out: Path) -> dict:
         ax_big.plot(res.t_s, res.temperature_c, color=color, label=label)
     ax_big.set_ylabel("temperature (°C)")
     ax_big.set_xlabel("time (s)")
-    ax_big.set_title("(a) set-point steps between 55, 72 and 95 °C, v_max_v 3.5 V")
+    ax_big.set_title("(a) set-point steps between 55, 72 and 95 °C, v_max 3.5 V")
     ax_big.legend(loc="lower right", fontsize=8)
     k = round(1.0 / model.dt_s)
     styles = {55: "-", 72: "--", 95: ":"}
