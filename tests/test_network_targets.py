@@ -49,7 +49,9 @@ def _check_run(metrics: dict, first_action: int) -> None:
 @pytest.mark.parametrize("plant_file", PLANTS)
 def test_fig10_targets_after_the_demo_learns_the_plant(plant_file: str, tmp_path: Path) -> None:
     plant = CONFIGS / "plants" / plant_file
-    result = demo.run_demo(tmp_path, plant, experiment_s=60, pcr_cycles=1, compare=False, say=lambda s: None)
+    result = demo.run_demo(
+        tmp_path, plant, experiment_s=60, pcr_cycles=1, compare=False, plots=False, say=lambda s: None
+    )
     sim = load_sim_config(plant)
     ident = result.summary["identified"]
     assert ident["structure"]["input"] == "power"  # the network's linearisation, or the power model
@@ -66,6 +68,7 @@ def test_fig10_targets_after_the_demo_learns_the_plant(plant_file: str, tmp_path
             mpc,
             out_dir=tmp_path / "mpc",
             final_hold_s=5.0,
+            plots=False,
         )
     _check_run(json.loads((tmp_path / "mpc" / "metrics.json").read_text()), -50)
 
