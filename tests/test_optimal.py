@@ -88,8 +88,9 @@ def test_optimal_sequence_respects_limits_and_band() -> None:
 
 
 def test_slew_limit_slows_the_transition_and_is_respected() -> None:
-    free = GridProblem(FIRST_ORDER, V_MAX).band(35.0, 55.0, 0.5, 5.0, 20.0)
-    slew = GridProblem(FIRST_ORDER, V_MAX, slew_v_per_s=4.0).band(35.0, 55.0, 0.5, 5.0, 20.0)
+    # a 2 s tail: the same 56 and 59 samples as a 5 s one, and a fifth of the slew NLPs' size
+    free = GridProblem(FIRST_ORDER, V_MAX).band(35.0, 55.0, 0.5, 2.0, 20.0)
+    slew = GridProblem(FIRST_ORDER, V_MAX, slew_v_per_s=4.0).band(35.0, 55.0, 0.5, 2.0, 20.0)
     assert slew.samples > free.samples
     v0 = v_of_q(FIRST_ORDER, (35.0 - 25.0) / FIRST_ORDER.dc_gain(), V_MAX)
     dv = np.diff(np.concatenate([[v0], slew.voltage_v]))
