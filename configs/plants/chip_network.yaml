@@ -16,5 +16,5 @@ B: -5.775e-7
 ambient_c: 25.0
 noise_std_c: 0.02
 v_max_v: 4.0              # supply limit: with P = v^2/R(T) the film needs ~3.3 V to hold 95 C; 4 V gives
-                         # the headroom model 4 has at 3.5 V (steady state ~125 C at the limit)
+                         # headroom like model 4's at 3.5 V (scripts/board_numbers.py: the steady state at the limit)
 seed: 0
