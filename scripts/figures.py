@@ -1376,6 +1376,7 @@ BENCH_ARGS: dict[str, list[str]] = {
     "bench_pcr": [],
     "bench_mpc": [],
     "bench_robustness": [],
+    "bench_suite": ["--json", "{tmp}/bench_suite.json"],
     "bench_board": ["--json", "{tmp}/bench_board.json"],
 }
 
@@ -1475,6 +1476,26 @@ def render_bench_robustness(d: dict, rec: dict) -> dict[str, str]:
     }
 
 
+def render_bench_suite(d: dict, rec: dict) -> dict[str, str]:
+    parts = d["json"]["parts"]
+    label = {
+        "quick": ("quick, while you work", '`python -m pytest -q -m "not slow"`'),
+        "all": ("all (the README's command, what `.ci/run` runs)", "`python -m pytest -q`"),
+    }
+    rows = [
+        f"| part | command | tests | time (`python scripts/bench_suite.py`, {where(rec, short=True)}) |",
+        "|---|---|---|---|",
+    ]
+    for key, (text, command) in label.items():
+        r = parts[key]
+        failed = "" if r["exit"] == 0 else f" (exit {r['exit']}: {r['summary']})"
+        rows.append(
+            f"| {text} | {command} | {r['passed']} | "
+            f"{r['wall_s']:.0f} s wall, {r['cpu_s']:.0f} s CPU{failed} |"
+        )
+    return {"figures:bench_suite": "\n".join(rows)}
+
+
 def render_bench_board(d: dict, rec: dict) -> dict[str, str]:
     rate = float(
         grab(
@@ -1520,6 +1541,7 @@ for _name, _produces in {
     "bench_pcr": ("figures:bench_pcr", "figure:loop_overhead", "figure:pcr_rate"),
     "bench_mpc": ("figures:bench_mpc",),
     "bench_robustness": ("figures:bench_robustness", "figure:robustness_ratio"),
+    "bench_suite": ("figures:bench_suite",),
     "bench_board": ("figures:bench_board", "figure:lockstep_rate", "figures:run_loop_lateness"),
 }.items():
     section(_name, "timing", _produces)(run_bench_startup if _name == "bench_startup" else _bench(_name))
