@@ -167,6 +167,21 @@ def test_watchdog_trips_in_lockstep_when_the_host_is_silent() -> None:
         assert r.watchdog_tripped and not r.heater_on
 
 
+def test_a_host_stall_shorter_than_the_watchdog_leaves_lockstep_readings_unchanged() -> None:
+    """A loaded machine stalls the host for 0.4 s (past the 0.25 s floor, inside the 0.5 s watchdog)."""
+    runs = []
+    for stall_s in (0.0, 0.4):
+        with open_board("fw", plant=QUIET) as board:
+            temps = []
+            for k in range(12):
+                if k == 6:
+                    time.sleep(stall_s)
+                temps.append(board.exchange(3.0).temperature_c)
+            runs.append(temps)
+            assert not board.read().watchdog_tripped
+    assert runs[0] == runs[1]
+
+
 def test_a_dead_firmware_board_times_out_and_its_heater_is_unpowered() -> None:
     with open_board("fw", faults=Faults(stop_answering_at_s=0.55), timeout_s=1.0, retries=1) as board:
         for _ in range(10):

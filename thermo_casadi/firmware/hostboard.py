@@ -10,9 +10,10 @@ an engine on a pseudo-terminal like :class:`~thermo_casadi.board.SimulatedBoard`
 Clocks. ``"lockstep"``: after each EXCHANGE the firmware answers (a cached
 retry does not count), the plant advances one sample period and the firmware
 gets as many timer ticks; the AD7715 converts once at the end of each step.
-When the host says nothing for longer than :data:`IDLE_GRACE_S`, the wall time
-beyond it runs on the board too (plant and timer), so the watchdog trips on a
-silent host as on hardware. ``"realtime"``: the plant, the timer and the
+When the host says nothing for longer than the watchdog timeout in force (at
+least :data:`IDLE_GRACE_S`), the whole silence runs on the board too (plant and
+timer), so the watchdog trips on a silent host as on hardware, while a shorter
+stall of a loaded machine leaves the run exactly reproducible. ``"realtime"``: the plant, the timer and the
 AD7715's own output rate follow the wall clock.
 """
 
@@ -48,11 +49,14 @@ TX_BUFFER = 4096
 #: Real-time clock: the board has been powered this long when the host opens it (the
 #: AD7715's power-on self-calibration takes 9 output periods, 180 ms at 50 Hz).
 BOOT_S = 0.3
-#: Lock-step clock: host silence longer than this runs on the board (plant and timer), so
-#: the watchdog trips on a silent host. Long enough that a loaded machine's scheduling
-#: gaps between a reply and the next request never count (lock-step runs stay reproducible).
+#: Lock-step clock: host silence longer than this and than the watchdog timeout runs on the
+#: board (plant and timer), so the watchdog trips on a silent host. A silence the watchdog
+#: would not act on changes nothing on the board, so it must not move the plant either: a
+#: loaded machine's scheduling gaps (0.3 s stalls were seen under a busy 2-core test run) then
+#: leave lock-step runs exactly reproducible.
 IDLE_GRACE_S = 0.25
 EXCHANGE_REPLY = Cmd.EXCHANGE | REPLY
+WATCHDOG_REPLY = Cmd.WATCHDOG | REPLY
 
 
 class Electronics:
@@ -229,6 +233,15 @@ class FirmwareEngine:
         self._out = FrameParser()
         self._power_on()
 
+    @property
+    def idle_grace_s(self) -> float:
+        """Lock-step: host silence after which the wall time runs on the board.
+
+        The watchdog timeout in force (the firmware's last WATCHDOG reply, else
+        the plant file's), at least :data:`IDLE_GRACE_S` and one sample.
+        """
+        return max(self.watchdog_ms / 1000.0, IDLE_GRACE_S, self.config.dt_s)
+
     def _power_on(self) -> None:
         self.adc = AD7715(
             self.world.ain_volts, self.config.sensor.adc_vref_v, lockstep=self.clock == "lockstep"
@@ -237,6 +250,7 @@ class FirmwareEngine:
         self.dac = DAC8043()
         self.bus = PinBus(self.spec.pins, self.adc, self.dac)
         self.fw = HostFirmware(self.library, self.bus)
+        self.watchdog_ms = round(self.config.watchdog_s * 1000)  # a reset restores the default
         if self.clock == "lockstep":
             self._convert()
 
@@ -284,6 +298,8 @@ class FirmwareEngine:
                 self.counters.duplicates += 1
                 continue
             self._last_reply = bytes((frame.tag, frame.code)) + encoded
+            if frame.code == WATCHDOG_REPLY:
+                self.watchdog_ms = frame.message().timeout_ms  # type: ignore[attr-defined]
             if frame.code == EXCHANGE_REPLY and self.clock == "lockstep":
                 more += self.step(self.dt_ms)
         return more
@@ -385,7 +401,6 @@ class FirmwareBoard(SimulatedBoard):
         start = last_input = time.monotonic()
         if self.clock == "realtime":
             start -= BOOT_S
-        grace = max(self.config.dt_s, IDLE_GRACE_S)
         requests = FrameParser()
         pending = bytearray()
         try:
@@ -405,8 +420,10 @@ class FirmwareBoard(SimulatedBoard):
                         self._deliver(data, requests, pending)
                     elif self.clock == "realtime":
                         self._reply(engine.run_realtime(now - start))
-                    elif now - last_input > grace:
-                        idle_ms = int((now - last_input - grace) * 1000)
+                    elif now - last_input > engine.idle_grace_s:
+                        # the whole silence beyond the sample already run, so that the
+                        # firmware's timer sees it all and the watchdog trips on time
+                        idle_ms = int((now - last_input - self.config.dt_s) * 1000)
                         if idle_ms >= 10:
                             self._reply(engine.step(idle_ms))
                             last_input += idle_ms / 1000.0
