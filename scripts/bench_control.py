@@ -1,6 +1,6 @@
 """Benchmark: one controller call, three ways, and the ITSE tuning time.
 
-In one run, on the paper's controller (model 4, kc 0.2107, ti 0.2242 s, v_max_v 3.5 V,
+In one run, on the paper's controller (model 4, kc 0.2107, ti 0.2242 s, heater limit 3.5 V,
 conditional anti-windup, integral updated before the output):
 
 * the generated C through ctypes (``CtypesLaw``: buffers allocated once);
@@ -171,7 +171,7 @@ def main() -> int:
         cold = time.perf_counter() - t0
         tuning[solver] = {"cold_s": cold, "warm_s": _best_warm(model, solver), "kc": res.kc, "ti_s": res.ti_s}
 
-    print("controller call (median of per-call averages over batches of 1000; v_max_v 3.5 V)")
+    print("controller call (median of per-call averages over batches of 1000; heater limit 3.5 V)")
     for law in laws:
         how = "closed-form root" if law["m"] <= 2 else "40 safeguarded Newton steps"
         print(f"  {law['model']} (m = {law['m']}, {how})")

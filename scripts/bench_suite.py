@@ -39,7 +39,7 @@ def _children_cpu_s() -> float:
 
 def run_part(extra: list[str]) -> dict[str, object]:
     """One pytest run: wall and CPU time, the summary line."""
-    cmd = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", *extra]
+    cmd = [sys.executable, "-m", "pytest", "-q", "-rf", "-p", "no:cacheprovider", *extra]
     path = os.pathsep.join(filter(None, [str(REPO), os.environ.get("PYTHONPATH")]))
     env = {**os.environ, "PYTHONPATH": path}  # this checkout's package, also under an editable install
     load_before = os.getloadavg()[0]
@@ -48,11 +48,18 @@ def run_part(extra: list[str]) -> dict[str, object]:
     wall, cpu = time.perf_counter() - t0, _children_cpu_s() - cpu0
     summary = next((line for line in reversed(proc.stdout.splitlines()) if " in " in line), "")
     passed = re.search(r"(\d+) passed", summary)
+    # -rf: one "FAILED tests/x.py::test - reason" line per failure, so a red run says which
+    failed = [
+        line.split(" - ")[0].removeprefix("FAILED ")
+        for line in proc.stdout.splitlines()
+        if line.startswith("FAILED ")
+    ]
     return {
         "command": " ".join(["python", "-m", "pytest", "-q", *extra]),
         "exit": proc.returncode,
         "summary": summary.strip("= "),
         "passed": int(passed.group(1)) if passed else 0,
+        "failed_tests": failed,
         "wall_s": wall,
         "cpu_s": cpu,
         "load_before": load_before,
@@ -78,6 +85,8 @@ def main() -> None:
             f"{TARGET_S:.0f} s target), {r['cpu_s']:6.1f} s CPU, {r['passed']} passed, exit {r['exit']}, "
             f"load {r['load_before']:.1f} -> {r['load_after']:.1f}"
         )
+        for test in r["failed_tests"]:  # type: ignore[union-attr]
+            print(f"    FAILED {test}")
     if args.json:
         text = json.dumps({"cores": cores, "parts": results}, indent=2)
         args.json.write_text(text + "\n", encoding="utf-8")

@@ -1488,7 +1488,11 @@ def render_bench_suite(d: dict, rec: dict) -> dict[str, str]:
     ]
     for key, (text, command) in label.items():
         r = parts[key]
-        failed = "" if r["exit"] == 0 else f" (exit {r['exit']}: {r['summary']})"
+        failed = (
+            ""
+            if r["exit"] == 0
+            else f" (exit {r['exit']}: {r['summary']}; {', '.join(r.get('failed_tests') or [])})"
+        )
         rows.append(
             f"| {text} | {command} | {r['passed']} | "
             f"{r['wall_s']:.0f} s wall, {r['cpu_s']:.0f} s CPU{failed} |"

@@ -1,7 +1,7 @@
 """Issue 8's targets: the MPC, the default and the paper's PI on paper_fig10.yaml vs the physical limit.
 
 Runs ``configs/pcr/paper_fig10.yaml`` on the simulated board (lock-step,
-through the real driver and pseudo-terminal: paper model 4, v_max_v 3.5 V,
+through the real driver and pseudo-terminal: paper model 4, heater limit 3.5 V,
 sensor noise 0.02 C, 12-bit DAC, 16-bit ADC) with the three controllers,
 and the MPC also on plants that differ from its model (heater gain +20 %
 and -15 %, paper models 5 and 3 as the plant). For every transition it

@@ -185,7 +185,7 @@ def plant_file_dict(config: SimConfig) -> dict[str, Any]:
 
 
 def default_sim_config() -> SimConfig:
-    """Paper model 4, v_max_v 3.5 V, noise 0.02 C, ambient 25 C: ``configs/plants/paper_model4.yaml``."""
+    """Paper model 4, heater limit 3.5 V, noise 0.02 C, ambient 25 C: ``configs/plants/paper_model4.yaml``."""
     return SimConfig(kind="hammerstein", model=default_model(), name="paper_model4", source="built-in")
 
 
