@@ -209,13 +209,7 @@ class NetworkFitResult(ScoredFit):
             "n_estimated": self.n_free,
             "residual_tests": dict(self.residual_tests),
             "start": dict(self.start),
-            "warnings": list(self.warnings),
-            "status": self.status,
-            "flags": list(self.flags),
-            "identifiability": dict(self.identifiability),
-            "std_not_meaningful": list(self.std_not_meaningful),
-            "validation_fit_percent": self.validation_fit_percent,
-            "units": dict(self.units),
+            **self.diagnosis_dict(),
         }
 
 

@@ -43,12 +43,29 @@ class Trace:
 class ScoredFit:
     """The figures every fit of a job shares (Hammerstein or network): ISE, validation, identifiability.
 
-    A subclass has ``metrics``, ``validation`` and ``identifiability`` attributes.
+    A subclass has ``metrics``, ``validation``, ``identifiability``,
+    ``warnings``, ``status``, ``flags`` and ``units`` attributes.
     """
 
     metrics: Mapping[str, float]
     validation: tuple[Mapping[str, Any], ...]
     identifiability: Mapping[str, Any]
+    warnings: tuple[str, ...]
+    status: str
+    flags: tuple[str, ...]
+    units: Mapping[str, str]
+
+    def diagnosis_dict(self) -> dict[str, Any]:
+        """The diagnosis part of ``to_dict`` (the same keys for every kind of fit in ``result.json``)."""
+        return {
+            "warnings": list(self.warnings),
+            "status": self.status,
+            "flags": list(self.flags),
+            "identifiability": dict(self.identifiability),
+            "std_not_meaningful": list(self.std_not_meaningful),
+            "validation_fit_percent": self.validation_fit_percent,
+            "units": dict(self.units),
+        }
 
     @property
     def std_not_meaningful(self) -> tuple[str, ...]:
@@ -192,11 +209,5 @@ class IdentificationResult(ScoredFit):
             "residual_tests": dict(self.residual_tests),
             "start": dict(self.start),
             "options": dict(self.options),
-            "warnings": list(self.warnings),
-            "status": self.status,
-            "flags": list(self.flags),
-            "identifiability": dict(self.identifiability),
-            "std_not_meaningful": list(self.std_not_meaningful),
-            "validation_fit_percent": self.validation_fit_percent,
-            "units": dict(self.units),
+            **self.diagnosis_dict(),
         }
