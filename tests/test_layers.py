@@ -31,6 +31,7 @@ LAYERS: list[tuple[str, ...]] = [
         "serialize",
         "deprecation",
         "interfaces",
+        "channels",
         "lm",
         "dataset",
         "plotting",

@@ -47,11 +47,13 @@ def test_open_waits_for_the_boot_identifies_and_heats(tmp_path: Path, firmware: 
         for _ in range(120):
             last = board.sample(100.0)
         assert first.q1_pct == 100.0 and last.t1_c > first.t1_c + 10.0  # 2 minutes at 1 W
-        assert board.channels["input"] == {
-            "name": "heater1",
-            "unit": "%",
-            "what": board.channels["input"]["what"],
-        }
+        ch = board.channels
+        assert (ch.input.name, ch.input.unit, ch.output.name, ch.dt_s) == ("heater1", "%", "T1", 1.0)
+        assert (ch.input_column, ch.command_column, ch.logged_columns) == (
+            "heater1_pct",
+            "command_pct",
+            ("heater2_pct", "t2_c"),
+        )
 
 
 def test_garbage_lines_are_skipped_and_the_samples_are_those_of_a_clean_line(tmp_path: Path) -> None:

@@ -34,11 +34,16 @@ class BoardProtocolError(BoardError):
 
 
 class SafetyTrip(ThermoCasadiError):
-    """A safety interlock switched the heater off."""
+    """A safety interlock switched the heater off.
 
-    def __init__(self, reason: str, detail: str = "") -> None:
+    ``reading`` is the sample that tripped when a board's own host limits tripped
+    (the loop logs it as the ``trip`` row), else ``None``.
+    """
+
+    def __init__(self, reason: str, detail: str = "", reading: object = None) -> None:
         self.reason = reason
         self.detail = detail
+        self.reading = reading
         super().__init__(f"safety trip: {reason}" + (f" ({detail})" if detail else ""))
 
 

@@ -14,6 +14,13 @@
 board in-process, behind the real driver and protocol on a pseudo-terminal;
 it runs lock-step (as fast as possible) unless ``realtime=True`` or the URL
 says ``clock=realtime``. A hardware port always runs in real time.
+
+``Session.open("tclab://")`` (or ``tclab:///dev/ttyACM0``, or the emulator
+``tclabsim://?...``) opens a TCLab as the loop's board
+(:class:`~thermo_casadi.board.tclab_loop.TCLabLoopBoard`): heater 1 in %,
+T1 out, heater 2 held at ``heater2_pct``, sample time ``dt_s`` (1 s); the
+runs take the input's name, unit and range and the sample time from the
+board's :class:`~thermo_casadi.channels.Channels`.
 """
 
 from __future__ import annotations
@@ -26,7 +33,9 @@ from typing import Any
 import numpy as np
 
 from . import __version__
-from .board.driver import DEFAULT_BAUDRATE, Board, open_board
+from .board.driver import DEFAULT_BAUDRATE, open_board
+from .board.tclab_ports import is_tclab_device
+from .channels import Channels, channels_of
 from .deprecation import renamed_fields
 from .model import HammersteinModel
 from .pcr.program import Program
@@ -57,14 +66,15 @@ class Session:
     Parameters
     ----------
     board
-        An open :class:`~thermo_casadi.board.driver.Board`.
+        An open :class:`~thermo_casadi.board.driver.Board`, or a TCLab's
+        :class:`~thermo_casadi.board.tclab_loop.TCLabLoopBoard`.
     realtime
         Whether runs wait for each sample's deadline.
     description
         What the board is (device, plant), recorded in every run.yaml.
     """
 
-    def __init__(self, board: Board, *, realtime: bool, description: dict[str, Any]) -> None:
+    def __init__(self, board: Any, *, realtime: bool, description: dict[str, Any]) -> None:
         self.board = board
         self.realtime = realtime
         self.description = description
@@ -81,6 +91,8 @@ class Session:
         realtime: bool | None = None,
         calibration: Any = None,
         baudrate: int = DEFAULT_BAUDRATE,
+        dt_s: float | None = None,
+        heater2_pct: float = 0.0,
     ) -> Session:
         """Open ``device`` (``"sim"``, ``"sim://?..."``, or a serial port / pyserial URL).
 
@@ -97,7 +109,26 @@ class Session:
             Calibration file or object (default: the simulated chip's, or built-in).
         baudrate
             Line speed of a real serial port (the AT89C2051 board at 11.0592 MHz runs 57600).
+        dt_s
+            A TCLab only: the sample time (default 1 s, at least 0.5 s); the DAQ board has its own.
+        heater2_pct
+            A TCLab only: heater 2, held over the runs, %.
+
+        Raises
+        ------
+        ConfigError
+            ``dt_s`` or ``heater2_pct`` for a DAQ board, a bad sample time, a lock-step TCLab
+            emulator asked to run in real time.
         """
+        if is_tclab_device(device):
+            return cls._open_tclab(device, realtime, dt_s, heater2_pct)
+        if dt_s is not None or heater2_pct:
+            from .errors import ConfigError
+
+            raise ConfigError(
+                f"{device}: --dt and --heater2 apply to a TCLab (tclab://, tclabsim://); "
+                "the DAQ board has its own sample time and one heater"
+            )
         clock = None if realtime is None else ("realtime" if realtime else "lockstep")
         board = open_board(
             device,
@@ -114,6 +145,30 @@ class Session:
         # a lock-step board answers one sample per exchange; everything else keeps wall time
         return cls(board, realtime=not board.info.lockstep, description=description)
 
+    @classmethod
+    def _open_tclab(
+        cls, device: str, realtime: bool | None, dt_s: float | None, heater2_pct: float
+    ) -> Session:
+        """A TCLab: lock-step on a lock-step emulator, else real time."""
+        from .board.tclab_loop import open_tclab_loop
+        from .errors import ConfigError
+
+        board = open_tclab_loop(device, dt_s=1.0 if dt_s is None else dt_s, heater2_pct=heater2_pct)
+        if realtime and board.lockstep:
+            board.close()
+            raise ConfigError(
+                f"{device}: a lock-step emulator; for real time open tclabsim://?clock=realtime"
+            )
+        info = board.lab.info
+        description: dict[str, Any] = {
+            "device": device,
+            "board": {"kind": "tclab", **({} if info is None else vars(info))},
+            "heater2_pct": board.heater2_pct,
+        }
+        if board.lab.emulator is not None:
+            description["plant"] = board.lab.emulator.params.to_dict()
+        return cls(board, realtime=not board.lockstep, description=description)
+
     def __enter__(self) -> Session:
         return self
 
@@ -125,14 +180,19 @@ class Session:
         self.board.close()
 
     @property
+    def channels(self) -> Channels:
+        """The board's input and output, their units, its sample time."""
+        return channels_of(self.board)
+
+    @property
     def v_max_v(self) -> float:
-        """The heater limit in V, from the board's calibration."""
-        return float(self.board.calibration.v_max_v)
+        """The input's upper limit in its unit: the calibration's heater limit in V, 100 % on a TCLab."""
+        return float(self.channels.input_max)
 
     @property
     def dt_s(self) -> float:
-        """The sample time: the lock-step board's, else 0.055 s."""
-        return float(self.board.info.sample_period_s or 0.055)
+        """The sample time: the board's (the lock-step DAQ board's, else 0.055 s; a TCLab's ``dt_s``)."""
+        return float(self.channels.dt_s)
 
     def prepare(
         self,
@@ -243,6 +303,9 @@ class Session:
         """
         if safety is not None:
             origin = safety_from or "caller"
+        elif program.safety == SafetyLimits() and self.channels.safety:
+            # a program without limits on a board with its own (a TCLab): the board's
+            safety, origin = SafetyLimits().replace(**self.channels.safety), "board defaults"
         else:
             safety = program.safety
             origin = "program limits" if program.safety != SafetyLimits() else "defaults"
@@ -301,7 +364,7 @@ class Session:
             fan_policy=fan_policy,  # type: ignore[arg-type]
             final_hold_s=final_hold_s,
             safety=safety,
-            heater_resistance_ohm=self._heater_resistance,
+            heater_resistance_ohm=self._heater_resistance if self.board.calibration is not None else None,
             limits_model=ctl.model if report_limits else None,
             limits_basis=self._limits_basis(ctl) if report_limits else None,
             plots=plots,

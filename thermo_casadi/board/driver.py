@@ -29,6 +29,7 @@ from typing import Any, Protocol, runtime_checkable
 
 import serial
 
+from ..channels import Channels, daq_channels
 from ..config import ConfigReader
 from ..errors import BoardError, BoardProtocolError, BoardTimeout, ConfigError
 from ..packaged import config_root
@@ -125,6 +126,9 @@ class Reading:
         sequence number did not follow on).
     retries
         Re-sent requests it took to get this reading.
+    extra
+        The values of the board's further logged channels (``Channels.logged``, in order);
+        empty for the DAQ board.
     """
 
     t_s: float
@@ -137,6 +141,7 @@ class Reading:
     status: Status
     reset_detected: bool = False
     retries: int = 0
+    extra: tuple[float, ...] = ()
 
     @classmethod
     def of_model(
@@ -353,6 +358,12 @@ class Board:
         self._timeout_s = float(value)
         self.port.timeout = self._timeout_s
         self.port.write_timeout = self._timeout_s
+
+    @property
+    def channels(self) -> Channels:
+        """Heater voltage 0..``v_max_v`` V in (``voltage_v``), the chip's temperature out, the sample time."""
+        period = self.info.sample_period_s if self.info is not None else 0.0
+        return daq_channels(float(self.calibration.v_max_v), float(period or 0.055))
 
     @property
     def max_call_time_s(self) -> float:

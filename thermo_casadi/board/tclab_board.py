@@ -24,6 +24,7 @@ from typing import Any
 
 import serial
 
+from ..channels import Channel, Channels
 from ..errors import BoardError, BoardProtocolError, BoardTimeout, ConfigError, SafetyTrip
 from .portlock import PortLock
 from .tclab_ports import resolve_tclab_device
@@ -43,12 +44,40 @@ NUMBER = re.compile(rb"^-?\d+(\.\d+)?$")
 #: version, which the sketch's releases have worded differently.
 VERSION = re.compile(rb"^TCLab\b\D*?(\d+)\.(\d+)((?:\.\d+)*)\s*(.*)$")
 
-#: The channels of a TCLab, with their units (what a loop and its logs name them).
-CHANNELS: dict[str, dict[str, str]] = {
-    "input": {"name": "heater1", "unit": "%", "what": "heater 1 command (0..100 % of the P1 limit)"},
-    "output": {"name": "T1", "unit": "C", "what": "TMP36 next to heater 1"},
-    "logged": {"name": "heater2, T2", "unit": "%, C", "what": "heater 2 (held) and its sensor"},
+#: Host interlocks of the loop (``runtime.safety``) that fit a TCLab where a program sets none: its
+#: own limits (70 C, 5 C/s, stuck sensor) trip first; a heater at 100 % warms T1 by about 1 C in the
+#: first 30 s, so the "cannot control" window is minutes, not the DAQ chip's 2 s.
+TCLAB_SAFETY: dict[str, float] = {
+    "max_temperature_c": 70.0,
+    "max_rate_c_per_s": 5.0,
+    "runaway_window_s": 120.0,
+    "min_rise_c": 1.0,
 }
+
+
+def tclab_channels(dt_s: float = 1.0) -> Channels:
+    """A TCLab's channels: heater 1 in % (0..100 of the P1 limit) in, T1 in C out; heater 2, T2 logged.
+
+    Parameters
+    ----------
+    dt_s
+        The sample time, s.
+
+    Returns
+    -------
+    Channels
+        Columns ``heater1_pct``, ``command_pct``, ``heater2_pct``, ``t2_c``; no fan.
+    """
+    return Channels(
+        Channel("heater1", "%"),
+        0.0,
+        100.0,
+        Channel("T1", "C"),
+        float(dt_s),
+        logged=(Channel("heater2", "%"), Channel("T2", "C")),
+        fan=False,
+        safety=TCLAB_SAFETY,
+    )
 
 
 @dataclass
@@ -134,7 +163,7 @@ class TCLabBoard:
         self.safety = TCLabSafety(limits)
         self.stats = TCLabStats()
         self.info: TCLabInfo | None = None
-        self.channels = CHANNELS
+        self.channels = tclab_channels(self.dt_s)
         self._lock = port_lock
         self._t0 = time.monotonic()
         self._closed = False
@@ -245,8 +274,22 @@ class TCLabBoard:
         self.samples += 1
         if trip is not None:
             self.heaters_off()
-            raise SafetyTrip(*trip)
+            raise SafetyTrip(*trip, reading=reading)
         return reading
+
+    def off_sample(self) -> TCLabReading:
+        """Both heaters to 0 (confirmed by the board), then both sensors: the last sample of a run.
+
+        Not checked against the limits (the heaters are off); on a board error the
+        plain :meth:`heaters_off` is tried and the error raised.
+        """
+        try:
+            q1, q2 = self.set_heaters(0.0, 0.0)
+            t1, t2 = self.temperatures()
+        except BoardError:
+            self.heaters_off()
+            raise
+        return TCLabReading(time.monotonic() - self._t0, q1, float(q2 or 0.0), t1, t2)
 
     def heaters_off(self) -> None:
         """``Q1 0``, ``Q2 0``, ``X``: each tried once even if another fails (never raises)."""

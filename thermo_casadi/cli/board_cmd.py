@@ -36,6 +36,33 @@ def add_device_options(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def add_tclab_options(parser: argparse.ArgumentParser) -> None:
+    """``--dt`` and ``--heater2``: what a TCLab device (``tclab://``, ``tclabsim://``) takes besides."""
+    parser.add_argument(
+        "--dt",
+        type=values.number(0.5, unit="s"),
+        default=None,
+        help="TCLab only: sample time in s (default 1.0, at least 0.5; the DAQ board has its own)",
+    )
+    parser.add_argument(
+        "--heater2",
+        type=values.number(0.0, 100.0, unit="%"),
+        default=0.0,
+        metavar="PCT",
+        help="TCLab only: heater 2, held over the run, in %% (default 0; T2 and heater 2 are logged)",
+    )
+
+
+def tclab_kwargs(args: argparse.Namespace) -> dict[str, float]:
+    """``{"dt_s": ..., "heater2_pct": ...}`` from :func:`add_tclab_options`' options, those given."""
+    out: dict[str, float] = {}
+    if getattr(args, "dt", None) is not None:
+        out["dt_s"] = float(args.dt)
+    if getattr(args, "heater2", 0.0):
+        out["heater2_pct"] = float(args.heater2)
+    return out
+
+
 def baudrate_kwargs(args: argparse.Namespace) -> dict[str, int]:
     """``{"baudrate": N}`` when ``--baudrate`` was given, else ``{}`` (the driver's default)."""
     return {"baudrate": args.baudrate} if getattr(args, "baudrate", None) else {}

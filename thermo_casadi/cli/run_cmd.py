@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from . import values
-from .board_cmd import add_device_options, baudrate_kwargs
+from .board_cmd import add_device_options, add_tclab_options, baudrate_kwargs, tclab_kwargs
 from .choices import CONTROLLERS, DEFAULT_HOST_LIMIT_C, FAN_POLICIES, MAX_HOST_LIMIT_C
 from .options import DeprecatedFlag
 
@@ -43,6 +43,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("program", type=Path, help="PCR program YAML (configs/pcr/)")
     add_device_options(p)
+    add_tclab_options(p)
     p.add_argument(
         "--controller",
         default="default",
@@ -129,6 +130,7 @@ def run(args: argparse.Namespace) -> int:
                 realtime=args.clock == "realtime",
                 calibration=args.calibration,
                 **baudrate_kwargs(args),
+                **tclab_kwargs(args),
             ) as session,
         ):
             sessions.append(session)
@@ -141,7 +143,7 @@ def run(args: argparse.Namespace) -> int:
             sequencer = ProgramSequencer(program, final_hold_s=final_hold, auto_resume=not interactive)
             prepared = session.prepare(spec, model=model, workdir=out / "codegen", force=args.force)
             say(f"controller: {_describe(prepared.description)}")
-            progress = ProgressLine(program, sequencer)
+            progress = ProgressLine(program, sequencer, input_unit=session.channels.input.unit)
             if interactive and any(s.pause is not None for s in program.flatten()):
                 threading.Thread(target=_resume_on_enter, args=(sequencer,), daemon=True).start()
                 say("pause steps: press Enter to resume")

@@ -31,6 +31,7 @@ from ..deprecation import renamed_kwargs
 from ..model import HammersteinModel
 from ..model.film import Film
 from ..optimal.actual import LinearPlant, model_plant, network_plant
+from .runlog import input_column
 
 #: The runtime loop's delay: the command computed from reading ``k`` acts from sample ``k + 1``.
 LOOP_DELAY_SAMPLES = 1
@@ -103,7 +104,7 @@ def model_basis(
     plant = model_plant(m, v_max_v)
 
     def replay(log: Mapping[str, np.ndarray]) -> tuple[np.ndarray, None]:
-        v = np.nan_to_num(np.asarray(log["voltage_v"], dtype=float))
+        v = np.nan_to_num(np.asarray(log[input_column(log)], dtype=float))
         if m.structure.input == "power":
             film = m.require_film()
             y = np.nan_to_num(np.asarray(log["temperature_c"], dtype=float), nan=m.ambient_c)

@@ -32,6 +32,8 @@ from typing import Any
 
 import numpy as np
 
+from .runlog import input_column
+
 MIN_RAMP_STEP_C = 2.0
 
 
@@ -139,7 +141,8 @@ def run_metrics(
     ----------
     log
         Arrays ``t_s``, ``target_c`` (the step's target; falls back to
-        ``setpoint_c``), ``temperature_c`` and ``voltage_v``.
+        ``setpoint_c``), ``temperature_c`` and the input (``voltage_v``, or the board's
+        input column, :func:`~.runlog.input_column`; ``heater_v2_s`` is then in its unit squared).
     band, fine_band, error_after_s
         See :func:`transition_metrics`.
     heater_resistance_ohm
@@ -158,7 +161,7 @@ def run_metrics(
     t = np.asarray(log["t_s"], dtype=float)
     temp = np.asarray(log["temperature_c"], dtype=float)
     target = np.asarray(log["target_c"] if "target_c" in log else log["setpoint_c"], dtype=float)
-    volts = np.asarray(log["voltage_v"], dtype=float)
+    volts = np.asarray(log[input_column(log)], dtype=float)  # V on the DAQ board, % on a TCLab
     transitions = []
     if t.size:
         starts = segment_starts(target)

@@ -35,6 +35,8 @@ class ProgressLine:
         Draw as on a terminal whatever the stream is.
     plain_interval_s
         Interval of the plain lines; ``None`` draws nothing off a terminal.
+    input_unit
+        The unit of the board's input (``Channels.input.unit``: ``V`` on the DAQ board, ``%`` on a TCLab).
     """
 
     def __init__(
@@ -45,8 +47,10 @@ class ProgressLine:
         interval_s: float = 0.25,
         force: bool = False,
         plain_interval_s: float | None = PLAIN_INTERVAL_S,
+        input_unit: str = "V",
     ) -> None:
         self.program = program
+        self.input_unit = input_unit
         self.sequencer = sequencer
         self.stream = stream or sys.stderr
         self.redraw = force or _isatty(self.stream)
@@ -74,9 +78,10 @@ class ProgressLine:
         step = self._steps[min(cmd.step, len(self._steps) - 1)]
         cyc = f"cycle {step.cycle}/{step.cycles} " if step.cycles > 1 else ""
         left = self.time_left_s(cmd.step)
+        u = _input(sample.output.voltage_v, self.input_unit)
         line = (
             f"{cyc}{step.stage_name}: {step.name} | {sample.temperature_c:6.2f} C -> "
-            f"{cmd.setpoint_c:5.1f} C | {sample.output.voltage_v:4.2f} V | t {sample.t_s:7.1f} s | "
+            f"{cmd.setpoint_c:5.1f} C | {u} | t {sample.t_s:7.1f} s | "
             f"~{left:5.0f} s left "
         )
         self.stream.write(f"\r{line}" if self.redraw else f"{line.rstrip()}\n")
@@ -87,6 +92,11 @@ class ProgressLine:
         if self.redraw:
             self.stream.write("\n")
             self.stream.flush()
+
+
+def _input(value: float, unit: str) -> str:
+    """The input as the line shows it: ``1.23 V`` (the DAQ board's, as always), ``45.0 %``."""
+    return f"{value:4.2f} V" if unit == "V" else f"{value:5.1f} {unit}"
 
 
 def _isatty(stream: TextIO) -> bool:

@@ -13,6 +13,15 @@ from typing import Any
 import numpy as np
 
 from ..plotting import new_figure, save_figure
+from .runlog import input_column, input_label
+
+
+def _input_axis(column: str) -> tuple[str, str]:
+    """Legend and axis label of a log's input column (the DAQ board's: heater voltage, voltage (V))."""
+    if column == "voltage_v":
+        return "heater voltage", "voltage (V)"
+    name, unit = input_label(column)
+    return name, f"{name} ({unit})"
 
 
 def zoom_window(log: Mapping[str, np.ndarray], max_span_s: float = 60.0) -> tuple[float, float]:
@@ -55,6 +64,8 @@ def plot_run(
     """
     fig, axes = new_figure(2, 2, width=13, height=7.5, sharex=False)
     (ax_t, ax_tz, ax_v, ax_vz) = axes
+    col = input_column(log)
+    legend, ylabel = _input_axis(col)
     t = log["t_s"]
     a, b = zoom_window(log)
     zoom = (t >= a) & (t <= b)
@@ -67,14 +78,14 @@ def plot_run(
     for ax, sel in ((ax_v, slice(None)), (ax_vz, zoom)):
         ax.plot(
             t[sel],
-            log["voltage_v"][sel],
+            log[col][sel],
             color="tab:red",
             lw=0.8,
             drawstyle="steps-post",
-            label="heater voltage",
+            label=legend,
         )
         ax.set_xlabel("time (s)")
-        ax.set_ylabel("voltage (V)")
+        ax.set_ylabel(ylabel)
         ax.set_title("controller output")
         ax.legend(loc="upper right")
     ax_t.sharex(ax_v)
@@ -128,6 +139,8 @@ def plot_comparison(
     fig, axes = new_figure(n + 2, 1, width=11, height=2.6 * (n + 2))
     colors = ["tab:blue", "tab:green", "tab:purple", "tab:brown", "tab:cyan", "tab:olive"]
     err_ax = axes[n]
+    col = input_column(runs[0][1]) if runs else "voltage_v"
+    legend, ylabel = _input_axis(col)
     for level, style in ((SPEC_OVERSHOOT_C, ":"), (-SPEC_OVERSHOOT_C, ":")):
         err_ax.axhline(level, color="tab:red", lw=0.8, ls=style)
     err_ax.axhspan(-SPEC_HOLD_C, SPEC_HOLD_C, color="tab:green", alpha=0.15, lw=0)
@@ -142,7 +155,7 @@ def plot_comparison(
         ax.legend(loc="lower right")
         axes[-1].plot(
             log["t_s"],
-            log["voltage_v"],
+            log[input_column(log)],
             color=colors[i % len(colors)],
             lw=0.8,
             drawstyle="steps-post",
@@ -155,9 +168,9 @@ def plot_comparison(
         f"spec, green: ±{SPEC_HOLD_C:g} °C hold band)"
     )
     err_ax.legend(loc="lower right", ncol=min(n, 6), fontsize=7)  # one row: the errors stay visible
-    axes[-1].set_ylabel("voltage (V)")
+    axes[-1].set_ylabel(ylabel)
     axes[-1].set_xlabel("time (s)")
-    axes[-1].set_title("heater voltage")
+    axes[-1].set_title(legend)
     axes[-1].legend(loc="upper right")
     fig.suptitle(title)
     return save_figure(fig, path)

@@ -4,14 +4,49 @@ from __future__ import annotations
 
 import csv
 import math
+from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
+from ..channels import UNIT_SUFFIXES
 from ..errors import ConfigError
 
 TEXT_COLUMNS = ("step_name", "record")
-REQUIRED = ("t_s", "setpoint_c", "temperature_c", "voltage_v")
+#: Besides these, a run log has its board's input column (:func:`input_column`).
+REQUIRED = ("t_s", "setpoint_c", "temperature_c")
+
+
+def input_column(columns: Mapping[str, Any] | Sequence[str]) -> str:
+    """The applied-input column of a run log: ``voltage_v`` (the DAQ board), else the board's.
+
+    The loop writes the input right after ``temperature_c`` and the command
+    (``command_<unit>``) after it (``runtime.loop.log_columns``), so a log
+    names its own input: ``heater1_pct`` on a TCLab.
+
+    Raises
+    ------
+    ConfigError
+        Neither ``voltage_v`` nor a ``<name>_<unit>, command_<unit>`` pair after ``temperature_c``.
+    """
+    names = list(columns)
+    if "voltage_v" in names:
+        return "voltage_v"
+    if "temperature_c" in names:
+        j = names.index("temperature_c") + 1
+        if j + 1 < len(names) and names[j + 1].startswith("command_") and names[j].endswith(names[j + 1][7:]):
+            return names[j]
+    raise ConfigError(
+        "not a run log: no input column (voltage_v, or <name>_<unit> and command_<unit> after temperature_c)"
+    )
+
+
+def input_label(column: str) -> tuple[str, str]:
+    """``(name, unit)`` of an input column: ``voltage_v`` -> ``(voltage, V)``, ``t2_c`` -> ``C``."""
+    name, _, suffix = column.rpartition("_")
+    units = {v: k for k, v in UNIT_SUFFIXES.items()}
+    return name, units.get(suffix, suffix)
 
 
 def _num(cell: str) -> float:
@@ -44,6 +79,10 @@ def read_run_log(path: str | Path) -> dict[str, np.ndarray]:
     missing = [c for c in REQUIRED if c not in header]
     if missing:
         raise ConfigError(f"{path}: not a run log: missing column(s) {', '.join(missing)}")
+    try:
+        input_column(header)
+    except ConfigError as exc:
+        raise ConfigError(f"{path}: {exc}") from None
     cols: dict[str, np.ndarray] = {}
     for j, name in enumerate(header):
         cells = [r[j] if j < len(r) else "" for r in rows]

@@ -19,18 +19,19 @@ from typing import Any
 import numpy as np
 
 from .. import __version__
+from ..channels import channels_of
 from ..deprecation import renamed_fields
 from ..interfaces import Controller
 from ..model import HammersteinModel
 from ..runtime.clock import Clock, MonotonicClock, SimulatedClock
 from ..runtime.logger import CsvLog, EventLog
 from ..runtime.loop import (
-    LOG_COLUMNS,
     BoardLike,
     ControlLoop,
     FanPolicy,
     LoopResult,
     Sample,
+    log_columns,
 )
 from ..runtime.realtime import RealtimeSection
 from ..runtime.safety import SafetyLimits, SafetyMonitor
@@ -157,6 +158,7 @@ def run_program(
     seq = sequencer or ProgramSequencer(program, final_hold_s=settings.final_hold_s)
     seq.attach_events(lambda kind, t, **f: events.log(kind, t, **f))
     controller.set_preview(sequencer_preview(seq, settings.dt_s))
+    channels = channels_of(board, settings.v_max_v, settings.dt_s)
     started = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
     write_yaml(
         refuse_symlink(out / "run.yaml"),
@@ -172,6 +174,7 @@ def run_program(
                 "final_hold_s": settings.final_hold_s,
                 "safety": settings.safety,
             },
+            "channels": channels.to_dict(),
             **dict(metadata or {}),
         },
     )
@@ -192,7 +195,8 @@ def run_program(
     if loop_hook is not None:
         loop_hook(loop)
     # the fsync off the loop thread is one of the real-time measures (off in the benchmarks' baseline)
-    log = CsvLog(out / "log.csv", LOG_COLUMNS, sync_in_background=bool(section and section.settings.priority))
+    columns = log_columns(loop.channels)
+    log = CsvLog(out / "log.csv", columns, sync_in_background=bool(section and section.settings.priority))
     try:
         with section or contextlib.nullcontext():
             if section is not None:

@@ -15,6 +15,14 @@ drifts):
    applies from ``t_k`` (``voltage_v``, quantised, as a dataset wants it) and
    the new command (``command_v``).
 
+The input columns are named from the board's channels
+(:class:`~thermo_casadi.channels.Channels`, :func:`log_columns`): the DAQ
+board's are ``voltage_v`` and ``command_v``, a TCLab's ``heater1_pct`` and
+``command_pct``, followed by its further logged channels (``heater2_pct``,
+``t2_c``); the controller's output is in the input's unit. A board whose own
+host limits trip raises :class:`~thermo_casadi.errors.SafetyTrip` with the
+reading that tripped, logged as the ``trip`` row like an interlock's.
+
 The log holds every sample the loop received: a reading that trips an
 interlock is logged too (``record = trip``, its NaN temperature and flags),
 so is the one received when the schedule ends or a stop comes (``record =
@@ -36,6 +44,7 @@ or re-raises.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import threading
 import time
@@ -46,6 +55,7 @@ from typing import Any, Literal, Protocol
 import numpy as np
 
 from ..board.driver import NO_CODE, Reading
+from ..channels import Channels, channels_of
 from ..errors import BoardError, BoardTimeout, SafetyTrip
 from ..interfaces import Controller, ControlOutput
 from .clock import Clock
@@ -77,6 +87,23 @@ LOG_COLUMNS = (
     "record",
 )
 
+
+def log_columns(channels: Channels) -> tuple[str, ...]:
+    """The loop's log columns for a board with ``channels``.
+
+    :data:`LOG_COLUMNS` with the input columns named from the channels (the
+    DAQ board's are ``voltage_v`` and ``command_v``: its logs are unchanged)
+    and the further logged channels after ``command_*``.
+    """
+    named = {"voltage_v": channels.input_column, "command_v": channels.command_column}
+    out: list[str] = []
+    for col in LOG_COLUMNS:
+        out.append(named.get(col, col))
+        if col == "command_v":
+            out.extend(channels.logged_columns)
+    return tuple(out)
+
+
 #: ``record`` of a row: empty for a control sample, else what the row records.
 END_RECORD = "end"  # the sample received when the schedule ended or a stop came (no control step)
 TRIP_RECORD = "trip"  # the sample that tripped an interlock (no control step ran on it)
@@ -94,6 +121,10 @@ class BoardLike(Protocol):
     def heater_off(self) -> Any:
         """Switch the heater off; returns the DAC code the board applies (if it says)."""
         ...
+
+    # Optional, found with getattr: ``channels`` (a :class:`~thermo_casadi.channels.Channels`;
+    # default the DAQ board's) and ``exchange_off()`` (a board with inputs besides the loop's --
+    # the TCLab's heater 2 -- switches them all off and reads; default ``exchange(0.0)``).
 
     def set_fan(self, on: bool) -> None:
         """Switch the fan."""
@@ -190,14 +221,18 @@ def _sample_row(
     fan: bool | None,
     late_ms: float,
     record: str = "",
+    n_logged: int = 0,
 ) -> tuple[Any, ...]:
-    """One log row in :data:`LOG_COLUMNS` order.
+    """One log row in :func:`log_columns` order (:data:`LOG_COLUMNS` when ``n_logged`` is 0).
 
     ``command`` is ``None`` before the schedule spoke, ``reading`` when the
-    board gave none (a heater-off it did not answer).
+    board gave none (a heater-off it did not answer); ``n_logged`` further
+    channels are taken from ``reading.extra`` (NaN where it has none).
     """
     c = command or SetpointCommand(math.nan, math.nan, step_name="")
     r = reading
+    extra = tuple(r.extra) if r is not None else ()
+    logged = tuple(extra[i] if i < len(extra) else math.nan for i in range(n_logged))
     return (
         t_s,
         c.setpoint_c,
@@ -205,6 +240,7 @@ def _sample_row(
         temperature_c,
         math.nan if r is None else r.voltage_v,  # applied from t_k on
         command_v,  # the command, applied from the next exchange on
+        *logged,
         out.q,
         out.integral,
         out.saturated,
@@ -271,6 +307,8 @@ class ControlLoop:
         if fan_policy not in FAN_POLICIES:
             raise ValueError(f"fan_policy = {fan_policy!r}: expected one of {', '.join(FAN_POLICIES)}")
         self.board = board
+        #: Names, units and range of the board's input and output (the DAQ board's by default).
+        self.channels = channels_of(board, dt_s=dt_s)
         self.controller = controller
         self.safety = safety
         self.clock = clock
@@ -314,7 +352,7 @@ class ControlLoop:
     ) -> LoopResult:
         """Run until the schedule ends, a stop is requested, or something trips.
 
-        The CSV ``log`` must have :data:`LOG_COLUMNS`. ``log`` and ``events``
+        The CSV ``log`` must have :func:`log_columns` of the board's channels. ``log`` and ``events``
         are flushed (not closed) before returning.
         """
         status, reason, detail = "completed", None, None
@@ -329,6 +367,9 @@ class ControlLoop:
         t_s = 0.0
         command: SetpointCommand | None = None
         next_row_t = 0.0
+        late = 0.0
+        n_logged = len(self.channels.logged)
+        row = functools.partial(_sample_row, n_logged=n_logged)
         t0 = self.clock.now()
         events.log("start", 0.0, realtime=self.realtime, dt_s=self.dt_s, fan_policy=self.fan_policy)
         try:
@@ -361,9 +402,7 @@ class ControlLoop:
                 except SafetyTrip:
                     # the reading that tripped is data too: log it before the heater-off row
                     log.write(
-                        _sample_row(
-                            t_s, command, temperature, reading, 0.0, _NO_OUTPUT, fan, late * 1e3, TRIP_RECORD
-                        )
+                        row(t_s, command, temperature, reading, 0.0, _NO_OUTPUT, fan, late * 1e3, TRIP_RECORD)
                     )
                     next_row_t = t_s + self.dt_s
                     raise
@@ -373,9 +412,7 @@ class ControlLoop:
                 next_command = None if self.stop_event.is_set() else schedule.update(t_s, temperature)
                 if next_command is None:  # received, but no control step follows: logged as the end
                     log.write(
-                        _sample_row(
-                            t_s, command, temperature, reading, 0.0, _NO_OUTPUT, fan, late * 1e3, END_RECORD
-                        )
+                        row(t_s, command, temperature, reading, 0.0, _NO_OUTPUT, fan, late * 1e3, END_RECORD)
                     )
                     next_row_t = t_s + self.dt_s
                     break
@@ -386,11 +423,11 @@ class ControlLoop:
                     started = True
                 out = self.controller.step(command.setpoint_c, temperature)
                 v = float(out.voltage_v)
-                want_fan = self._fan_for(command, temperature)
+                want_fan = self._fan_for(command, temperature) and self.channels.fan
                 if want_fan != fan:
                     self.board.set_fan(want_fan)
                     fan = want_fan
-                log.write(_sample_row(t_s, command, temperature, reading, v, out, fan, late * 1e3))
+                log.write(row(t_s, command, temperature, reading, v, out, fan, late * 1e3))
                 overhead.append(time.perf_counter() - work0)
                 self.live = {
                     "samples": k + 1,
@@ -404,6 +441,12 @@ class ControlLoop:
                 next_row_t = k * self.dt_s
         except SafetyTrip as trip:
             status, reason, detail = "tripped", trip.reason, trip.detail
+            if isinstance(trip.reading, Reading):  # the board's own limits: the sample that tripped
+                r = trip.reading
+                log.write(
+                    row(t_s, command, r.temperature_c, r, 0.0, _NO_OUTPUT, fan, late * 1e3, TRIP_RECORD)
+                )
+                next_row_t = t_s + self.dt_s
         except BoardError as exc:
             status, reason, detail = "tripped", "lost_board", str(exc)
         except LogWriteError as exc:  # a full disk: nothing more would be recorded, so stop like a trip
@@ -449,8 +492,9 @@ class ControlLoop:
         reading: Reading | None = None
         temperature = math.nan
         silent = False  # the board timed out twice: a fan request would only wait out its retries
+        exchange_off = getattr(self.board, "exchange_off", None) or (lambda: self.board.exchange(0.0))
         try:
-            reading = self.board.exchange(0.0)
+            reading = exchange_off()
             temperature = float(reading.temperature_c)
         except Exception as exc:
             events.log("heater_off_exchange_failed", t_s, error=str(exc))
@@ -469,14 +513,27 @@ class ControlLoop:
             events.log("heater_off_unconfirmed", t_s, dac_code=None if reading is None else reading.dac_code)
         if tripped and silent:
             events.log("fan_on_skipped", t_s, error="the board does not answer")
-        elif tripped:
+        elif tripped and self.channels.fan:
             try:
                 self.board.set_fan(True)
                 fan = True
             except Exception as exc:
                 events.log("fan_on_failed", t_s, error=str(exc))
         record = HEATER_OFF_RECORD if confirmed else UNCONFIRMED_RECORD
-        log.write(_sample_row(t_s, command, temperature, reading, 0.0, _NO_OUTPUT, fan, math.nan, record))
+        log.write(
+            _sample_row(
+                t_s,
+                command,
+                temperature,
+                reading,
+                0.0,
+                _NO_OUTPUT,
+                fan,
+                math.nan,
+                record,
+                len(self.channels.logged),
+            )
+        )
 
 
 _NO_OUTPUT = ControlOutput(voltage_v=0.0)
