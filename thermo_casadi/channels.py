@@ -39,6 +39,12 @@ def unit_suffix(unit: str) -> str:
         raise ConfigError(f"channel unit {unit!r}: expected one of {', '.join(UNIT_SUFFIXES)}") from None
 
 
+def column_unit(column: str, default: str = "") -> str:
+    """The unit a column's suffix names (``voltage_v``: ``V``, ``heater1_pct``: ``%``), else ``default``."""
+    suffix = column.rpartition("_")[2]
+    return next((unit for unit, s in UNIT_SUFFIXES.items() if s == suffix), default)
+
+
 @dataclass(frozen=True)
 class Channel:
     """One named signal with its unit.

@@ -1,9 +1,13 @@
 """Datasets: logged experiments as a CSV file plus a YAML sidecar.
 
-The CSV has a header row and at least ``t_s, voltage_v, temperature_c``;
-optional columns (``setpoint_c, adc_code, dac_code, fan`` and any others) are
-kept by name. The sidecar ``<name>.yaml`` next to ``<name>.csv`` holds the
-metadata: sample time, board, plant, fan policy, software version, ...
+The CSV has a header row and at least ``t_s``, the input and
+``temperature_c``; optional columns (``setpoint_c, adc_code, dac_code, fan``
+and any others) are kept by name. The input is ``voltage_v`` (the DAQ
+board's heater volts) unless the sidecar names another column
+(``input_column: heater1_pct``, ``input_unit: '%'``: a TCLab's heater 1); the
+:class:`Dataset` holds it as ``voltage_v`` whatever its name and unit. The
+sidecar ``<name>.yaml`` next to ``<name>.csv`` holds the metadata: sample
+time, board, plant, fan policy, software version, ...
 """
 
 from __future__ import annotations
@@ -45,13 +49,15 @@ class Dataset:
     Parameters
     ----------
     t_s, voltage_v, temperature_c
-        Equal-length 1-D arrays (s, V, C).
+        Equal-length 1-D arrays (s, the input in its unit -- V on the DAQ board --, C).
     columns
         Further named columns of the same length (e.g. ``setpoint_c``).
     meta
         Metadata written to the YAML sidecar.
     path
         Where the dataset was read from, if anywhere (used in messages).
+    input_column
+        The input's column in the CSV: ``voltage_v``, or a board's (``heater1_pct``).
     """
 
     t_s: np.ndarray
@@ -60,6 +66,7 @@ class Dataset:
     columns: Mapping[str, np.ndarray] = field(default_factory=dict)
     meta: Mapping[str, Any] = field(default_factory=dict)
     path: Path | None = None
+    input_column: str = "voltage_v"
 
     def __post_init__(self) -> None:
         arrays = {k: np.asarray(getattr(self, k), dtype=float).ravel() for k in REQUIRED_COLUMNS}
@@ -92,7 +99,9 @@ class Dataset:
         return float(np.median(np.diff(self.t_s)))
 
     def column(self, name: str) -> np.ndarray:
-        """Any column by name, required or optional."""
+        """Any column by name, required or optional (the input by its own name, or as ``voltage_v``)."""
+        if name == self.input_column:
+            return self.voltage_v
         if name in REQUIRED_COLUMNS:
             return getattr(self, name)
         try:
@@ -104,8 +113,8 @@ class Dataset:
 
     @property
     def column_names(self) -> tuple[str, ...]:
-        """All column names, required ones first."""
-        return REQUIRED_COLUMNS + tuple(self.columns)
+        """All column names, required ones first (the input under its own name)."""
+        return ("t_s", self.input_column, "temperature_c", *self.columns)
 
 
 def sidecar_path(csv_path: str | Path) -> Path:
@@ -125,6 +134,8 @@ def write_dataset(dataset: Dataset, path: str | Path) -> Path:
         writer.writerow([f"{x:.10g}" for x in row])
     write_atomic(path, text.getvalue())  # CSV and sidecar: atomic, never through a planted link
     meta = dict(dataset.meta)
+    if dataset.input_column != "voltage_v":  # a DAQ dataset's sidecar stays as it was
+        meta.setdefault("input_column", dataset.input_column)
     meta.setdefault("columns", list(names))
     meta.setdefault("samples", len(dataset))
     write_yaml(sidecar_path(path), meta)
@@ -210,7 +221,16 @@ def read_dataset(path: str | Path) -> Dataset:
         if name in RENAMED_COLUMNS and RENAMED_COLUMNS[name] not in header:
             warn_user_renamed(f"column {name}", RENAMED_COLUMNS[name], where=str(path))
             header[j] = RENAMED_COLUMNS[name]
-    missing = [c for c in REQUIRED_COLUMNS if c not in header]
+    side = sidecar_path(path)
+    meta = load_yaml(side) if side.exists() else {}
+    input_column = str(meta.get("input_column", "voltage_v"))
+    required = ("t_s", input_column, "temperature_c")
+    missing = [c for c in required if c not in header]
+    if missing and input_column != "voltage_v":
+        raise ConfigError(
+            f"{path}: missing column(s) {', '.join(missing)}; the sidecar's input_column is "
+            f"{input_column!r}; the header has {_shown(', '.join(header)) if header else 'nothing'}"
+        )
     if missing:
         raise ConfigError(
             f"{path}: missing column(s) {', '.join(missing)}; the header has "
@@ -219,9 +239,9 @@ def read_dataset(path: str | Path) -> Dataset:
             "and --output-column)"
         )
     values = numeric_rows(path, header, rows[1:])
-    for name in REQUIRED_COLUMNS:
+    for name in required:
         col = values[:, header.index(name)]
-        low, high = PLAUSIBLE[name]
+        low, high = PLAUSIBLE.get(name, PLAUSIBLE["voltage_v"])
         # NaN (a sensor fault, a gap) is data and stays for the fit to report; inf and 1e300 are not
         bad = np.flatnonzero(~((col >= low) & (col <= high)) & ~np.isnan(col))
         if bad.size:
@@ -231,13 +251,12 @@ def read_dataset(path: str | Path) -> Dataset:
                 f"expected a number in {low:g} .. {high:g} or nan ({bad.size} such value(s) in the column)"
             )
     cols = {name: values[:, j] for j, name in enumerate(header)}
-    side = sidecar_path(path)
-    meta = load_yaml(side) if side.exists() else {}
     return Dataset(
         t_s=cols.pop("t_s"),
-        voltage_v=cols.pop("voltage_v"),
+        voltage_v=cols.pop(input_column),
         temperature_c=cols.pop("temperature_c"),
         columns=cols,
         meta=meta,
         path=path,
+        input_column=input_column,
     )

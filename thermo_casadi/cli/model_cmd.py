@@ -87,6 +87,7 @@ def model_summary(model: HammersteinModel) -> dict[str, Any]:
         "params": dict(model.params),
         "ambient_c": model.ambient_c,
         "dt_s": model.dt_s,
+        **({"input_channel": dict(model.input_channel)} if model.input_channel else {}),
         "delay_samples": model.structure.delay_samples,
         "delay_s": model.structure.delay_samples * model.dt_s,
         "poles_per_s": [complex(p) for p in poles],
@@ -142,6 +143,8 @@ def _show(args: argparse.Namespace) -> int:
     if s.delay_samples:
         d = s.delay_samples
         print(f"dead time  {d:g} samples = {d * model.dt_s:g} s (input to output)")
+    if model.input_channel:  # a DAQ model (voltage_v in V) shows as it always did
+        print(f"input      {model.input_channel['column']} ({model.input_unit}), the record it was made with")
     print(f"ambient    {model.ambient_c:g} C    dt {model.dt_s:g} s")
     print("params     " + ", ".join(f"{k}={v:.6g}" for k, v in model.params.items()))
     num, den = model.transfer_function()
@@ -154,7 +157,7 @@ def _show(args: argparse.Namespace) -> int:
     print(
         "zeros      " + (", ".join(_fmt(z) for z in zeros) if zeros else "none") + ("  1/s" if zeros else "")
     )
-    unit = "C/V^2" if s.input == "v2" else "C/V"
+    unit = f"C/{model.input_unit}^2" if s.input == "v2" else f"C/{model.input_unit}"
     print(f"DC gain    {model.dc_gain():.5g} {unit} (of q)")
     for mode in summary["modes"]:
         p = complex(mode["pole_per_s"])

@@ -217,6 +217,8 @@ def column_name(dataset: Dataset, internal: str) -> str:
     given = dict(dataset.meta.get("columns_from", {}) or {})
     if role is not None and role in given and given[role] != internal:
         return f"{given[role]} ({flag})"
+    if internal == "voltage_v" and dataset.input_column != internal:  # the sidecar's input (heater1_pct)
+        return dataset.input_column
     if role == "time" and "dt_s" in dataset.meta and "columns_from" in dataset.meta and role not in given:
         return "t_s (from --dt)"
     return internal

@@ -29,7 +29,7 @@ from .diagnose import (
 from .functions import INITIAL_STATES, phi_names, prediction_function
 from .ipopt import solve_ipopt
 from .problem import SQUARINGS_MARGIN, PredictionErrorProblem, companion_norm
-from .records import units_of
+from .records import input_channel_of, units_of
 from .result import IdentificationResult, Trace
 from .scaling import Scaling
 from .start import equation_error_start
@@ -317,6 +317,7 @@ def fit(
         source=f"identified by thermo_casadi ({report.solver}, output error) from "
         f"{', '.join(e.name for e in experiments)}",
         film=_film(structure, experiments),
+        input_channel=input_channel_of(datasets[0]),
     )
     x0s = _initial_states(core, work, opt.initial_state, phi)
     traces = [

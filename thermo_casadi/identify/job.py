@@ -511,7 +511,8 @@ def _synthetic(reader: ConfigReader, default_name: str) -> tuple[Dataset, str]:
     plant = load_model(reader.path("plant")) if reader.has("plant") else None
     d = closed_loop_dataset(settings, plant)
     name = reader.string("write", default_name)
-    return Dataset(d.t_s, d.voltage_v, d.temperature_c, d.columns, {**d.meta, "name": name}), name
+    meta = {**d.meta, "name": name}
+    return Dataset(d.t_s, d.voltage_v, d.temperature_c, d.columns, meta, input_column=d.input_column), name
 
 
 def _experiment(reader: ConfigReader, default_name: str) -> tuple[Dataset, str]:

@@ -82,6 +82,20 @@ def units_of(dataset: Dataset) -> dict[str, str]:
     }
 
 
+def input_channel_of(dataset: Dataset) -> dict[str, str] | None:
+    """The input a record was made with, for its model: ``{"column", "unit"}``; ``None``: ``voltage_v`` in V.
+
+    The column is the dataset's own (``input_column`` of its sidecar) or the
+    one ``--input-column`` named; the unit the sidecar's ``input_unit``.
+    """
+    given = dict(dataset.meta.get("columns_from", {}) or {})
+    column = str(given.get("input") or dataset.input_column)
+    unit = units_of(dataset)["input"]
+    if (column, unit) == ("voltage_v", DEFAULT_UNITS["input"]):
+        return None  # the DAQ board's heater volts: the models stay as they were
+    return {"column": column, "unit": unit}
+
+
 def sampling_of(t_s: np.ndarray, gap_steps: float = GAP_STEPS) -> Sampling:
     """Analyse the time column of a record (at least two increasing samples)."""
     steps = np.diff(np.asarray(t_s, dtype=float))
@@ -160,7 +174,7 @@ def resample(
         "dt_s": info.dt_s,
         "resampled": {"method": method, "from_samples": len(dataset), "jitter_percent": info.jitter_percent},
     }
-    return Dataset(grid, v, y, columns, meta, dataset.path), info
+    return Dataset(grid, v, y, columns, meta, dataset.path, dataset.input_column), info
 
 
 def split_at_gaps(dataset: Dataset, gap_steps: float = GAP_STEPS, min_samples: int = 20) -> list[Dataset]:
@@ -327,7 +341,8 @@ def _unit_meta(units: Mapping[str, str]) -> dict[str, str]:
 
 
 def _with_meta(d: Dataset, extra: Mapping[str, Any]) -> Dataset:
-    return Dataset(d.t_s, d.voltage_v, d.temperature_c, dict(d.columns), {**dict(d.meta), **extra}, d.path)
+    meta = {**dict(d.meta), **extra}
+    return Dataset(d.t_s, d.voltage_v, d.temperature_c, dict(d.columns), meta, d.path, d.input_column)
 
 
 def _stem(d: Dataset) -> str:
@@ -339,7 +354,7 @@ def _slice(d: Dataset, a: int, b: int, meta: Mapping[str, Any]) -> Dataset:
     # a named slice: the path goes, so messages use the name (the file is in the metadata)
     meta = {**dict(meta), **({"file": str(d.path)} if d.path else {})}
     meta["first_row"] = int(d.meta.get("first_row", 0)) + a  # messages count rows in the file
-    return Dataset(d.t_s[a:b], d.voltage_v[a:b], d.temperature_c[a:b], cols, meta, None)
+    return Dataset(d.t_s[a:b], d.voltage_v[a:b], d.temperature_c[a:b], cols, meta, None, d.input_column)
 
 
 def _check_increasing(d: Dataset) -> None:

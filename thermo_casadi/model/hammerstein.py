@@ -115,6 +115,9 @@ class HammersteinModel:
     film
         The heater film's resistance law; required for ``input: power`` (the
         controller turns a power demand into ``v = sqrt(P R(T) / 1000)``).
+    input_channel
+        The input it was made with, ``{"column": "heater1_pct", "unit": "%"}`` (identified
+        from a TCLab's dataset); ``None``: the DAQ board's heater voltage ``voltage_v`` in V.
     """
 
     structure: Structure
@@ -124,6 +127,7 @@ class HammersteinModel:
     name: str = "model"
     source: str = ""
     film: Film | None = None
+    input_channel: Mapping[str, str] | None = None
     _theta: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -404,4 +408,11 @@ class HammersteinModel:
         }
         if self.film is not None:
             out["film"] = self.film.as_dict()
+        if self.input_channel is not None:
+            out["input_channel"] = dict(self.input_channel)
         return out
+
+    @property
+    def input_unit(self) -> str:
+        """The unit of the input it was made with (``V`` unless :attr:`input_channel` says)."""
+        return str((self.input_channel or {}).get("unit", "V"))

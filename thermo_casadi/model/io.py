@@ -9,6 +9,7 @@ Layout (see ``docs/file-formats.md``)::
     ambient_c: 25.0
     dt_s: 0.055
     film: {r0_ohm: 100.0, a_per_c: 3.9083e-3, b_per_c2: -5.775e-7}   # input: power only
+    input_channel: {column: heater1_pct, unit: '%'}   # optional: made with another input than voltage_v
 """
 
 from __future__ import annotations
@@ -24,7 +25,8 @@ from .film import Film
 from .hammerstein import HammersteinModel, check_params
 from .structure import INPUT_KINDS, POLE_KINDS, Structure
 
-MODEL_KEYS = ("name", "source", "structure", "params", "ambient_c", "dt_s", "film")
+MODEL_KEYS = ("name", "source", "structure", "params", "ambient_c", "dt_s", "film", "input_channel")
+INPUT_CHANNEL_KEYS = ("column", "unit")
 FILM_KEYS = ("r0_ohm", "a_per_c", "b_per_c2")
 STRUCTURE_KEYS = ("n", "m", "input", "zero", "zeros", "poles", "delay")
 
@@ -62,6 +64,11 @@ def model_from_reader(reader: ConfigReader, default_name: str = "model") -> Hamm
         sub = reader.section("film")
         sub.check_keys(FILM_KEYS, required=FILM_KEYS)
         film = Film(sub.number("r0_ohm"), sub.number("a_per_c"), sub.number("b_per_c2"))
+    channel = None
+    if reader.has("input_channel"):  # the input it was made with (a TCLab's heater 1 in %)
+        sub = reader.section("input_channel")
+        sub.check_keys(INPUT_CHANNEL_KEYS, required=INPUT_CHANNEL_KEYS)
+        channel = {"column": sub.string("column"), "unit": sub.string("unit")}
     return HammersteinModel(
         structure=structure,
         params=params,
@@ -70,6 +77,7 @@ def model_from_reader(reader: ConfigReader, default_name: str = "model") -> Hamm
         name=reader.string("name", default_name),
         source=reader.string("source", ""),
         film=film,
+        input_channel=channel,
     )
 
 

@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from ..channels import UNIT_SUFFIXES
+from ..channels import column_unit
 from ..errors import ConfigError
 
 TEXT_COLUMNS = ("step_name", "record")
@@ -45,8 +45,7 @@ def input_column(columns: Mapping[str, Any] | Sequence[str]) -> str:
 def input_label(column: str) -> tuple[str, str]:
     """``(name, unit)`` of an input column: ``voltage_v`` -> ``(voltage, V)``, ``t2_c`` -> ``C``."""
     name, _, suffix = column.rpartition("_")
-    units = {v: k for k, v in UNIT_SUFFIXES.items()}
-    return name, units.get(suffix, suffix)
+    return name, column_unit(column, suffix)
 
 
 def _num(cell: str) -> float:
