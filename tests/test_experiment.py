@@ -162,7 +162,7 @@ def test_multilevel_never_repeats_a_level() -> None:
         ("duration_s: 10\n", "exactly one of 'input'"),
         (
             "duration_s: 10\ninput: {kind: stepp}\n",
-            r"expected one of step, prbs, multilevel, schedule \(did you mean 'step'\?\)",
+            r"expected one of step, prbs, multilevel, schedule, replay \(did you mean 'step'\?\)",
         ),
         (
             "duration_s: 10\ninput: {kind: step, v0_v: 1, v1_v: 7, at_s: 1}\n",

@@ -205,7 +205,8 @@ def test_commands_for_the_daq_board_refuse_a_tclab_in_one_line(
 ) -> None:
     from thermo_casadi.cli import main
 
-    argv = ["experiment", "step_model4", "--device", device, "--out", str(tmp_path / "e"), "--quiet"]
+    out = str(tmp_path / "e")
+    argv = ["calibrate", "--point", "25", "--point", "60", "--no-prompt", "--device", device, "--out", out]
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and f"{device}: a TCLab, not the DAQ board this command drives" in err

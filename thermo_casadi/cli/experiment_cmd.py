@@ -7,12 +7,13 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from ..errors import SafetyTrip
+from ..errors import ConfigError, SafetyTrip
 from . import values
-from .board_cmd import add_device_options, baudrate_kwargs
+from .board_cmd import add_device_options, add_tclab_options, baudrate_kwargs, tclab_kwargs
 
 if TYPE_CHECKING:  # annotations only: the modules load when the command runs
     from ..board.driver import Board, Reading
+    from ..channels import Channels
     from ..experiment.config import ExperimentConfig
     from ..experiment.runner import ExperimentResult
 
@@ -30,6 +31,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("config", type=Path, help="experiment YAML")
     add_device_options(p)
+    add_tclab_options(p)
     p.add_argument(
         "--watchdog",
         type=values.watchdog_seconds,
@@ -41,13 +43,18 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_experiment)
 
 
-def _progress(k: int, n: int, r: Reading, setpoint: float, v_cmd: float, dt: float) -> None:
+def _progress(
+    k: int, n: int, r: Reading, setpoint: float, v_cmd: float, dt: float, channels: Channels | None = None
+) -> None:
     import numpy as np
 
     sp = "" if np.isnan(setpoint) else f"  set {setpoint:6.2f} C"
+    if channels is None or channels.input_column == "voltage_v":  # the DAQ board's line, as it was
+        u, fan = f"v {r.voltage_v:5.3f} V", f"  fan {'on' if r.fan_on else 'off'}"
+    else:
+        u, fan = f"{channels.input.name} {r.voltage_v:5.1f} {channels.input.unit}", ""
     print(
-        f"  {k * dt:7.2f} / {n * dt:.2f} s  T {r.temperature_c:7.2f} C  v {r.voltage_v:5.3f} V{sp}"
-        f"  fan {'on' if r.fan_on else 'off'}",
+        f"  {k * dt:7.2f} / {n * dt:.2f} s  T {r.temperature_c:7.2f} C  {u}{sp}{fan}",
         file=sys.stderr,
         flush=True,
     )
@@ -56,16 +63,18 @@ def _progress(k: int, n: int, r: Reading, setpoint: float, v_cmd: float, dt: flo
 def _experiment(args: argparse.Namespace) -> int:
     from ..board.driver import SHORT_FORMS, open_board
     from ..board.simconfig import load_sim_config
+    from ..board.tclab_ports import is_tclab_device
     from ..experiment.config import load_experiment
-    from ..experiment.runner import run_experiment, summary
-    from ..safepath import refuse_symlink
-    from ..serialize import write_json
 
     config = load_experiment(args.config)
     out: Path = args.out or Path("out") / "experiments" / config.name
+    if is_tclab_device(args.device):
+        return _experiment_on(_open_tclab(args), config, out, args, None)
     emulated = args.device in SHORT_FORMS
     plant = load_sim_config(args.plant) if emulated else None
-    with open_board(
+    if tclab_kwargs(args):
+        raise ConfigError(f"{args.device}: --dt and --heater2 apply to a TCLab (tclab://, tclabsim://)")
+    board = open_board(
         args.device,
         plant=plant if emulated else args.plant,  # a plant for a real port is refused there
         faults=args.faults,
@@ -73,16 +82,57 @@ def _experiment(args: argparse.Namespace) -> int:
         calibration=args.calibration,
         watchdog_s=args.watchdog,
         **baudrate_kwargs(args),
-    ) as board:
-        dt_hint = board.info.sample_period_s if board.info and board.info.lockstep else config.dt_s
-        progress = None if args.quiet else (lambda *a: _progress(*a, dt=dt_hint))
+    )
+    return _experiment_on(board, config, out, args, plant)
+
+
+def _open_tclab(args: argparse.Namespace) -> Any:
+    """A TCLab as the experiment's board (``--dt``, ``--heater2``); the DAQ board's options do not apply."""
+    from ..board.tclab_loop import open_tclab_loop
+
+    for flag, value in (
+        ("--plant", args.plant),
+        ("--faults", args.faults),
+        ("--calibration", args.calibration),
+    ):
+        if value is not None:
+            raise ConfigError(
+                f"{args.device}: {flag} applies to the DAQ board; a TCLab emulator takes tclabsim://?plant=FILE"
+            )
+    kw = tclab_kwargs(args)
+    return open_tclab_loop(args.device, dt_s=kw.get("dt_s", 1.0), heater2_pct=kw.get("heater2_pct", 0.0))
+
+
+def _experiment_on(
+    board: Any, config: ExperimentConfig, out: Path, args: argparse.Namespace, plant: Any
+) -> int:
+    """Run ``config`` on the open ``board`` (closed here), write the dataset, say how it ended."""
+    from ..channels import channels_of
+    from ..experiment.runner import check_input, run_experiment, summary
+    from ..safepath import refuse_symlink
+    from ..serialize import write_json
+
+    with board:
+        channels = channels_of(board)
+        check_input(board, config, channels)  # before the first line: one line if it does not fit
+        info = getattr(board, "info", None)
+        dt_hint = (
+            info.sample_period_s
+            if info and info.lockstep
+            else (config.dt_s if info is not None else channels.dt_s)
+        )
+        progress = None if args.quiet else (lambda *a: _progress(*a, dt=dt_hint, channels=channels))
         print(
             f"experiment {config.name} ({config.mode}, fan {config.fan}) on {board.device}: "
             f"{config.duration_s:g} s",
             file=sys.stderr,
         )
         result = run_experiment(board, config, progress)
-        meta = _meta(config, board, result, args, plant)
+        meta = (
+            _meta(config, board, result, args, plant)
+            if info is not None
+            else _channel_meta(config, board, result)
+        )
     csv = _write(result, meta, config, out)
     info = summary(result)
     info.update(files={"csv": csv, "sidecar": csv.with_suffix(".yaml"), "png": csv.with_suffix(".png")})
@@ -106,7 +156,7 @@ def _experiment(args: argparse.Namespace) -> int:
     if result.stop_reason == "interrupted":
         print("thermo-casadi: interrupted; heater off, data saved", file=sys.stderr)
         return 130
-    if result.stop_reason in SAFETY_STOPS:
+    if result.stop_reason in SAFETY_STOPS or result.safety_stop:
         detail = f"{result.stop_detail}; " if result.stop_detail else ""
         raise SafetyTrip(
             result.stop_reason, f"{detail}after {result.samples} samples; heater off, data saved in {csv}"
@@ -114,15 +164,22 @@ def _experiment(args: argparse.Namespace) -> int:
     return 0
 
 
-def _meta(config: ExperimentConfig, board: Board, result: ExperimentResult, args: Any, plant: Any) -> dict:
+def _head(result: ExperimentResult) -> dict:
+    """The first keys of every sidecar: what, which software, the sample time and the clock."""
     from .. import __version__
 
-    info = board.info
     return {
         "kind": "experiment",
         "software": f"thermo_casadi {__version__}",
         "dt_s": result.dt_s,
         "clock": result.clock,
+    }
+
+
+def _meta(config: ExperimentConfig, board: Board, result: ExperimentResult, args: Any, plant: Any) -> dict:
+    info = board.info
+    return {
+        **_head(result),
         "fan_policy": config.fan,
         "mode": config.mode,
         "stop_reason": result.stop_reason,
@@ -141,15 +198,46 @@ def _meta(config: ExperimentConfig, board: Board, result: ExperimentResult, args
     }
 
 
+def _channel_meta(config: ExperimentConfig, board: Any, result: ExperimentResult) -> dict:
+    """The sidecar of a board with its own channels (a TCLab): input column and unit, sample time, device."""
+    channels = board.channels
+    lab = board.lab
+    emulator = lab.emulator
+    return {
+        **_head(result),
+        "mode": config.mode,
+        "stop_reason": result.stop_reason,
+        "stop_detail": result.stop_detail or None,
+        "input_column": channels.input_column,
+        "input_unit": channels.input.unit,
+        "output_unit": channels.output.unit,
+        "channels": channels.to_dict(),
+        "experiment": config.to_dict(),
+        "board": {
+            "device": board.device,
+            "kind": "tclab",
+            "firmware": lab.info.version if lab.info else None,
+            "heater2_pct": board.heater2_pct,
+            "stats": vars(board.stats),
+        },
+        "plant": emulator.params.to_dict() if emulator is not None else None,
+        "convention": (
+            f"row k: {channels.input_column} applied from t_s on; temperature_c "
+            f"({channels.output.name}) read at t_s after it was set"
+        ),
+    }
+
+
 def _write(result: ExperimentResult, meta: dict, config: ExperimentConfig, out: Path) -> Path:
     from ..dataset import Dataset, write_dataset
     from ..safepath import inside
 
     c = result.columns
-    extra = {k: v for k, v in c.items() if k not in ("t_s", "voltage_v", "temperature_c")}
+    col = result.input_column
+    extra = {k: v for k, v in c.items() if k not in ("t_s", col, "temperature_c")}
     if config.pi is None:
         extra.pop("setpoint_c")
-    ds = Dataset(c["t_s"], c["voltage_v"], c["temperature_c"], columns=extra, meta=meta)
+    ds = Dataset(c["t_s"], c[col], c["temperature_c"], columns=extra, meta=meta, input_column=col)
     csv = write_dataset(ds, inside(out, f"{config.name}.csv"))  # a name or link cannot leave --out
     if result.samples:
         _plot(result, config, csv.with_suffix(".png"))
@@ -167,17 +255,23 @@ def _plot(result: ExperimentResult, config: ExperimentConfig, path: Path) -> Non
     ax_t.set_ylabel("temperature (°C)")
     ax_t.set_title(f"{config.name}: {config.mode.replace('_', ' ')}, fan {config.fan} — {result.stop_reason}")
     ax_t.legend(loc="best")
-    ax_v.step(c["t_s"], c["voltage_v"], where="post", color="tab:red", lw=1, label="heater voltage (applied)")
-    ax_v.fill_between(
-        c["t_s"],
-        0,
-        c["fan"] * max(0.2, float(c["voltage_v"].max()) * 0.1),
-        step="post",
-        color="tab:cyan",
-        alpha=0.4,
-        label="fan on",
-    )
+    from ..channels import column_unit
+
+    col = result.input_column
+    name = "heater voltage" if col == "voltage_v" else col.rpartition("_")[0]
+    ylabel = "voltage (V)" if col == "voltage_v" else f"{name} ({column_unit(col)})"
+    ax_v.step(c["t_s"], c[col], where="post", color="tab:red", lw=1, label=f"{name} (applied)")
+    if "fan" in c:
+        ax_v.fill_between(
+            c["t_s"],
+            0,
+            c["fan"] * max(0.2, float(c[col].max()) * 0.1),
+            step="post",
+            color="tab:cyan",
+            alpha=0.4,
+            label="fan on",
+        )
     ax_v.set_xlabel("time (s)")
-    ax_v.set_ylabel("voltage (V)")
+    ax_v.set_ylabel(ylabel)
     ax_v.legend(loc="best")
     save_figure(fig, path)

@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 
+from ..channels import column_unit
 from ..config import ConfigReader
 from ..deprecation import renamed_fields, warn_user_renamed
 from ..errors import ConfigError
@@ -19,16 +20,22 @@ from .replay import file_sha256, read_replay
 FAN_POLICIES = ("always_on", "cooling", "off")  # the words of run --fan
 #: Old fan-policy values, read under the new name with a warning (``docs/file-formats.md``).
 RENAMED_FAN_POLICIES = {"while_cooling": "cooling"}
-INPUT_KINDS = ("step", "prbs", "multilevel", "schedule")
-#: Read before the kinds above, so that their messages (and the tests that pin them) stay as they were.
+INPUT_KINDS = ("step", "prbs", "multilevel", "schedule", "replay")
 REPLAY = "replay"
+#: The units an open-loop input may be in, with the largest value a file may ask for: the DAQ
+#: board's heater volts (keys ``v0_v``, ``low_v`` ...), a TCLab's heater % (``v0_pct``, ``low_pct`` ...).
+INPUT_LIMITS = {"V": 5.0, "%": 100.0}
 TOP_KEYS = ("name", "description", "duration_s", "dt_s", "fan", "max_temperature_c", "input", "pi")
 INPUT_KEYS = {
     "step": ("kind", "v0_v", "v1_v", "at_s"),
     "prbs": ("kind", "low_v", "high_v", "bit_s", "order", "seed"),
     "multilevel": ("kind", "levels_v", "hold_s", "seed"),
-    "schedule": ("kind", "points"),
+    "schedule": ("kind", "points", "unit"),
     "replay": ("kind", "csv", "column", "time_column"),
+}
+#: The keys of a heater-% input (a TCLab): the volt keys with ``_pct`` for ``_v``.
+PCT_INPUT_KEYS = {
+    kind: tuple(k[:-2] + "_pct" if k.endswith("_v") else k for k in keys) for kind, keys in INPUT_KEYS.items()
 }
 PI_KEYS = ("kc_v2_per_c", "ti_s", "setpoints", "dither")
 DITHER_KEYS = ("amplitude_v2", "bit_s", "order", "seed")
@@ -88,6 +95,11 @@ class ExperimentConfig:
     source: str = ""
 
     @property
+    def input_unit(self) -> str:
+        """The unit of the open-loop input (``V``, or ``%`` for a TCLab's heater); ``V`` under PI."""
+        return str((self.input or {}).get("unit", "V"))
+
+    @property
     def mode(self) -> str:
         """``"open_loop"`` or ``"pi"``."""
         return "pi" if self.pi is not None else "open_loop"
@@ -101,12 +113,13 @@ class ExperimentConfig:
         assert self.input is not None  # only called in open loop
         n, i = self.n_samples(dt_s), self.input
         kind = i["kind"]
+        s = "_pct" if self.input_unit == "%" else "_v"  # the keys carry the unit
         if kind == "step":
-            return signals.step(n, dt_s, i["v0_v"], i["v1_v"], i["at_s"])
+            return signals.step(n, dt_s, i["v0" + s], i["v1" + s], i["at_s"])
         if kind == "prbs":
-            return signals.prbs(n, dt_s, i["low_v"], i["high_v"], i["bit_s"], i["order"], i["seed"])
+            return signals.prbs(n, dt_s, i["low" + s], i["high" + s], i["bit_s"], i["order"], i["seed"])
         if kind == "multilevel":
-            return signals.multilevel(n, dt_s, i["levels_v"], i["hold_s"], i["seed"])
+            return signals.multilevel(n, dt_s, i["levels" + s], i["hold_s"], i["seed"])
         return signals.schedule(n, dt_s, i["points"])  # schedule, and replay's recorded pairs
 
     def setpoint_plan(self, dt_s: float) -> np.ndarray:
@@ -170,20 +183,34 @@ def _points(reader: ConfigReader, key: str, what: str) -> tuple[tuple[float, flo
     return tuple(pts)
 
 
-def _input(reader: ConfigReader, v_limit: float) -> dict[str, Any]:
-    if reader.raw("kind", None) == REPLAY:
-        reader.check_keys(INPUT_KEYS[REPLAY], required=("kind", "csv"))
-        return _replay(reader, v_limit)
+def _unit_of_keys(reader: ConfigReader, kind: str) -> str:
+    """``%`` when the input's value keys end in ``_pct`` (``v0_pct``), a schedule's ``unit``; else ``V``."""
+    if kind == "schedule":
+        return reader.choice("unit", tuple(INPUT_LIMITS), "V")
+    return "%" if any(str(k).endswith("_pct") for k in reader.data) else "V"
+
+
+def _input(reader: ConfigReader) -> dict[str, Any]:
     kind = reader.choice("kind", INPUT_KINDS)
-    reader.check_keys(INPUT_KEYS[kind], required=INPUT_KEYS[kind][:2] if kind != "schedule" else ("points",))
+    if kind == REPLAY:
+        reader.check_keys(INPUT_KEYS[REPLAY], required=("kind", "csv"))
+        return _replay(reader)
+    unit = _unit_of_keys(reader, kind)
+    keys = PCT_INPUT_KEYS[kind] if unit == "%" else INPUT_KEYS[kind]
+    reader.check_keys(keys, required=keys[:2] if kind != "schedule" else ("points",))
+    v_limit = INPUT_LIMITS[unit]
+    s = "_pct" if unit == "%" else "_v"
+    what = "heater %" if unit == "%" else "voltages"
+    tagged = {"unit": unit} if unit != "V" else {}  # a DAQ input reads as it always did
     volt = {"minimum": 0.0, "maximum": v_limit}
     pos = {"minimum": 0.0, "exclusive_minimum": True}
     if kind == "step":
         return {
             "kind": kind,
-            "v0_v": reader.number("v0_v", **volt),
-            "v1_v": reader.number("v1_v", **volt),
+            "v0" + s: reader.number("v0" + s, **volt),
+            "v1" + s: reader.number("v1" + s, **volt),
             "at_s": reader.number("at_s", minimum=0.0),
+            **tagged,
         }
     if kind == "prbs":
         order = reader.integer("order", 9, minimum=5)
@@ -191,41 +218,49 @@ def _input(reader: ConfigReader, v_limit: float) -> dict[str, Any]:
             raise reader.error("order", order, f"one of {', '.join(map(str, signals.LFSR_TAPS))}")
         return {
             "kind": kind,
-            "low_v": reader.number("low_v", **volt),
-            "high_v": reader.number("high_v", **volt),
+            "low" + s: reader.number("low" + s, **volt),
+            "high" + s: reader.number("high" + s, **volt),
             "bit_s": reader.number("bit_s", **pos),
             "order": order,
             "seed": reader.integer("seed", 1, minimum=1),
+            **tagged,
         }
     if kind == "multilevel":
-        levels = reader.number_list("levels_v")
+        levels = reader.number_list("levels" + s)
         if len(levels) < 2 or not all(0 <= x <= v_limit for x in levels):
-            raise reader.error("levels_v", levels, f"at least 2 voltages in 0 .. {v_limit:g}")
+            raise reader.error("levels" + s, levels, f"at least 2 {what} in 0 .. {v_limit:g}")
         return {
             "kind": kind,
-            "levels_v": levels,
+            "levels" + s: levels,
             "hold_s": reader.number("hold_s", **pos),
             "seed": reader.integer("seed", 1, minimum=0),
+            **tagged,
         }
-    points = _points(reader, "points", "volts")
+    points = _points(reader, "points", "volts" if unit == "V" else unit)
     if not all(0 <= v <= v_limit for _, v in points):
-        raise reader.error("points", reader.raw("points"), f"voltages in 0 .. {v_limit:g}")
-    return {"kind": kind, "points": [list(p) for p in points]}
+        raise reader.error("points", reader.raw("points"), f"{what} in 0 .. {v_limit:g}")
+    return {"kind": kind, "points": [list(p) for p in points], **tagged}
 
 
-def _replay(reader: ConfigReader, v_limit: float) -> dict[str, Any]:
+def _replay(reader: ConfigReader) -> dict[str, Any]:
     path = reader.path("csv")
     column = reader.string("column", "voltage_v")
+    unit = column_unit(column, "V")  # heater1_pct: a TCLab's heater %
+    if unit not in INPUT_LIMITS:
+        raise reader.error("column", column, "a heater column in V (voltage_v) or % (heater1_pct)")
+    v_limit = INPUT_LIMITS[unit]
     points = read_replay(path, column, reader.string("time_column", "t_s"))
     bad = [(k, v) for k, (_, v) in enumerate(points) if not 0 <= v <= v_limit]
     if bad:
         k, v = bad[0]
+        what = "volts" if unit == "V" else unit
         raise ConfigError(
-            f"{reader.where('csv')}: {path}, line {k + 2}, column {column!r} = {v:g}: expected volts in "
+            f"{reader.where('csv')}: {path}, line {k + 2}, column {column!r} = {v:g}: expected {what} in "
             f"0 .. {v_limit:g} ({len(bad)} such value(s))"
         )
     return {
         "kind": "replay",
+        **({"unit": unit} if unit != "V" else {}),
         "csv": str(path),
         "column": column,
         "sha256": file_sha256(path),
@@ -268,7 +303,7 @@ def experiment_from_reader(reader: ConfigReader, name: str = "experiment") -> Ex
         dt_s=reader.number("dt_s", 0.055, minimum=0.005, maximum=10.0),
         fan=_fan(reader),
         max_temperature_c=reader.number("max_temperature_c", 110.0, minimum=30.0, maximum=150.0),
-        input=_input(reader.section("input"), 5.0) if reader.has("input") else None,
+        input=_input(reader.section("input")) if reader.has("input") else None,
         pi=_pi(reader.section("pi")) if reader.has("pi") else None,
         source=str(reader.source or ""),
     )

@@ -7,6 +7,14 @@ is the dataset convention. Under PI, ``v_{k+1}`` is computed from ``y_k``.
 Whatever ends the run — its end, Ctrl-C, the software temperature limit, a
 board interlock or a lost board — the heater is switched off and the samples
 so far are returned, so the caller can always save them.
+
+The input column is named from the board's channels
+(:class:`~thermo_casadi.channels.Channels`): ``voltage_v`` and ``command_v``
+on the DAQ board (with its ADC/DAC codes, fan, film resistance and power),
+``heater1_pct`` and ``command_pct`` on a TCLab, followed by its further
+logged channels (``heater2_pct``, ``t2_c``). A board that keeps its own host
+limits (a TCLab) stops the run with a :class:`~thermo_casadi.errors.SafetyTrip`;
+the sample that tripped is recorded.
 """
 
 from __future__ import annotations
@@ -20,7 +28,8 @@ from typing import Any
 import numpy as np
 
 from ..board.driver import Board, Reading
-from ..errors import BoardError
+from ..channels import Channels, channels_of
+from ..errors import BoardError, ConfigError, SafetyTrip
 from .config import ExperimentConfig
 
 Progress = Callable[[int, int, Reading, float, float], None]
@@ -45,6 +54,10 @@ class ExperimentResult:
     stop_detail
         What a stop means, when there is more to say (a reading at an ADC rail:
         which rail, and what that means for this front end).
+    input_column
+        The input's column (``voltage_v``; a TCLab's ``heater1_pct``).
+    safety_stop
+        The board's own host limits stopped the run (``stop_reason`` is their reason).
     """
 
     columns: dict[str, np.ndarray]
@@ -56,6 +69,8 @@ class ExperimentResult:
     max_jitter_s: float = 0.0
     flags_seen: dict[str, int] = field(default_factory=dict)
     stop_detail: str = ""
+    input_column: str = "voltage_v"
+    safety_stop: bool = False
 
     @property
     def samples(self) -> int:
@@ -94,14 +109,15 @@ def _pi_step(
 
 
 def run_experiment(
-    board: Board, config: ExperimentConfig, progress: Progress | None = None
+    board: Board | Any, config: ExperimentConfig, progress: Progress | None = None
 ) -> ExperimentResult:
     """Run ``config`` on ``board``.
 
     Parameters
     ----------
     board
-        An open board (it is not closed here; the heater is switched off at the end).
+        An open board (it is not closed here; the heater is switched off at the end): the DAQ
+        board, or one with :class:`~thermo_casadi.channels.Channels` (a TCLab's loop board).
     config
         The experiment.
     progress
@@ -111,29 +127,48 @@ def run_experiment(
     -------
     ExperimentResult
     """
-    info = board.info or board.identify()
-    lockstep = info.lockstep
-    dt = info.sample_period_s if lockstep and info.sample_period_s > 0 else config.dt_s
+    channels = channels_of(board)
+    check_input(board, config, channels)
+    daq = getattr(board, "calibration", None) is not None  # converter codes, a film to measure
+    if daq:
+        info = board.info or board.identify()
+        lockstep = info.lockstep
+        dt = info.sample_period_s if lockstep and info.sample_period_s > 0 else config.dt_s
+    else:  # a board that keeps its own sample time (a TCLab's dt_s)
+        lockstep, dt = bool(getattr(board, "lockstep", False)), channels.dt_s
     n = config.n_samples(dt)
     v_plan = config.voltage_plan(dt) if config.pi is None else None
     sp_plan = config.setpoint_plan(dt) if config.pi is not None else np.full(n, math.nan)
     dither = config.dither_plan(dt) if config.pi is not None else np.zeros(n)
-    v_max_v = board.calibration.v_max_v
+    v_max_v = channels.input_max
     names = (
-        "t_s",
-        "voltage_v",
-        "temperature_c",
-        "setpoint_c",
-        "command_v",
-        "adc_code",
-        "dac_code",
-        "fan",
-        "status",
-        "seq",
-        "t_host_s",
-        "film_ohm",
-        "power_mw",
+        (
+            "t_s",
+            "voltage_v",
+            "temperature_c",
+            "setpoint_c",
+            "command_v",
+            "adc_code",
+            "dac_code",
+            "fan",
+            "status",
+            "seq",
+            "t_host_s",
+            "film_ohm",
+            "power_mw",
+        )
+        if daq
+        else (
+            "t_s",
+            channels.input_column,
+            "temperature_c",
+            "setpoint_c",
+            channels.command_column,
+            *channels.logged_columns,
+            "t_host_s",
+        )
     )
+    n_logged = len(channels.logged)
     rows: list[tuple[float, ...]] = []
     flags = {"retries": 0, "watchdog_tripped": 0, "reset_detected": 0}
     fan_on: bool | None = None
@@ -142,37 +177,29 @@ def run_experiment(
     v_cmd = 0.0 if v_plan is None else float(v_plan[0])
     stop_reason = "completed"
     stop_detail = ""
+    safety_stop = False
     error: BoardError | None = None
     max_late = 0.0
     every = max(1, n // 10) if lockstep else max(1, round(2.0 / dt))
     last_t = math.nan
     try:
         for k in range(n):
-            want_fan = config.fan == "always_on" or (
-                config.fan == "cooling" and _cooling(v_cmd, last_t, sp_plan[k])
+            want_fan = channels.fan and (
+                config.fan == "always_on" or (config.fan == "cooling" and _cooling(v_cmd, last_t, sp_plan[k]))
             )
             if want_fan != fan_on:
                 board.set_fan(want_fan)
                 fan_on = want_fan
             if ticker is not None:
                 max_late = max(max_late, ticker.wait(k))
-            r = board.exchange(v_cmd)
-            rows.append(
-                (
-                    k * dt,
-                    r.voltage_v,
-                    r.temperature_c,
-                    sp_plan[k],
-                    v_cmd,
-                    r.adc_code,
-                    r.dac_code,
-                    1.0 if r.fan_on else 0.0,
-                    int(r.status),
-                    r.seq,
-                    r.t_s,
-                    *_film_power(board.calibration, r.adc_code, r.voltage_v),
-                )
-            )
+            try:
+                r = board.exchange(v_cmd)
+            except SafetyTrip as trip:  # the board's own limits: the sample that tripped is data
+                if isinstance(trip.reading, Reading):
+                    rows.append(_row(board, trip.reading, k * dt, sp_plan[k], v_cmd, daq, n_logged))
+                stop_reason, stop_detail, safety_stop = trip.reason, trip.detail, True
+                break
+            rows.append(_row(board, r, k * dt, sp_plan[k], v_cmd, daq, n_logged))
             last_t = r.temperature_c
             flags["retries"] += r.retries
             flags["watchdog_tripped"] += r.watchdog_tripped
@@ -215,7 +242,58 @@ def run_experiment(
         max_jitter_s=max_late,
         flags_seen=flags,
         stop_detail=stop_detail,
+        input_column="voltage_v" if daq else channels.input_column,
+        safety_stop=safety_stop,
     )
+
+
+def check_input(board: Any, config: ExperimentConfig, channels: Channels) -> None:
+    """The input must be in the unit the board's input takes; the PI is the DAQ board's (``u = v^2``).
+
+    Raises
+    ------
+    ConfigError
+        One line naming the experiment file, the input's unit and the board's.
+    """
+    where = config.source or config.name
+    device = getattr(board, "device", "the board")
+    if config.pi is not None and channels.input.unit != "V":
+        raise ConfigError(
+            f"{where}: pi: the experiment's PI works on the heater voltage squared; {device}'s input is "
+            f"{channels.input.label}: use an open-loop input (step, prbs, multilevel, schedule, replay)"
+        )
+    if config.pi is None and config.input_unit != channels.input.unit:
+        raise ConfigError(
+            f"{where}: input in {config.input_unit}, but {device}'s input is {channels.input.label}; "
+            + (
+                "write the levels in % (v0_pct, low_pct, levels_pct ...)"
+                if channels.input.unit == "%"
+                else "write the levels in V (v0_v, low_v, levels_v ...)"
+            )
+        )
+
+
+def _row(
+    board: Any, r: Reading, t_s: float, setpoint_c: float, v_cmd: float, daq: bool, n_logged: int
+) -> tuple:
+    """One dataset row: the DAQ board's with codes, film and power; another's with its logged channels."""
+    if daq:
+        return (
+            t_s,
+            r.voltage_v,
+            r.temperature_c,
+            setpoint_c,
+            v_cmd,
+            r.adc_code,
+            r.dac_code,
+            1.0 if r.fan_on else 0.0,
+            int(r.status),
+            r.seq,
+            r.t_s,
+            *_film_power(board.calibration, r.adc_code, r.voltage_v),
+        )
+    extra = tuple(r.extra) + (math.nan,) * max(0, n_logged - len(r.extra))
+    return (t_s, r.voltage_v, r.temperature_c, setpoint_c, v_cmd, *extra[:n_logged], r.t_s)
 
 
 def _film_power(calibration: Any, adc_code: int, voltage_v: float) -> tuple[float, float]:
@@ -269,12 +347,12 @@ def summary(result: ExperimentResult) -> dict[str, Any]:
             "max": float(finite.max()) if finite.size else None,
             "final": float(t[-1]) if t.size else None,
         },
-        "voltage_v": {
-            "min": float(c["voltage_v"].min()) if t.size else None,
-            "max": float(c["voltage_v"].max()) if t.size else None,
-            "mean": float(c["voltage_v"].mean()) if t.size else None,
+        result.input_column: {
+            "min": float(c[result.input_column].min()) if t.size else None,
+            "max": float(c[result.input_column].max()) if t.size else None,
+            "mean": float(c[result.input_column].mean()) if t.size else None,
         },
-        "fan_on_share": float(c["fan"].mean()) if t.size else None,
+        "fan_on_share": float(c["fan"].mean()) if t.size and "fan" in c else None,
         "flags": result.flags_seen,
         "error": str(result.error) if result.error else None,
     }
