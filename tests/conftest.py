@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import os
+import subprocess
+import time
 from pathlib import Path
 
 import pytest
@@ -14,6 +17,24 @@ CONFIGS = REPO / "configs"
 def repo() -> Path:
     """The repository root (for shipped configs)."""
     return REPO
+
+
+@pytest.fixture
+def display():
+    """An Xvfb display for a window test (its name, ``:N``); stopped after the test."""
+    number = 90 + os.getpid() % 50
+    proc = subprocess.Popen(
+        ["Xvfb", f":{number}", "-screen", "0", "1400x900x24", "-nolisten", "tcp"],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    socket = Path(f"/tmp/.X11-unix/X{number}")
+    deadline = time.monotonic() + 30  # a hang guard: Xvfb starts slowly on a busy machine
+    while not socket.exists() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    yield f":{number}"
+    proc.terminate()
+    proc.wait(5)
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:

@@ -7,7 +7,6 @@ import os
 import shutil
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -15,23 +14,6 @@ import pytest
 pytestmark = pytest.mark.skipif(
     shutil.which("Xvfb") is None, reason="Xvfb not installed (.ci/run installs it)"
 )
-
-
-@pytest.fixture
-def display():
-    number = 90 + os.getpid() % 50
-    proc = subprocess.Popen(
-        ["Xvfb", f":{number}", "-screen", "0", "1400x900x24", "-nolisten", "tcp"],
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-    )
-    socket = Path(f"/tmp/.X11-unix/X{number}")
-    deadline = time.monotonic() + 30  # a hang guard: Xvfb starts slowly on a busy machine
-    while not socket.exists() and time.monotonic() < deadline:
-        time.sleep(0.05)
-    yield f":{number}"
-    proc.terminate()
-    proc.wait(5)
 
 
 @pytest.mark.slow

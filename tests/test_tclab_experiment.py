@@ -4,13 +4,12 @@ from __future__ import annotations
 
 import csv
 import subprocess
-import sys
-import urllib.parse
 from pathlib import Path
 
 import numpy as np
 import pytest
 import yaml
+from tclab_helpers import cli, lab
 
 from thermo_casadi.dataset import read_dataset
 from thermo_casadi.errors import ConfigError
@@ -20,18 +19,6 @@ STEP = "name: lab_step\nduration_s: 200\ninput: {kind: step, v0_pct: 0, v1_pct: 
 PRBS = (
     "name: lab_prbs\nduration_s: 1200\ninput: {kind: prbs, low_pct: 20, high_pct: 70, bit_s: 60, order: 7}\n"
 )
-
-
-def cli(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "thermo_casadi", *args], capture_output=True, text=True, timeout=300
-    )
-
-
-def lab(tmp_path: Path) -> str:
-    plant = tmp_path / "lab.yaml"
-    plant.write_text("kind: tclab\n")
-    return "tclabsim://?" + urllib.parse.urlencode({"boot_s": "0.2", "plant": str(plant)})
 
 
 def experiment(tmp_path: Path, text: str, *extra: str) -> tuple[subprocess.CompletedProcess[str], Path]:

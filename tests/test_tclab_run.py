@@ -5,13 +5,11 @@ from __future__ import annotations
 import csv
 import io
 import json
-import subprocess
-import sys
-import urllib.parse
 from pathlib import Path
 
 import pytest
 import yaml
+from tclab_helpers import GAINS, cli, lab
 
 from thermo_casadi.interfaces import ControlOutput
 from thermo_casadi.pcr.program import load_program
@@ -19,15 +17,6 @@ from thermo_casadi.pcr.progress import ProgressLine
 from thermo_casadi.pcr.sequencer import ProgramSequencer
 from thermo_casadi.runtime.loop import Sample, SetpointCommand
 
-#: A first-order TCLab (T1 per % of heater 1: 0.44 C, tau 130 s) and PI gains ITSE-tuned on it
-#: (``thermo-casadi tune --model it --tau 60 --horizon 600``): a test's own, s4-24b ships the real ones.
-MODEL = {
-    "name": "tclab_first_order",
-    "structure": {"n": 1, "m": 1, "input": "v", "zero": False},
-    "params": {"a1": 0.0077, "b1": 0.0034},
-    "ambient_c": 23.0,
-    "dt_s": 1.0,
-}
 PROGRAM = """\
 name: tclab steps
 stages:
@@ -38,25 +27,13 @@ stages:
 """
 
 
-def cli(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "thermo_casadi", *args], capture_output=True, text=True, timeout=300
-    )
-
-
 @pytest.fixture
 def files(tmp_path: Path) -> dict[str, Path]:
     program = tmp_path / "tclab_steps.yaml"
     program.write_text(PROGRAM)
     gains = tmp_path / "gains.json"
-    gains.write_text(json.dumps({"kc": 2.39, "ti_s": 73.9, "dt_s": 1.0, "model": MODEL}))
+    gains.write_text(json.dumps(GAINS))
     return {"program": program, "gains": gains}
-
-
-def lab(tmp_path: Path, faults: str = "") -> str:
-    plant = tmp_path / "lab.yaml"
-    plant.write_text("kind: tclab\n" + (f"faults: {faults}\n" if faults else ""))
-    return "tclabsim://?" + urllib.parse.urlencode({"boot_s": "0.2", "plant": str(plant)})
 
 
 def rows_of(path: Path) -> list[dict[str, str]]:

@@ -121,6 +121,13 @@ class Session:
             emulator asked to run in real time.
         """
         if is_tclab_device(device):
+            if plant is not None or faults is not None or calibration is not None:
+                from .errors import ConfigError
+
+                raise ConfigError(
+                    f"{device}: plant, faults and calibration are the DAQ board's; a TCLab emulator "
+                    "takes tclabsim://?plant=FILE (faults: in that file)"
+                )
             return cls._open_tclab(device, realtime, dt_s, heater2_pct)
         if dt_s is not None or heater2_pct:
             from .errors import ConfigError
@@ -153,7 +160,11 @@ class Session:
         from .board.tclab_loop import open_tclab_loop
         from .errors import ConfigError
 
-        board = open_tclab_loop(device, dt_s=1.0 if dt_s is None else dt_s, heater2_pct=heater2_pct)
+        url = device
+        if realtime is not None and device.lower().startswith("tclabsim://") and "clock=" not in device:
+            # the emulator's clock from realtime=, as for sim:// (the URL's own clock wins)
+            url += ("&" if "?" in device else "?") + f"clock={'realtime' if realtime else 'lockstep'}"
+        board = open_tclab_loop(url, dt_s=1.0 if dt_s is None else dt_s, heater2_pct=heater2_pct)
         if realtime and board.lockstep:
             board.close()
             raise ConfigError(
@@ -303,12 +314,8 @@ class Session:
         """
         if safety is not None:
             origin = safety_from or "caller"
-        elif program.safety == SafetyLimits() and self.channels.safety:
-            # a program without limits on a board with its own (a TCLab): the board's
-            safety, origin = SafetyLimits().replace(**self.channels.safety), "board defaults"
         else:
-            safety = program.safety
-            origin = "program limits" if program.safety != SafetyLimits() else "defaults"
+            safety, origin = self.safety_for(program)
         if not allow_targets_over_limit:
             program.check_against(safety, safety_from)  # before anything is switched on
         self._safety_from = origin
@@ -333,6 +340,17 @@ class Session:
             )
         finally:
             lock.release()
+
+    def safety_for(self, program: Program) -> tuple[SafetyLimits, str]:
+        """The host limits a run of ``program`` gets without ``safety=``, and where they come from.
+
+        The program's ``limits:``; a program without any on a board with its
+        own defaults (a TCLab's 70 C and minutes-long windows) gets the board's.
+        """
+        if program.safety == SafetyLimits() and self.channels.safety:
+            return SafetyLimits().replace(**self.channels.safety), "board defaults"
+        origin = "program limits" if program.safety != SafetyLimits() else "defaults"
+        return program.safety, origin
 
     def _prepare_and_run(
         self,

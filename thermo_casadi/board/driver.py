@@ -646,8 +646,8 @@ def open_board(
     """
     if is_tclab_device(device):  # another board and protocol: say so, not "no valid reply to Identify"
         raise ConfigError(
-            f"{device}: a TCLab, not the DAQ board this command drives; run and experiment drive a TCLab, "
-            "calibrate and gui do not (docs/tclab.md)"
+            f"{device}: a TCLab, not the DAQ board this command drives; experiment, run and gui drive a "
+            "TCLab, calibrate (the DAQ chip's film) does not (docs/tclab.md)"
         )
     cal = _as_calibration(calibration)
     url = SHORT_FORMS.get(device, device)

@@ -65,6 +65,17 @@ def load_run(folder: Path) -> tuple[dict[str, Any], dict]:
     return metrics, read_run_log(folder / "log.csv")
 
 
+def _same_input(loaded: list[tuple[str, dict[str, Any], dict]], folders: list[Path]) -> None:
+    """One input panel holds one unit: runs on boards with different inputs (V, %) are refused."""
+    from ..pcr.runlog import input_column
+
+    columns = {input_column(log) for _, _, log in loaded}
+    if len(columns) > 1:
+        pairs = zip(folders, loaded, strict=True)
+        seen = ", ".join(f"{f} has {input_column(log)}" for f, (_, _, log) in pairs)
+        raise ConfigError(f"compare: the runs have different inputs ({seen}); compare runs of one board kind")
+
+
 def format_table(rows: list[tuple[str, dict[str, Any]]]) -> str:
     """Plain-text table of the runs' metrics."""
     width = max(8, *(len(name) for name, _ in rows))
@@ -86,6 +97,7 @@ def _compare(args: argparse.Namespace) -> int:
     if len(names) != len(args.runs):
         raise ConfigError(f"--names: got {len(names)} names for {len(args.runs)} runs")
     loaded = [(name, *load_run(folder)) for name, folder in zip(names, args.runs, strict=True)]
+    _same_input(loaded, args.runs)
     rows = [(name, metrics["run"]) for name, metrics, _ in loaded]
     say = partial(print, file=sys.stderr) if args.json else print
     say(format_table(rows))

@@ -8,6 +8,7 @@ from pathlib import Path
 
 from ..errors import ThermoCasadiError
 from . import values
+from .board_cmd import add_tclab_options, tclab_kwargs
 from .options import add_clock_option
 
 
@@ -26,6 +27,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--faults", type=Path, help="sim only: faults file")
     p.add_argument("--program", type=Path, help="PCR program to load (default: hold 55 C)")
     p.add_argument("--model", type=Path, help="model for the controllers (default: paper model 4)")
+    p.add_argument(
+        "--gains",
+        type=Path,
+        help="gains.json from 'thermo-casadi tune': the PI gains to start from, and its model unless --model",
+    )
+    add_tclab_options(p)
     p.add_argument("--out", type=values.folder, default=Path("out/gui"), help="run folders go here (out/gui)")
     # the one exception to the lock-step default: a window is there to be watched
     add_clock_option(p, default="realtime", what="sim")
@@ -56,14 +63,23 @@ def run(args: argparse.Namespace) -> int:
     from ..gui.app import run_app  # Tk only when a window is wanted
     from ..gui.live import LiveRun
 
+    gains, model = None, load_model(args.model) if args.model else None
+    if args.gains is not None:
+        from ..control.gainsfile import read_gains_json
+        from ..control.law import Gains
+
+        data, its_model = read_gains_json(args.gains)
+        gains, model = Gains(float(data["kc"]), float(data["ti_s"])), model or its_model
     live = LiveRun(
         args.device,
         plant=args.plant,
         faults=args.faults,
         realtime=args.clock == "realtime",
-        model=load_model(args.model) if args.model else None,
+        model=model,
         out_root=args.out,
         program=load_program(args.program) if args.program else None,
+        gains=gains,
+        **tclab_kwargs(args),
     )
     try:
         return run_app(

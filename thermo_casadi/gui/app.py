@@ -22,12 +22,11 @@ from matplotlib.figure import Figure
 
 from ..errors import ThermoCasadiError
 from ..safepath import write_atomic
+from .labels import labels_for, now_text
 from .live import GUI_CONTROLLERS, LiveRun
 
 POLL_MS = 200
 WINDOWS_S = ("30", "60", "120", "300", "900")
-#: Unit of the PI's gain kc: the linearizing PI's output is the model input q (V^2).
-KC_UNIT = "V²/°C"
 
 
 class App:
@@ -63,6 +62,8 @@ class App:
         root.columnconfigure(0, weight=1)
         root.rowconfigure(0, weight=1)
         self.window_var = tk.StringVar(value=str(int(window_s)))
+        #: Names and units from the board's channels (the DAQ board's: the window's words as before).
+        self.labels = labels_for(live.channels)
         self._build_plot()
         self._build_panel()
         self.status_var = tk.StringVar(value="idle")
@@ -90,16 +91,17 @@ class App:
         self.figure = Figure(figsize=(8, 6), layout="constrained")
         self.ax_t, self.ax_v = self.figure.subplots(2, 1, sharex=True)
         (self.line_sp,) = self.ax_t.plot([], [], color="tab:orange", lw=1.2, label="set point")
-        (self.line_t,) = self.ax_t.plot([], [], color="tab:blue", lw=1.0, label="temperature")
+        lab = self.labels
+        (self.line_t,) = self.ax_t.plot([], [], color="tab:blue", lw=1.0, label=lab.output)
         (self.line_v,) = self.ax_v.plot(
-            [], [], color="tab:red", lw=1.0, drawstyle="steps-post", label="heater voltage v"
+            [], [], color="tab:red", lw=1.0, drawstyle="steps-post", label=lab.input
         )
         self.ax_q = self.ax_v.twinx()
         (self.line_q,) = self.ax_q.plot([], [], color="tab:gray", lw=0.8, alpha=0.7, label="q (model input)")
         self.ax_t.set_ylabel("temperature (°C)")
         self.ax_t.set_title("temperature and set point")
-        self.ax_v.set_ylabel("voltage (V)")
-        self.ax_q.set_ylabel("q (V²)")
+        self.ax_v.set_ylabel(lab.input_axis)
+        self.ax_q.set_ylabel(lab.q_axis)
         self.ax_v.set_xlabel("time (s)")
         self.ax_v.set_title("controller output")
         for ax in (self.ax_t, self.ax_v):
@@ -128,11 +130,12 @@ class App:
         self.fan_var = tk.StringVar(value="auto")
         fan = ttk.Frame(run)
         fan.grid(row=2, column=0, columnspan=2, sticky="w")
-        ttk.Label(fan, text="Fan:").pack(side="left")
-        for text, value in (("auto", "auto"), ("on", "on"), ("off", "off")):
-            ttk.Radiobutton(fan, text=text, value=value, variable=self.fan_var, command=self.on_fan).pack(
-                side="left"
-            )
+        if self.live.channels.fan:  # a board without a fan (a TCLab) gets no fan switch
+            ttk.Label(fan, text="Fan:").pack(side="left")
+            for text, value in (("auto", "auto"), ("on", "on"), ("off", "off")):
+                ttk.Radiobutton(fan, text=text, value=value, variable=self.fan_var, command=self.on_fan).pack(
+                    side="left"
+                )
         ttk.Label(run, text="Plot window (s):").grid(row=3, column=0, sticky="w")
         ttk.Combobox(run, values=WINDOWS_S, textvariable=self.window_var, width=6, state="readonly").grid(
             row=3, column=1, sticky="w"
@@ -182,7 +185,7 @@ class App:
             tune, values=GUI_CONTROLLERS, textvariable=self.ctl_var, width=11, state="readonly"
         ).grid(row=0, column=1, sticky="w")
         ttk.Checkbutton(tune, text="anti-windup", variable=self.aw_var).grid(row=0, column=2, sticky="w")
-        ttk.Label(tune, text=f"kc ({KC_UNIT})").grid(row=1, column=0, sticky="w")
+        ttk.Label(tune, text=f"kc ({self.labels.kc_unit})").grid(row=1, column=0, sticky="w")
         ttk.Entry(tune, textvariable=self.kc_var, width=8).grid(row=1, column=1, sticky="w")
         ttk.Label(tune, text="ti (s)").grid(row=2, column=0, sticky="w")
         ttk.Entry(tune, textvariable=self.ti_var, width=8).grid(row=2, column=1, sticky="w")
@@ -379,19 +382,14 @@ class App:
         st = self.live.status()
         latest = st["latest"]
         if latest:
-            hold = st["hold_remaining_s"]
-            self.values_var.set(
-                f"T  {latest['temperature_c']:7.2f} °C\nSP {latest['setpoint_c']:7.2f} °C\n"
-                f"v  {latest['voltage_v']:7.3f} V\nq  {latest['q']:7.3f} V²\nt  {latest['t_s']:7.1f} s\n"
-                f"hold left {'-' if hold is None else f'{hold:.1f} s'}" + ("\nPAUSED" if st["frozen"] else "")
-            )
+            self.values_var.set(now_text(latest, self.labels, st["hold_remaining_s"], st["frozen"]))
         parts = [
             f"board {'connected' if st['connected'] else 'not connected'} ({st['device']})",
             f"state {st['state']}",
             f"controller {st['controller']}",
         ]
         if st["gains"]:
-            parts.append(f"kc {st['gains'][0]:.4g} {KC_UNIT}, ti {st['gains'][1]:.4g} s")
+            parts.append(f"kc {st['gains'][0]:.4g} {self.labels.kc_unit}, ti {st['gains'][1]:.4g} s")
         if st.get("late_ms") is not None:
             parts.append(f"late {st['late_ms']:.2f} ms (worst {st['worst_late_ms']:.1f} ms)")
         elif st.get("jitter_p99_ms") is not None:

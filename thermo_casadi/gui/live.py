@@ -15,6 +15,8 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
+from ..board.devices import device_channels
+from ..channels import Channels
 from ..control.law import Gains, build_controller
 from ..control.presets import preset_options
 from ..errors import ConfigError, ThermoCasadiError
@@ -26,6 +28,7 @@ from ..pcr.sequencer import ProgramSequencer, sequencer_preview
 from ..runtime.controllers import PiController
 from ..runtime.loop import Sample
 from ..runtime.prepare import PreparedController, compile_prepared, paper_tuned_gains, prepare_controller
+from ..runtime.safety import SafetyLimits
 from ..serialize import write_yaml
 from ..session import Session
 from .buffer import LiveBuffer
@@ -124,6 +127,10 @@ class LiveRun:
         Initial schedule (default: hold 55 C).
     plots
         Draw each run's ``report.png`` when it ends (``False``: the rest of the folder only).
+    dt_s, heater2_pct
+        A TCLab only: the sample time (1 s) and heater 2, held (0 %).
+    gains
+        PI gains to start from (a ``gains.json``'s); ``None``: ITSE-tuned on the model.
     """
 
     def __init__(
@@ -137,17 +144,25 @@ class LiveRun:
         out_root: str | Path = "out/gui",
         program: Program | None = None,
         plots: bool = True,
+        dt_s: float | None = None,
+        heater2_pct: float = 0.0,
+        gains: Gains | None = None,
     ) -> None:
         self.device = device
         self.plots = plots
-        self._open_args = {"plant": plant, "faults": faults, "realtime": realtime}
+        self._open_args: dict[str, Any] = {"plant": plant, "faults": faults, "realtime": realtime}
+        if dt_s is not None:  # a TCLab's; the DAQ board refuses them in one line
+            self._open_args["dt_s"] = dt_s
+        if heater2_pct:
+            self._open_args["heater2_pct"] = heater2_pct
+        self._dt_s = dt_s
         self.model = model or default_model()
         self.out_root = Path(out_root)
         self.program = program or default_gui_program()
         self.buffer = LiveBuffer()
         self.session: Session | None = None
         self.sequencer: ProgramSequencer | None = None
-        self.tuning = Tuning()
+        self.tuning = Tuning() if gains is None else Tuning(kc=gains.kc, ti_s=gains.ti_s)
         self._gains: Gains | None = None
         self._compiled: dict[tuple[str, bool], PreparedController] = {}
         self._switch: SwitchableController | None = None
@@ -166,12 +181,22 @@ class LiveRun:
                 self.model = self.model.replace(dt_s=self.session.dt_s)
                 self._gains = None  # tuned for the other sample time
 
+    @property
+    def channels(self) -> Channels:
+        """The board's channels (names, units, sample time): the open board's, else the device's to be."""
+        if self.session is not None:
+            return self.session.channels
+        return device_channels(self.device, self._dt_s)
+
     def gains(self) -> Gains:
         """The PI gains the GUI's PI laws use: the user's, else ITSE-tuned on the model (paper settings).
 
         Tuned once (a fraction of a second) and cached, so the window can show
-        them in its gain fields before the first run.
+        them in its gain fields before the first run; not tuned when the user
+        gave both (``gains=``, a TCLab's ``gains.json``).
         """
+        if self.tuning.kc and self.tuning.ti_s:
+            return Gains(self.tuning.kc, self.tuning.ti_s)
         tuned = self._tuned_gains()
         return Gains(self.tuning.kc or tuned.kc, self.tuning.ti_s or tuned.ti_s)
 
@@ -196,8 +221,10 @@ class LiveRun:
             options = preset_options(name)
             if not anti_windup:
                 options = replace(options, anti_windup="none", name=f"{options.name}_naw")
-            # tuned on the model once; the user's kc / ti are applied by retune
-            ctl = build_controller(self.model, self._tuned_gains(), self.session.v_max_v, options)
+            # tuned on the model once, unless the user gave both gains; the user's are applied by retune
+            given = self.tuning.kc and self.tuning.ti_s
+            base = self.gains() if given else self._tuned_gains()
+            ctl = build_controller(self.model, base, self.session.v_max_v, options)
             workdir = self.out_root / "codegen" / options.name
             self._compiled[key] = compile_prepared(ctl, workdir, name, {"gui": True})
         return self._compiled[key]
@@ -383,10 +410,17 @@ class LiveRun:
             source="GUI schedule",
         )
         # an edited target is checked against the host trip limit like a program's, before it runs
-        program.check_against(self.program.safety)
+        program.check_against(self._safety(program))
         if self.running and self.sequencer is not None:
             self.sequencer.set_steps(program.flatten()[start:])
         self.program = program
+
+    def _safety(self, program: Program | None = None) -> SafetyLimits:
+        """The host limits a run of ``program`` (default: the schedule) gets on this board."""
+        program = program or self.program
+        if self.session is None:
+            return program.safety
+        return self.session.safety_for(program)[0]
 
     def jump_to(self, index: int) -> None:
         """Go to step ``index`` now."""
@@ -439,7 +473,7 @@ class LiveRun:
             "overruns": None,
             "jitter_p99_ms": None,
             "frozen": bool(self.sequencer and self.sequencer.frozen),
-            "trip_above_c": self.program.safety.max_temperature_c,  # the host limit runs use
+            "trip_above_c": self._safety().max_temperature_c,  # the host limit runs use
         }
         if result is not None:
             if result.loop.trip_reason:
