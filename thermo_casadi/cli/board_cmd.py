@@ -54,12 +54,25 @@ def add_tclab_options(parser: argparse.ArgumentParser) -> None:
 
 
 def tclab_kwargs(args: argparse.Namespace) -> dict[str, float]:
-    """``{"dt_s": ..., "heater2_pct": ...}`` from :func:`add_tclab_options`' options, those given."""
+    """``{"dt_s": ..., "heater2_pct": ...}`` from :func:`add_tclab_options`' options, those given.
+
+    Raises
+    ------
+    ConfigError
+        One of them given for a device that is not a TCLab (before anything is opened).
+    """
+    from ..board.tclab_ports import is_tclab_device
+
     out: dict[str, float] = {}
     if getattr(args, "dt", None) is not None:
         out["dt_s"] = float(args.dt)
     if getattr(args, "heater2", 0.0):
         out["heater2_pct"] = float(args.heater2)
+    if out and not is_tclab_device(args.device):
+        raise ConfigError(
+            f"{args.device}: --dt and --heater2 apply to a TCLab (tclab://, tclabsim://); "
+            "the DAQ board has its own sample time and one heater"
+        )
     return out
 
 

@@ -72,8 +72,7 @@ def _experiment(args: argparse.Namespace) -> int:
         return _experiment_on(_open_tclab(args), config, out, args, None)
     emulated = args.device in SHORT_FORMS
     plant = load_sim_config(args.plant) if emulated else None
-    if tclab_kwargs(args):
-        raise ConfigError(f"{args.device}: --dt and --heater2 apply to a TCLab (tclab://, tclabsim://)")
+    tclab_kwargs(args)  # refuses --dt / --heater2 for the DAQ board
     board = open_board(
         args.device,
         plant=plant if emulated else args.plant,  # a plant for a real port is refused there
@@ -122,9 +121,9 @@ def _experiment_on(
             else (config.dt_s if info is not None else channels.dt_s)
         )
         progress = None if args.quiet else (lambda *a: _progress(*a, dt=dt_hint, channels=channels))
+        fan = f", fan {config.fan}" if channels.fan else ""  # a TCLab has none
         print(
-            f"experiment {config.name} ({config.mode}, fan {config.fan}) on {board.device}: "
-            f"{config.duration_s:g} s",
+            f"experiment {config.name} ({config.mode}{fan}) on {board.device}: {config.duration_s:g} s",
             file=sys.stderr,
         )
         result = run_experiment(board, config, progress)

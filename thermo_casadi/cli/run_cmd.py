@@ -102,6 +102,7 @@ def run(args: argparse.Namespace) -> int:
     from ..session import Session
 
     say = functools.partial(print, file=sys.stderr if args.json else sys.stdout)
+    tclab = tclab_kwargs(args)  # a TCLab's options for another board: one line, before anything
     program = load_program(args.program)
     # --max-c overrides the program's limits.max_temperature_c; checked before the board is opened
     safety = None if args.max_c is None else program.safety.replace(max_temperature_c=args.max_c)
@@ -130,7 +131,7 @@ def run(args: argparse.Namespace) -> int:
                 realtime=args.clock == "realtime",
                 calibration=args.calibration,
                 **baudrate_kwargs(args),
-                **tclab_kwargs(args),
+                **tclab,
             ) as session,
         ):
             sessions.append(session)
