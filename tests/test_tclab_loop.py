@@ -139,3 +139,13 @@ def test_channels_round_trip_and_refuse_a_bad_unit() -> None:
     assert (back.input_column, back.logged_columns, back.fan) == ("heater1_pct", ("t2_c",), False)
     with pytest.raises(ConfigError, match=r"channel unit 'furlong': expected one of V, %"):
         Channel("x", "furlong")
+
+
+def test_a_silent_board_ends_the_run_as_lost_with_the_heater_off_unconfirmed(tmp_path: Path) -> None:
+    url = lab_url(tmp_path, "faults: {silent_at_s: 5.0}\n")
+    with open_tclab_loop(url, heater2_pct=30.0, boot_wait_s=0.3, timeout_s=0.1) as board:
+        result, rows, evs = run_loop(tmp_path, board, 50.0, 60)
+    assert result.status == "tripped" and result.trip_reason == "lost_board"
+    assert "the TCLab is silent" in (result.trip_detail or "")
+    assert rows[-1]["record"] == "heater_off_unconfirmed"  # what the host cannot reach it cannot confirm
+    assert {"heater_off_exchange_failed", "heater_off_unconfirmed"} <= {e["event"] for e in evs}

@@ -5,6 +5,10 @@ from __future__ import annotations
 import csv
 import io
 import json
+import signal
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -111,3 +115,27 @@ def test_the_progress_line_shows_the_input_in_its_unit(files: dict[str, Path]) -
     cmd = SetpointCommand(35.0, 35.0, step_name="warm")
     line(Sample(3, 3.0, cmd, 24.5, ControlOutput(42.0), False, None))  # type: ignore[arg-type]
     assert "24.50 C ->  35.0 C |  42.0 % |" in stream.getvalue() and " V " not in stream.getvalue()
+
+
+def test_sigterm_mid_run_ends_it_with_both_heaters_off_and_the_folder_written(
+    tmp_path: Path, files: dict[str, Path]
+) -> None:
+    out = tmp_path / "run"
+    argv = [
+        sys.executable, "-m", "thermo_casadi", "run", str(files["program"]),
+        "--device", lab(tmp_path) + "&clock=realtime", "--controller", f"linear_pi:{files['gains']}",
+        "--heater2", "30", "--out", str(out), "--no-plots",
+    ]  # fmt: skip
+    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    log = out / "log.csv"
+    deadline = time.monotonic() + 120  # a hang guard, not a timing check
+    while time.monotonic() < deadline and (not log.exists() or len(log.read_text().splitlines()) < 4):
+        time.sleep(0.1)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 143, err
+    rows = rows_of(log)
+    assert rows[-1]["record"] == "heater_off"
+    assert float(rows[-1]["heater1_pct"]) == 0.0 and float(rows[-1]["heater2_pct"]) == 0.0
+    assert float(rows[-2]["heater2_pct"]) == 30.0  # it was on until the stop
+    assert json.loads((out / "metrics.json").read_text())["status"] == "interrupted"
