@@ -70,6 +70,7 @@ def test_run_on_the_emulator_takes_names_units_and_sample_time_from_the_board(
     assert run["safety_limits"]["max_temperature_c"] == 70.0
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["status"] == "completed" and metrics["run"]["samples"] == len(control)
+    assert metrics["input"] == {"column": "heater1_pct", "name": "heater1", "unit": "%"}
     assert (out / "report.png").stat().st_size > 10_000
     assert rows[-1]["record"] == "heater_off" and float(rows[-1]["heater2_pct"]) == 0.0
 

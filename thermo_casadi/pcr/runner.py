@@ -41,7 +41,7 @@ from .limits_basis import LimitsBasis, model_basis
 from .metrics import run_metrics
 from .program import Program, program_to_dict
 from .report import plot_run
-from .runlog import control_samples, read_run_log
+from .runlog import control_samples, input_column, input_label, read_run_log
 from .sequencer import ProgramSequencer, sequencer_preview
 
 
@@ -268,6 +268,10 @@ def write_run_outputs(
     if basis is not None:
         add_limit_ratios(metrics, basis, log)
     metrics["status"] = result.status
+    column = input_column(log)
+    name, unit = input_label(column)
+    # what the input figures (heater_v2_s, report.png's lower panels) are in: V, or a TCLab's %
+    metrics["input"] = {"column": column, "name": name, "unit": unit}
     metrics["trip"] = (
         {"reason": result.trip_reason, "detail": result.trip_detail} if result.trip_reason else None
     )
