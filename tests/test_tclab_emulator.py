@@ -104,13 +104,14 @@ def test_heating_at_q1_100_reaches_the_energy_balances_steady_state() -> None:
     fw = firmware()
     ask(fw, "Q1 100")
     assert fw.plant.heater_c[0] == pytest.approx(23.0)
-    fw.advance(2.0)  # the first seconds: dH1/dt = alpha1 * 100 / (m cp) = 1 W / 2 J/K = 0.5 K/s
-    assert fw.plant.heater_c[0] - 23.0 == pytest.approx(1.0, rel=0.05)
-    assert fw.plant.sensor_c[0] - 23.0 < 0.1  # the TMP36 lags its heater (tau 20 s)
+    fw.advance(2.0)  # the first seconds: dH1/dt = alpha1 * 100 / (m cp) (1.93 W / 3.9 J/K, about 0.5 K/s)
+    slope = QUIET.alpha1_w_per_pct * 100.0 / (QUIET.mass_kg * QUIET.cp_j_per_kgk)
+    assert fw.plant.heater_c[0] - 23.0 == pytest.approx(2.0 * slope, rel=0.05)
+    assert fw.plant.sensor_c[0] - 23.0 < 0.1  # the TMP36 lags its heater (tau 30 s)
     for _ in range(1800):  # lock-step: each Q1 command is one 1 s sample
         ask(fw, "Q1 100")
-    h1, h2 = steady_state(QUIET, 1.0, 0.0)
-    assert 60.0 < h1 < 85.0  # Hedengren's course: about 70-80 C at Q1 = 100 % (docs/tclab.md)
+    h1, h2 = steady_state(QUIET, 100.0 * QUIET.alpha1_w_per_pct, 0.0)
+    assert 75.0 < h1 < 95.0  # the measured records' gain, about 0.6-0.85 C per % (docs/tclab.md)
     assert fw.plant.heater_c[0] == pytest.approx(h1, abs=0.3)
     assert fw.plant.heater_c[1] == pytest.approx(h2, abs=0.3)  # heater 2 warms through the coupling
     assert h2 > 25.0
@@ -119,12 +120,13 @@ def test_heating_at_q1_100_reaches_the_energy_balances_steady_state() -> None:
 
 def test_pwm_limit_scales_the_power() -> None:
     plant = TCLabPlant(QUIET)
-    assert plant.power_w(200, 0) == pytest.approx((1.0, 0.0))
-    assert plant.power_w(0, 100) == pytest.approx((0.0, 0.75))
+    a1, a2 = QUIET.alpha1_w_per_pct, QUIET.alpha2_w_per_pct
+    assert plant.power_w(200, 0) == pytest.approx((100.0 * a1, 0.0))  # the default limits: alpha * 100 %
+    assert plant.power_w(0, 100) == pytest.approx((0.0, 100.0 * a2))
     fw = firmware()
     ask(fw, "P1 100")
     ask(fw, "Q1 100")
-    assert fw.pwm() == (100, 0) and plant.power_w(*fw.pwm())[0] == pytest.approx(0.5)
+    assert fw.pwm() == (100, 0) and plant.power_w(*fw.pwm())[0] == pytest.approx(50.0 * a1)  # half the duty
 
 
 def test_the_realtime_clock_follows_the_wall_clock() -> None:
