@@ -24,6 +24,7 @@ TUNE_KEYS = (
     "start",
     "sweep_tau_s",
     "sweep_horizon_s",
+    "reference_tau_s",
 )
 #: The paper's result for model 4, tau 0.2 s, dt 0.055 s (shown on the horizon plot).
 PAPER_GAINS = (0.2107, 0.2242)
@@ -116,6 +117,8 @@ def _options(args: argparse.Namespace) -> tuple[HammersteinModel, Path | None, T
     for name, listed in sweeps.items():
         if listed is not None and (not listed or min(listed) <= 0):
             raise ConfigError(f"sweep of {name} = {listed!r}: expected a list of numbers > 0")
+    if reader.has("reference_tau_s"):  # not tuned: written into gains.json for the law built from it
+        sweeps["reference_tau_s"] = reader.number("reference_tau_s", minimum=0, exclusive_minimum=True)
     return model, model_path, TuneOptions(**fields), sweeps
 
 
@@ -146,7 +149,10 @@ def run(args: argparse.Namespace) -> int:
     result = tune_itse(model, options)
     out: Path = args.out
     model_entry = {"path": str(model_path) if model_path else None, **model.to_dict()}
-    write_json(out / "gains.json", result.to_dict(model=model_entry))
+    gains = result.to_dict(model=model_entry)
+    if sweeps.get("reference_tau_s") is not None:
+        gains["reference_tau_s"] = sweeps["reference_tau_s"]
+    write_json(out / "gains.json", gains)
     plot_tuning(model, result, out / "gains.png")
     m = loop_margins(model, result.kc, result.ti_s, options.dt_s, options.discretisation)
     print(

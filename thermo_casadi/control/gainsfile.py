@@ -18,7 +18,7 @@ def read_gains_json(path: str | Path) -> tuple[dict[str, Any], HammersteinModel 
     Raises
     ------
     ConfigError
-        Missing or unreadable file, ``kc``/``ti_s`` not positive numbers, an
+        Missing or unreadable file, ``kc``/``ti_s`` (or ``reference_tau_s``) not positive numbers, an
         unknown ``discretisation``, or a bad embedded model (naming file and key).
     """
     path = Path(path)
@@ -32,6 +32,8 @@ def read_gains_json(path: str | Path) -> tuple[dict[str, Any], HammersteinModel 
         raise ConfigError(f"{path}: expected a JSON object with kc and ti_s")
     for key in ("kc", "ti_s"):
         check_number(data.get(key), f"{path}: {key}", minimum=0, exclusive_minimum=True)
+    if "reference_tau_s" in data:
+        check_number(data["reference_tau_s"], f"{path}: reference_tau_s", minimum=0, exclusive_minimum=True)
     disc = data.get("discretisation", "before")
     if disc not in DISCRETISATIONS:
         raise ConfigError(f"{path}: discretisation = {disc!r}: expected one of {', '.join(DISCRETISATIONS)}")

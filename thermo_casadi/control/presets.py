@@ -115,8 +115,9 @@ def law_from_gains(
     model
         The model the law uses.
     gains
-        The gains mapping; its ``discretisation`` (how they were tuned) is used
-        unless ``overrides`` gives one.
+        The gains mapping; its ``discretisation`` (how they were tuned) and
+        ``reference_tau_s`` (the reference filter they are meant with, when
+        the tune config named one) are used unless ``overrides`` gives them.
     v_max_v
         Heater limit in V.
     **overrides
@@ -126,6 +127,8 @@ def law_from_gains(
     -------
     ControlLaw
     """
-    if "discretisation" in gains and "discretisation" not in overrides:
-        overrides = {**overrides, "discretisation": gains["discretisation"]}
+    # what the gains were tuned with travels with them (a TCLab's reference is minutes, a chip's 0.1 s)
+    for key in ("discretisation", "reference_tau_s"):
+        if key in gains and key not in overrides:
+            overrides = {**overrides, key: gains[key]}
     return build_named(preset, model, Gains(float(gains["kc"]), float(gains["ti_s"])), v_max_v, **overrides)
