@@ -26,6 +26,7 @@ import serial
 
 from ..errors import BoardError, BoardProtocolError, BoardTimeout, ConfigError, SafetyTrip
 from .portlock import PortLock
+from .tclab_plant import TCLabParams
 from .tclab_ports import resolve_tclab_device
 from .tclab_safety import TCLabLimits, TCLabSafety
 from .urlhandler import register as _register_url_handlers
@@ -298,6 +299,7 @@ def open_tclab(
     boot_wait_s: float = BOOT_WAIT_S,
     limits: TCLabLimits | None = None,
     dt_s: float = 1.0,
+    plant: TCLabParams | None = None,
 ) -> TCLabBoard:
     """Open a TCLab, wait out its reset, identify it and switch its heaters off.
 
@@ -313,6 +315,9 @@ def open_tclab(
         The host's safety limits (default trip 70 C).
     dt_s
         The sample time, s (at least 0.5).
+    plant
+        ``tclabsim://`` only: the emulated unit's numbers (instead of the URL's ``plant=`` file),
+        e.g. one unit of a spread (:mod:`thermo_casadi.robustness.tclab_spread`).
 
     Returns
     -------
@@ -329,6 +334,10 @@ def open_tclab(
         port = serial.serial_for_url(url, baudrate=BAUDRATE, timeout=timeout_s, do_not_open=True)
     except (serial.SerialException, OSError, ValueError) as exc:
         raise BoardError(f"{device}: cannot open serial port: {exc}") from exc
+    if plant is not None:
+        if not hasattr(port, "configure_emulation"):
+            raise BoardError(f"{device}: a plant applies to the emulator only (tclabsim://), not to a board")
+        port.configure_emulation(plant=plant)
     lock = None
     if os.path.exists(port.port or ""):  # a device node: one program at a time
         lock = PortLock(port.port).acquire()

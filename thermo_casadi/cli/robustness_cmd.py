@@ -118,7 +118,10 @@ def run(args: argparse.Namespace) -> int:
         load_spread,
     )
     from ..robustness.study import StudySettings, run_study
+    from ..robustness.tclab_spread import is_tclab_spread, run_tclab_study
 
+    if args.spread is not None and is_tclab_spread(args.spread):  # units of a TCLab: their own loop
+        return run_tclab_study(args)
     if args.spread is None and args.from_identification is None:
         raise ConfigError("robustness: give --spread FILE and / or --from-identification result.json")
     if args.fit and not args.from_identification:

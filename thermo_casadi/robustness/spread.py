@@ -124,23 +124,50 @@ def spread_from_reader(reader: ConfigReader, base: SimConfig | None = None) -> S
     allowed = COMMON_PARAMETERS + (
         tuple(base.model.structure.param_names) if base.model is not None else NETWORK_PARAMETERS
     )
+    return SpreadSpec(base, read_spreads(reader, allowed, default), str(reader.source or ""))
+
+
+def read_spreads(
+    reader: ConfigReader,
+    allowed: tuple[str, ...],
+    default: str,
+    factors: tuple[str, ...] = ("time_scale", "gain"),
+) -> tuple[Spread, ...]:
+    """The ``parameters:`` entries of a spread mapping (none without the key).
+
+    Parameters
+    ----------
+    reader
+        The spread file's top level.
+    allowed
+        The parameter names the base plant has.
+    default
+        The file's ``distribution``.
+    factors
+        Parameters whose relative spread must stay below 1 (a factor that must stay > 0).
+
+    Returns
+    -------
+    tuple of Spread
+    """
+    if not reader.has("parameters"):
+        return ()
+    params = reader.section("parameters")
+    params.check_keys(allowed)
     spreads = []
-    params = reader.section("parameters") if reader.has("parameters") else None
-    if params is not None:
-        params.check_keys(allowed)
-        for name in params.data:
-            entry = params.section(name)
-            entry.check_keys(ENTRY_KEYS)
-            if entry.has("relative") == entry.has("absolute"):
-                raise entry.error(name, entry.data, "exactly one of 'relative' or 'absolute'")
-            key = "relative" if entry.has("relative") else "absolute"
-            size = entry.number(key, minimum=0.0)
-            if key == "relative" and size >= 1.0 and name in ("time_scale", "gain"):
-                raise entry.error(key, size, "a relative spread below 1 (a factor must stay > 0)")
-            spreads.append(
-                Spread(name, size, key == "relative", entry.choice("distribution", DISTRIBUTIONS, default))
-            )
-    return SpreadSpec(base, tuple(spreads), str(reader.source or ""))
+    for name in params.data:
+        entry = params.section(name)
+        entry.check_keys(ENTRY_KEYS)
+        if entry.has("relative") == entry.has("absolute"):
+            raise entry.error(name, entry.data, "exactly one of 'relative' or 'absolute'")
+        key = "relative" if entry.has("relative") else "absolute"
+        size = entry.number(key, minimum=0.0)
+        if key == "relative" and size >= 1.0 and name in factors:
+            raise entry.error(key, size, "a relative spread below 1 (a factor must stay > 0)")
+        spreads.append(
+            Spread(name, size, key == "relative", entry.choice("distribution", DISTRIBUTIONS, default))
+        )
+    return tuple(spreads)
 
 
 def load_spread(path: str | Path, base: SimConfig | None = None) -> SpreadSpec:
