@@ -105,3 +105,16 @@ def test_robustness_command_runs_a_tclab_spread(tmp_path):
         assert set(unit) >= {"parameters", "overshoot_c", "hold_error_c", "in_spec", "settled"}
     assert result["fraction_in_spec"] == sum(u["in_spec"] for u in result["units"]) / 2
     assert "in spec:" in (tmp_path / "summary.txt").read_text()
+
+
+def test_the_room_read_at_rest_keeps_a_warm_unit_from_overshooting():
+    """26 C room: the model's 23.3 C makes the first step overshoot; T1 read at rest as the room does not."""
+    law, _ = resolve_tclab_law(None)
+    program = load_program(PROGRAM)
+    spec = Spec(**dict(program.spec))
+    warm = TCLabParams(ambient_c=26.0)
+    model_room = unit_figures(warm, law, program, spec, ambient_from_rest=False)
+    read_room = unit_figures(warm, law, program, spec)
+    assert model_room["steps"][0]["overshoot_c"] > 0.5
+    assert read_room["steps"][0]["overshoot_c"] < model_room["steps"][0]["overshoot_c"] - 0.2
+    assert read_room["in_spec"]

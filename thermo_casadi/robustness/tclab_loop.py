@@ -24,6 +24,7 @@ import numpy as np
 
 from ..board.tclab_board import TCLabBoard
 from ..control.law import ControlLaw
+from ..errors import ConfigError
 from ..pcr.metrics import transition_metrics
 from ..pcr.program import Program
 
@@ -79,6 +80,7 @@ def run_program(
     *,
     heater2_pct: float = 0.0,
     max_approach_s: float = MAX_APPROACH_S,
+    ambient_from_rest: bool = False,
 ) -> TCLabRun:
     """Run ``program`` on ``lab`` with ``law`` (its sample time: ``lab.dt_s``).
 
@@ -94,6 +96,9 @@ def run_program(
         Heater 2, held.
     max_approach_s
         A step that has not reached its band after this long ends anyway (and counts as not settled).
+    ambient_from_rest
+        Replace the law's ``ambient_c`` (the model's room) by T1 read at rest before the first
+        command, as a TCLab user reads the room before heating (the law needs ``parameters: passed``).
 
     Returns
     -------
@@ -106,7 +111,15 @@ def run_program(
     y_log: list[float] = []
     u_log: list[float] = []
     y = lab.sample(0.0, heater2_pct).t1_c
-    state = law.initial_state(steps[0].temperature_c, y)
+    params = law.params
+    if ambient_from_rest:
+        if not params.size:
+            raise ConfigError(
+                f"controller {law.name!r}: its numbers are baked in; ambient_from_rest needs passed"
+            )
+        params = params.copy()
+        params[law.param_names.index("ambient_c")] = y
+    state = law.initial_state(steps[0].temperature_c, y, params)
     k = 0
     bounds: list[tuple[int, float, float, int]] = []  # first sample, from, to, samples to the band
     prev_target = y
@@ -118,7 +131,7 @@ def run_program(
                 break
             if inside_at is not None and (k - inside_at) * dt >= step.hold_s:
                 break
-            u, state, _ = law(step.temperature_c, y, state)
+            u, state, _ = law(step.temperature_c, y, state, params)
             u = min(max(u, 0.0), HEATER_MAX_PCT)
             y = lab.sample(u, heater2_pct).t1_c
             t_log.append(k * dt)

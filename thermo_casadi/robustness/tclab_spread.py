@@ -21,7 +21,10 @@ A unit is **in spec** when every step settled into its band for good, the
 worst overshoot is at most ``spec.max_overshoot_c`` and ``|T1 - target|``
 from ``spec.hold_after_s`` after each hold started (T1 first inside the
 band; not after the step started, as on a chip) is at most
-``spec.max_hold_error_c``. Draws the plant file refuses (a negative mass,
+``spec.max_hold_error_c``. Each unit's law takes the room from T1 read at
+rest before the first command (``run_program(ambient_from_rest=True)``):
+the model's identified 23.3 C would make a unit in a 26 C room overshoot
+its first step. Draws the plant file refuses (a negative mass,
 an emissivity above 1) are counted and not run.
 
 ``thermo-casadi robustness --spread FILE`` comes here when FILE's plant is
@@ -145,7 +148,9 @@ def draw_units(spread: TCLabSpread, n: int, seed: int) -> tuple[list[TCLabParams
     return units, rejected
 
 
-def unit_figures(params: TCLabParams, law: ControlLaw, program: Program, spec: Spec) -> dict[str, Any]:
+def unit_figures(
+    params: TCLabParams, law: ControlLaw, program: Program, spec: Spec, *, ambient_from_rest: bool = True
+) -> dict[str, Any]:
     """Run ``program`` on one emulated unit and judge it.
 
     Parameters
@@ -158,6 +163,8 @@ def unit_figures(params: TCLabParams, law: ControlLaw, program: Program, spec: S
         The set points and holds.
     spec
         What the unit must meet (see the module docstring).
+    ambient_from_rest
+        The law's room is the unit's T1 at rest before heating (default), not the model's.
 
     Returns
     -------
@@ -166,7 +173,7 @@ def unit_figures(params: TCLabParams, law: ControlLaw, program: Program, spec: S
         ``in_spec`` and one row per step.
     """
     with open_tclab("tclabsim://?boot_s=0", boot_wait_s=0.0, plant=params.replace(boot_s=0.0)) as lab:
-        run = run_program(lab, law, program)
+        run = run_program(lab, law, program, ambient_from_rest=ambient_from_rest)
     steps = [
         {
             "to_c": s["to_c"],
