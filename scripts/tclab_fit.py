@@ -1,10 +1,12 @@
 """Fit a few TCLab plant parameters to measured records (how configs/plants/tclab.yaml's defaults were found).
 
-Least squares on T1 over the training records, with our energy balance
-replayed as ``scripts/tclab_fidelity.py`` does; each record's residuals are
-divided by ``TCLabModel``'s RMSE on it and by the square root of its row
-count, so that every record counts alike, relative to the model the
-emulator is compared with. The parameters are fitted on a log scale from
+Least squares on T1 and (weighted by ``--t2-weight``) T2 over the training
+records, with our energy balance replayed as ``scripts/tclab_fidelity.py``
+does; each record's residuals are divided by ``TCLabModel``'s T1 RMSE on it
+and by the square root of its row count, so that every record counts alike,
+relative to the model the emulator is compared with. Heater 2's power per
+% is tied to heater 1's: the same circuit at the sketch's PWM limit
+``P2 = 100`` of ``P1 = 200``, half the power at 100 %. The parameters are fitted on a log scale from
 the built-in defaults (three starts, the best kept), then every record
 (training and held-out) is scored.
 
@@ -26,27 +28,41 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from thermo_casadi.board.tclab_plant import TCLabParams
-from thermo_casadi.board.tclab_replay import load_record, replay_ours, replay_tclab_model, score
+from thermo_casadi.board.tclab_replay import (
+    load_record,
+    replay_ours,
+    replay_ours_both,
+    replay_tclab_model,
+    score,
+)
 
 RECORDS = Path(__file__).resolve().parent.parent / "tests" / "data" / "tclab"
 KEYS = ("alpha1_w_per_pct", "coupling_area_m2", "mass_kg", "tau_sensor_s")
 
 
-def fit(train: list[str], keys: tuple[str, ...], base: TCLabParams) -> TCLabParams:
-    """The parameters ``keys`` that best fit T1 of the records ``train`` (the rest from ``base``)."""
+def fit(train: list[str], keys: tuple[str, ...], base: TCLabParams, t2_weight: float = 0.5) -> TCLabParams:
+    """The parameters ``keys`` that best fit T1 (and T2, weighted) of the records ``train``.
+
+    The rest come from ``base``; heater 2's ``alpha2`` follows ``alpha1`` times ``pwm_ref2 / pwm_ref1``
+    (the same heater circuit at half the sketch's PWM limit), unless it is one of ``keys``.
+    """
     records = {p.stem: load_record(p) for p in sorted(RECORDS.glob("*.csv"))}
     scale = {n: score(replay_tclab_model(records[n]), records[n].t1).rmse_c for n in train}
     x0 = np.array([getattr(base, k) for k in keys])
 
     def params(x: np.ndarray) -> TCLabParams:
-        return base.replace(**{k: float(v) for k, v in zip(keys, x0 * np.exp(x), strict=True)})
+        p = base.replace(**{k: float(v) for k, v in zip(keys, x0 * np.exp(x), strict=True)})
+        if "alpha2_w_per_pct" not in keys:
+            p = p.replace(alpha2_w_per_pct=p.alpha1_w_per_pct * p.pwm_ref2 / p.pwm_ref1)
+        return p
 
     def residuals(x: np.ndarray) -> np.ndarray:
         p = params(x)
         parts = []
         for n in train:
-            err = np.array(replay_ours(records[n], p)) - np.array(records[n].t1)
-            parts.append(err / scale[n] / np.sqrt(err.size))
+            t1, t2 = replay_ours_both(records[n], p)
+            err1, err2 = np.array(t1) - np.array(records[n].t1), np.array(t2) - np.array(records[n].t2)
+            parts += [err1 / scale[n] / np.sqrt(err1.size), t2_weight * err2 / scale[n] / np.sqrt(err2.size)]
         return np.concatenate(parts)
 
     # two starts far from the course's 2 cm^2 of coupling: a local minimum sits near zero coupling
@@ -62,6 +78,7 @@ def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--train", default="", help="comma-separated record names (default: all)")
     ap.add_argument("--keys", default=",".join(KEYS), help="comma-separated TCLabParams fields to fit")
+    ap.add_argument("--t2-weight", type=float, default=0.5, help="weight of T2's residuals (default 0.5)")
     args = ap.parse_args(argv)
     names = [p.stem for p in sorted(RECORDS.glob("*.csv"))]
     train = [n for n in args.train.split(",") if n] or names
@@ -74,10 +91,10 @@ def main(argv: list[str] | None = None) -> None:
         mass_kg=0.004,
         tau_sensor_s=20.0,
     )
-    p = fit(train, keys, course)
+    p = fit(train, keys, course, args.t2_weight)
     out: dict[str, object] = {
         "train": train,
-        "fitted": {k: round(getattr(p, k), 6) for k in keys},
+        "fitted": {k: round(getattr(p, k), 6) for k in (*keys, "alpha2_w_per_pct")},
         "records": {},
     }
     for n in names:

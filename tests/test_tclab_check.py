@@ -26,7 +26,7 @@ def test_the_check_reports_the_board_and_heats_t1() -> None:
     assert lines[0].startswith(f"tclab-check: {URL}: TCLab firmware 2.0.1 (Arduino Uno); T1 ")
     assert lines[-1].startswith("tclab-check: T1 ") and lines[-1].endswith(" s at Q1 100 %")
     t_start, t_end = (float(x) for x in lines[-1].split("T1 ")[1].split(" C in")[0].split(" -> "))
-    assert t_end > t_start  # 9 s of plant time at 1.9 W: the heater's 0.5 K/s reaches the sensor, lagged
+    assert t_end > t_start  # 9 s of plant time at 1.96 W: the heater's 0.45 K/s reaches the sensor, lagged
     assert "heaters off: Q1 0, Q2 0, X sent (emulator: Q1 0 %, Q2 0 %)" in err
 
 

@@ -45,7 +45,7 @@ def test_default_controller_holds_each_set_point_on_the_emulator():
     for step in run.steps:
         assert step["settle_s"] < 600.0
         assert step["hold"]["max_abs_error_c"] <= 0.5
-    assert run.late_error_c(after_s=0.0) <= 0.5
+    assert run.late_error_c(after_s=120.0) <= 0.5  # the program's spec: from 2 min into each hold
     assert run.worst_overshoot_c <= 1.0
     heater = run.log["heater_pct"]
     assert heater.min() >= 0.0 and heater.max() <= 100.0

@@ -104,10 +104,10 @@ def test_heating_at_q1_100_reaches_the_energy_balances_steady_state() -> None:
     fw = firmware()
     ask(fw, "Q1 100")
     assert fw.plant.heater_c[0] == pytest.approx(23.0)
-    fw.advance(2.0)  # the first seconds: dH1/dt = alpha1 * 100 / (m cp) (1.93 W / 3.9 J/K, about 0.5 K/s)
+    fw.advance(2.0)  # the first seconds: dH1/dt = alpha1 * 100 / (m cp) (1.96 W / 4.4 J/K, about 0.45 K/s)
     slope = QUIET.alpha1_w_per_pct * 100.0 / (QUIET.mass_kg * QUIET.cp_j_per_kgk)
     assert fw.plant.heater_c[0] - 23.0 == pytest.approx(2.0 * slope, rel=0.05)
-    assert fw.plant.sensor_c[0] - 23.0 < 0.1  # the TMP36 lags its heater (tau 30 s)
+    assert fw.plant.sensor_c[0] - 23.0 < 0.1  # the TMP36 lags its heater (tau 27 s)
     for _ in range(1800):  # lock-step: each Q1 command is one 1 s sample
         ask(fw, "Q1 100")
     h1, h2 = steady_state(QUIET, 100.0 * QUIET.alpha1_w_per_pct, 0.0)
@@ -136,7 +136,8 @@ def test_the_realtime_clock_follows_the_wall_clock() -> None:
     clock[0] += 10.0
     ask(fw, "R1")  # no sample command: time passes all the same
     assert fw.time_s == pytest.approx(10.0)
-    assert fw.plant.heater_c[0] - 23.0 == pytest.approx(5.0, rel=0.1)
+    slope = QUIET.alpha1_w_per_pct * 100.0 / (QUIET.mass_kg * QUIET.cp_j_per_kgk)  # K/s at the start
+    assert fw.plant.heater_c[0] - 23.0 == pytest.approx(10.0 * slope, rel=0.1)
 
 
 def test_faults_stuck_sensor_detached_heater_silent_board() -> None:
@@ -223,6 +224,7 @@ def test_the_realtime_pty_board_heats_with_the_wall_clock() -> None:
         with sim.lock:
             elapsed, heater = sim.firmware.time_s, sim.firmware.plant.heater_c[0]
         assert elapsed == pytest.approx(time.monotonic() - start, abs=0.5)
-        assert heater - 23.0 == pytest.approx(0.5 * elapsed, rel=0.15)  # 1 W on 2 J/K
+        slope = QUIET.alpha1_w_per_pct * 100.0 / (QUIET.mass_kg * QUIET.cp_j_per_kgk)  # 1.96 W on 4.4 J/K
+        assert heater - 23.0 == pytest.approx(slope * elapsed, rel=0.15)
     finally:
         port.close()

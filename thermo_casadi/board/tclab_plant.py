@@ -29,7 +29,7 @@ from ..config import ConfigReader
 
 #: Stefan-Boltzmann constant, W/(m^2 K^4).
 SIGMA = 5.67e-8
-#: Largest RK4 sub-step, s (the fastest time constant, the sensor's, is ~30 s).
+#: Largest RK4 sub-step, s (the fastest time constant, the sensor's, is ~27 s).
 MAX_STEP_S = 0.5
 KELVIN = 273.15
 #: The plant-file kind of a TCLab.
@@ -87,7 +87,7 @@ def faults_from_reader(reader: ConfigReader) -> TCLabFaults:
 
 @dataclass(frozen=True)
 class TCLabParams:
-    """The numbers of one TCLab (defaults: the course model, four numbers fitted to measured records; docs/tclab.md).
+    """The numbers of one TCLab (defaults: the course model, four fitted to measured records; docs/tclab.md).
 
     Parameters
     ----------
@@ -130,15 +130,15 @@ class TCLabParams:
     ambient_c: float = 23.0
     u_w_per_m2k: float = 10.0
     area_m2: float = 1.2e-3
-    coupling_area_m2: float = 1.08e-3
-    mass_kg: float = 0.0078
+    coupling_area_m2: float = 1.10e-3
+    mass_kg: float = 0.0088
     cp_j_per_kgk: float = 500.0
     emissivity: float = 0.9
-    alpha1_w_per_pct: float = 0.0193
-    alpha2_w_per_pct: float = 0.0145
+    alpha1_w_per_pct: float = 0.0196
+    alpha2_w_per_pct: float = 0.0098
     pwm_ref1: float = 200.0
     pwm_ref2: float = 100.0
-    tau_sensor_s: float = 30.0
+    tau_sensor_s: float = 27.0
     noise_std_c: float = 0.04
     seed: int = 0
     dt_s: float = 1.0
