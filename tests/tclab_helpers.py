@@ -1,22 +1,20 @@
-"""What the TCLab workflow tests share: the emulator's URL, the CLI, a small model and its gains."""
+"""What the TCLab workflow tests share: the emulator's URL, the CLI, the shipped model and its gains."""
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 import urllib.parse
 from pathlib import Path
 
-#: A first-order TCLab (T1 per % of heater 1: 0.44 C, tau 130 s) and PI gains ITSE-tuned on it
-#: (``thermo-casadi tune --model it --tau 60 --horizon 600``): the tests' own, s4-24b ships the real ones.
-MODEL = {
-    "name": "tclab_first_order",
-    "structure": {"n": 1, "m": 1, "input": "v", "zero": False},
-    "params": {"a1": 0.0077, "b1": 0.0034},
-    "ambient_c": 23.0,
-    "dt_s": 1.0,
-}
-GAINS = {"kc": 2.39, "ti_s": 73.9, "dt_s": 1.0, "model": MODEL}
+REPO = Path(__file__).resolve().parents[1]
+
+#: The shipped TCLab default controller (``configs/tune/tclab_gains.json``: ITSE-tuned on the model
+#: identified from the default emulator) and its model, as a test writes them into its own folder.
+GAINS = json.loads((REPO / "configs" / "tune" / "tclab_gains.json").read_text())
+MODEL = {k: v for k, v in GAINS["model"].items() if k != "path"}  # the path is relative to configs/tune
+GAINS["model"] = MODEL
 
 
 def lab(tmp_path: Path, faults: str = "") -> str:

@@ -9,13 +9,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from tclab_helpers import cli, lab
+from tclab_helpers import REPO, cli, lab
 
 from thermo_casadi.dataset import read_dataset
 from thermo_casadi.errors import ConfigError
 from thermo_casadi.model import load_model
 
 STEP = "name: lab_step\nduration_s: 200\ninput: {kind: step, v0_pct: 0, v1_pct: 60, at_s: 10}\n"
+#: The DC gain (C per %) of the model shipped for the default emulator (configs/models/tclab_heater1.yaml).
+MODEL_GAIN = load_model(REPO / "configs" / "models" / "tclab_heater1.yaml").dc_gain()
 PRBS = (
     "name: lab_prbs\nduration_s: 1200\ninput: {kind: prbs, low_pct: 20, high_pct: 70, bit_s: 60, order: 7}\n"
 )
@@ -66,8 +68,8 @@ def test_experiment_then_identify_gives_a_model_in_heater_percent(tmp_path: Path
     assert "units: input %, output C, time s" in r.stdout
     model = load_model(out / "models" / "lab.yaml")
     assert model.input_channel == {"column": "heater1_pct", "unit": "%"}
-    # the emulator's T1 at 100 % settles 43.9 C above the ambient (docs/tclab.md): 0.44 C per %
-    assert model.dc_gain() == pytest.approx(0.44, rel=0.15)
+    # the same emulator's gain as the shipped model identified on an hour of its steps (docs/tclab.md)
+    assert model.dc_gain() == pytest.approx(MODEL_GAIN, rel=0.15)
     shown = cli("model", "show", str(out / "models" / "lab.yaml"))
     assert "input      heater1_pct (%)" in shown.stdout and " C/% (of q)" in shown.stdout, shown.stdout
 

@@ -77,8 +77,12 @@ def test_run_on_the_emulator_takes_names_units_and_sample_time_from_the_board(
 
 def test_a_stuck_t1_trips_the_run_with_the_reading_in_the_log(tmp_path: Path, files: dict[str, Path]) -> None:
     out = tmp_path / "run"
+    # a set point far above the frozen reading: the integral moves heater 1 by more than the stuck
+    # check's 20 % within its 60 s (with T1 frozen, only the PI's integral moves the heater)
+    program = tmp_path / "far.yaml"
+    program.write_text(PROGRAM.replace("temperature_c: 35", "temperature_c: 60"))
     r = cli(
-        "run", str(files["program"]), "--device", lab(tmp_path, "{stuck_sensor_at_s: 0.0}"),
+        "run", str(program), "--device", lab(tmp_path, "{stuck_sensor_at_s: 0.0}"),
         "--controller", f"linear_pi:{files['gains']}", "--out", str(out), "--no-plots",
     )  # fmt: skip
     assert r.returncode == 3, r.stderr
