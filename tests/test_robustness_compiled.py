@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import random
 import stat
 from pathlib import Path
 
@@ -194,3 +195,39 @@ def test_a_local_cluster_finds_the_loop_built(tmp_path, monkeypatch):
     _build_loop_here(tasks)
     built = list((tmp_path / "thermo_casadi" / "batch").glob("*-libbatch.so"))
     assert built == [compiled.batch_library(build_from_recipe(recipe))]
+
+
+def test_chips_generators_are_seeded_in_c_as_python_seeds_them():
+    """All chips' Mersenne Twisters seeded at once in C: ``random.Random(seed)``'s state, its uniforms.
+
+    Integer arithmetic only (the doubles are 53-bit integers / 2**53), so exact on any CPU.
+    """
+    lib = compiled.load_library(compiled.batch_library(build_from_recipe(resolve_controller("default"))))
+    seeds = [0, 1, 2**32 + 5, 2**100 + 7, -5, 12345678901234567890, 1000003 * 7 + 12]
+    states = compiled.mt_states(lib, seeds)
+    for seed, state in zip(seeds, states, strict=True):
+        assert state.tolist() == list(random.Random(seed).getstate()[1])
+    # 1,500 draws in two calls cross two refills of the 624 words (two words a draw)
+    drawn = np.hstack([compiled.mt_uniforms(lib, states, np.arange(len(seeds)), m) for m in (700, 800)])
+    for seed, row in zip(seeds, drawn, strict=True):
+        rng = random.Random(seed)
+        assert row.tolist() == [rng.random() for _ in range(1500)]
+
+
+def test_a_batch_keeps_only_the_columns_asked_for():
+    """The figures' columns alone: the same numbers as the full log, and nothing else is made."""
+    from thermo_casadi.robustness.batch import FIGURE_COLUMNS
+
+    law = build_from_recipe(resolve_controller("paper"))
+    chips = _chips(5, seed=6)
+    full = simulate_batch(law, chips, SHORT, engine="compiled", fan_policy="cooling")
+    some = simulate_batch(
+        law, chips, SHORT, engine="compiled", fan_policy="cooling", columns=(*FIGURE_COLUMNS, "fan")
+    )
+    assert sorted(some.columns) == sorted((*FIGURE_COLUMNS, "fan"))
+    assert sorted(some.log(2)) == sorted(some.columns)
+    for name in some.columns:
+        np.testing.assert_array_equal(some.columns[name], full.columns[name], err_msg=name)
+        np.testing.assert_array_equal(some.log(3)[name], full.log(3)[name], err_msg=name)
+    with pytest.raises(ConfigError, match="columns: 'tmp_c' is not a batch column"):
+        simulate_batch(law, chips, SHORT, columns=("tmp_c",))

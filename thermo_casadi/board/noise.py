@@ -40,15 +40,33 @@ def mersenne_twister(seed: int) -> np.random.RandomState:
     return rs
 
 
+def seed_words(seed: int) -> list[int]:
+    """The key ``random.seed(seed)`` gives ``init_by_array``: the 32-bit words of ``|seed|``, low first.
+
+    CPython seeds from the absolute value of an int (so ``-5`` is ``5``), and from one word 0 for 0.
+    """
+    a = abs(int(seed))
+    n = max(1, (a.bit_length() + 31) // 32)
+    return [(a >> (32 * i)) & 0xFFFFFFFF for i in range(n)]
+
+
+def gauss_blocks(u: np.ndarray) -> np.ndarray:
+    """Standard normals from uniforms ``u`` (rows: chips; even row length) as ``random.gauss`` pairs them.
+
+    The board draws through this with one row, the batch with one row per chip: the same numpy calls
+    on contiguous arrays, element by element the same arithmetic.
+    """
+    angle = u[:, 0::2] * TWO_PI
+    radius = np.sqrt(-2.0 * np.log(1.0 - u[:, 1::2]))
+    z = np.empty(u.shape)
+    z[:, 0::2] = np.cos(angle) * radius
+    z[:, 1::2] = np.sin(angle) * radius
+    return z
+
+
 def gauss_block(rs: np.random.RandomState, block: int = BLOCK) -> np.ndarray:
     """The next ``block`` standard normals of ``rs`` as ``random.gauss`` pairs them (1-D, ``block`` even)."""
-    u = rs.random_sample(block)
-    angle = u[0::2] * TWO_PI
-    radius = np.sqrt(-2.0 * np.log(1.0 - u[1::2]))
-    z = np.empty(block)
-    z[0::2] = np.cos(angle) * radius
-    z[1::2] = np.sin(angle) * radius
-    return z
+    return gauss_blocks(rs.random_sample(block)[None, :])[0]
 
 
 class BoardNoise:

@@ -34,7 +34,7 @@ from __future__ import annotations
 
 import math
 import warnings
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -60,6 +60,101 @@ _NOT_IN_BATCH = ("stage", "cycle", "step_name", "flags", "late_ms", "record")
 BATCH_COLUMNS = tuple(name for name in LOG_COLUMNS if name not in _NOT_IN_BATCH)
 
 
+#: Columns the figures of a chip need (:func:`~thermo_casadi.robustness.evaluate.chip_figures`).
+FIGURE_COLUMNS = ("t_s", "setpoint_c", "target_c", "temperature_c", "voltage_v")
+
+
+class BatchColumns(Mapping[str, np.ndarray]):
+    """Column name -> ``(K, N)`` array of a batch's logs, NaN past each chip's end; made on first access.
+
+    The loop keeps some columns (``kept``: ``(K', N)`` arrays, ``K' >= K``, valid
+    up to each chip's row count); ``t_s``, ``target_c``, ``voltage_v`` and ``fan``
+    are functions of others and are made from them only when asked for,
+    with the loop's own arithmetic (``k * dt``, the step's target, ``dac x
+    volts per code``, the fan policy).
+
+    Parameters
+    ----------
+    kept
+        The columns the loop wrote.
+    rows
+        Samples per chip.
+    names
+        The columns of this log (kept ones and ones made from them).
+    derive
+        What the derived columns need: ``dt``, ``targets`` (per step), ``volts_per_code``, ``fan_policy``.
+    """
+
+    def __init__(
+        self, kept: dict[str, np.ndarray], rows: np.ndarray, names: Sequence[str], derive: dict[str, Any]
+    ) -> None:
+        self.kept, self.rows, self.names = kept, rows, tuple(names)
+        self.derive = derive
+        self._full: dict[str, np.ndarray] = {}
+
+    def __iter__(self) -> Any:
+        return iter(self.names)
+
+    def __len__(self) -> int:
+        return len(self.names)
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        if name not in self.names:
+            raise KeyError(name)
+        col = self._full.get(name)
+        if col is None:
+            k = int(self.rows.max()) if self.rows.size else 0
+            index = np.broadcast_to(np.arange(k)[:, None], (k, self.rows.size))
+            past = index >= self.rows[None, :]  # rows the loop did not write: 0 while deriving, then NaN
+            col = np.array(
+                self._column(name, lambda c: np.where(past, 0.0, self.kept[c][:k]), index), dtype=float
+            )
+            col[past] = np.nan
+            self._full[name] = col
+        return col
+
+    def chip(self, i: int) -> dict[str, np.ndarray]:
+        """Chip ``i``'s columns, each of its own length (only chip ``i``'s rows are read)."""
+        k = int(self.rows[i])
+        return {
+            name: np.array(self._column(name, lambda c: self.kept[c][:k, i], np.arange(k)), dtype=float)
+            for name in self.names
+        }
+
+    def _column(self, name: str, get: Any, index: np.ndarray) -> np.ndarray:
+        if name in self.kept:
+            return get(name)
+        d = self.derive
+        if name == "t_s":
+            return index * d["dt"]
+        if name == "target_c":
+            return np.asarray(d["targets"])[get("step").astype(np.int64)]
+        if name == "voltage_v":
+            return get("dac_code") * d["volts_per_code"]
+        if name == "fan":
+            return np.asarray(
+                fan_wanted(d["fan_policy"], get("setpoint_c"), get("temperature_c")), dtype=float
+            )
+        raise KeyError(name)
+
+
+#: Columns :class:`BatchColumns` makes from others, and the kept ones each needs.
+DERIVED = {
+    "t_s": (),
+    "target_c": ("step",),
+    "voltage_v": ("dac_code",),
+    "fan": ("setpoint_c", "temperature_c"),
+}
+
+
+def kept_columns(names: Sequence[str]) -> tuple[str, ...]:
+    """The columns a loop must write so that ``names`` can be made (in :data:`BATCH_COLUMNS`' order)."""
+    need = set()
+    for name in names:
+        need.update(DERIVED.get(name, (name,)))
+    return tuple(c for c in BATCH_COLUMNS if c in need)
+
+
 @dataclass(frozen=True)
 class BatchResult:
     """Logs of every chip of a batch.
@@ -68,7 +163,7 @@ class BatchResult:
     ----------
     columns
         Column name -> array ``(K, N)``: ``K`` samples (the longest run), ``N`` chips;
-        rows past a chip's end are NaN.
+        rows past a chip's end are NaN (a :class:`BatchColumns`: made on first access).
     rows
         Samples logged per chip, shape ``(N,)``.
     status
@@ -77,7 +172,7 @@ class BatchResult:
         Interlock reason and text per chip (``None`` if it completed).
     """
 
-    columns: dict[str, np.ndarray]
+    columns: Mapping[str, np.ndarray]
     rows: np.ndarray
     status: list[str]
     trip_reason: list[str | None]
@@ -90,6 +185,8 @@ class BatchResult:
 
     def log(self, i: int) -> dict[str, np.ndarray]:
         """Chip ``i``'s log: column -> array of its own length (as ``read_run_log`` gives)."""
+        if isinstance(self.columns, BatchColumns):
+            return self.columns.chip(i)
         k = int(self.rows[i])
         return {name: col[:k, i].copy() for name, col in self.columns.items()}
 
@@ -160,12 +257,20 @@ class GaussStreams:
     """
 
     def __init__(self, seeds: Sequence[int], stds: Sequence[float], block: int = NOISE_BLOCK) -> None:
+        self.seeds = [int(s) for s in seeds]
         self.std = np.asarray(stds, dtype=float)
         self.noisy = np.flatnonzero(self.std > 0)
         self.block = block + block % 2
-        self.generators = [mersenne_twister(int(seeds[i])) for i in self.noisy]
+        self._generators: list[np.random.RandomState] | None = None
         self._buffer = np.zeros((self.std.size, 0))
         self._k = 0
+
+    @property
+    def generators(self) -> list[np.random.RandomState]:
+        """One generator per noisy chip, made on first use (the compiled loop seeds its own in C)."""
+        if self._generators is None:
+            self._generators = [mersenne_twister(self.seeds[i]) for i in self.noisy]
+        return self._generators
 
     def draw(self) -> np.ndarray:
         """The next sample's noise per chip, shape ``(N,)``."""
@@ -251,7 +356,7 @@ class _MappedLaw:
         # casadi matrices are column-major: an (m, n) block is numpy's (n, m) in C order
         self.r, self.y = np.zeros(n), np.zeros(n)
         self.state = np.zeros((n, n_state))
-        self.params = np.ascontiguousarray(np.tile(params, (n, 1)))
+        self.params = np.ascontiguousarray(np.broadcast_to(params, (n, params.shape[-1])))
         self.v, self.new_state, self.diag = np.zeros(n), np.zeros((n, n_state)), np.zeros((n, n_diag))
         for i, a in enumerate((self.r, self.y, self.state, self.params)):
             self.buffer.set_arg(i, memoryview(a))
@@ -341,6 +446,7 @@ def simulate_batch(
     safety: SafetyLimits | None = None,
     max_samples: int | None = None,
     engine: str = "auto",
+    columns: Sequence[str] | None = None,
 ) -> BatchResult:
     """Run ``program`` with ``controller`` on every chip of ``configs`` at once.
 
@@ -355,7 +461,8 @@ def simulate_batch(
     program
         The PCR program.
     params
-        Parameter vector of the law (default ``controller.params``).
+        Parameter vector of the law (default ``controller.params``), or one row per chip
+        (shape ``(N, P)``: ``--tune``'s gain grid runs as chips with their own gains).
     final_hold_s
         Length of a final ``hold_s: 0`` step.
     fan_policy
@@ -368,6 +475,9 @@ def simulate_batch(
         ``compiled`` (the loop in C, :mod:`.compiled`), ``numpy``
         (the loop below), or ``auto``: compiled where it can be, else numpy with a
         one-line ``RuntimeWarning`` saying why (no C compiler).
+    columns
+        The log columns to keep (default: all of :data:`BATCH_COLUMNS`;
+        :data:`FIGURE_COLUMNS` is what a chip's figures need, and the loop writes less).
 
     Returns
     -------
@@ -393,8 +503,15 @@ def simulate_batch(
             raise ConfigError(f"plant {c.name}: faults are not simulated in a batch; remove 'faults:'")
     n = len(configs)
     safety = safety or SafetyLimits()
+    names = BATCH_COLUMNS if columns is None else tuple(columns)
+    unknown = [c for c in names if c not in BATCH_COLUMNS]
+    if unknown:
+        raise ConfigError(
+            f"columns: {unknown[0]!r} is not a batch column; expected some of {', '.join(BATCH_COLUMNS)}"
+        )
     p = np.asarray(controller.params if params is None else params, dtype=float)
-    init = controller.init_function.map(n)
+    if p.ndim == 2 and p.shape[0] != n:
+        raise ConfigError(f"params: {p.shape[0]} rows for {n} chips; expected one vector or one row per chip")
     q_domain = controller.options.kind in ("linearizing", "model_following")
     host = [c.sensor for c in configs]  # the host knows each chip's calibration (as run --plant does)
     cal = host[0]
@@ -403,7 +520,7 @@ def simulate_batch(
     seq = BatchSequencer(program, n, final_hold_s=final_hold_s)
     limit = max_samples or math.ceil((program.estimate_duration_s(start_c=25.0) * 4 + 20.0) / dt)
     if engine != "numpy":
-        compiled = _run_compiled(controller, board, seq, p, fan_policy, safety, limit, engine)
+        compiled = _run_compiled(controller, board, seq, p, fan_policy, safety, limit, engine, names)
         if compiled is not None:
             return compiled
     interlocks = _Interlocks(safety, dt, n)
@@ -415,7 +532,7 @@ def simulate_batch(
     details: list[str | None] = [None] * n
     fan: np.ndarray | None = None
     v = np.zeros(n)
-    columns: dict[str, list[np.ndarray]] = {name: [] for name in BATCH_COLUMNS}
+    logged: dict[str, list[np.ndarray]] = {name: [] for name in BATCH_COLUMNS}
     adc, applied, latched = board.exchange(np.zeros(n, dtype=np.int64), running)
     for k in range(limit):
         t_s = k * dt
@@ -432,7 +549,8 @@ def simulate_batch(
         if not running.any():
             break
         if k == 0:
-            law.state[:] = np.array(init(cmd.setpoint_c[None, :], temperature[None, :], p)).T
+            init = controller.init_function.map(n)
+            law.state[:] = np.array(init(cmd.setpoint_c[None, :], temperature[None, :], p.T)).T
         out_v, diag = law.step(cmd.setpoint_c, temperature, running)
         v = np.where(running, out_v, 0.0)
         want = fan_wanted(fan_policy, cmd.setpoint_c, temperature)
@@ -455,13 +573,24 @@ def simulate_batch(
             cmd.step,
         )
         for name, value in zip(BATCH_COLUMNS, row, strict=True):
-            columns[name].append(np.array(value, dtype=float))
+            logged[name].append(np.array(value, dtype=float))
         rows += running
-    stacked = {name: np.array(col) if col else np.zeros((0, n)) for name, col in columns.items()}
-    past_end = np.arange(len(columns["t_s"]))[:, None] >= rows[None, :]
+    stacked = {name: np.array(col) if col else np.zeros((0, n)) for name, col in logged.items()}
+    past_end = np.arange(len(logged["t_s"]))[:, None] >= rows[None, :]
     for col in stacked.values():
         col[past_end] = np.nan
-    return BatchResult(stacked, rows, status, reasons, details)
+    derive = _derive_info(controller, seq, cal.volts_per_code, fan_policy)
+    return BatchResult(BatchColumns(stacked, rows, names, derive), rows, status, reasons, details)
+
+
+def _derive_info(controller: ControlLaw, seq: BatchSequencer, volts_per_code: float, fan_policy: str) -> dict:
+    """What :class:`BatchColumns` needs to make its derived columns."""
+    return {
+        "dt": controller.dt_s,
+        "targets": seq.target,
+        "volts_per_code": volts_per_code,
+        "fan_policy": fan_policy,
+    }
 
 
 #: Engines of :func:`simulate_batch`.
@@ -477,13 +606,14 @@ def _run_compiled(
     safety: SafetyLimits,
     limit: int,
     engine: str,
+    names: Sequence[str],
 ) -> BatchResult | None:
     """The batch through the compiled loop, or ``None`` (``auto``) when it cannot run here."""
     from .compiled import BatchBuildError, run_compiled  # compiled imports this module's helpers
 
     try:
-        log, rows, codes, values, over = run_compiled(
-            controller, board, seq, params, fan_policy, safety, limit
+        kept, rows, codes, values, over = run_compiled(
+            controller, board, seq, params, fan_policy, safety, limit, kept_columns(names)
         )
     except BatchBuildError as exc:
         if engine == "compiled":
@@ -494,7 +624,9 @@ def _run_compiled(
             stacklevel=3,
         )
         return None
-    columns = {name: log[i] for i, name in enumerate(BATCH_COLUMNS)}
+    columns = BatchColumns(
+        kept, rows, names, _derive_info(controller, seq, board.sensor.volts_per_code, fan_policy)
+    )
     status = ["tripped" if c else "completed" for c in codes]
     reasons: list[str | None] = [None] * rows.size
     details: list[str | None] = [None] * rows.size

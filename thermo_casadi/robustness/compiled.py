@@ -22,9 +22,11 @@ from __future__ import annotations
 
 import ctypes
 import hashlib
+import itertools
 import math
 import shutil
 import subprocess
+from collections.abc import Sequence
 from importlib import resources
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -32,27 +34,31 @@ from typing import TYPE_CHECKING
 import casadi as ca
 import numpy as np
 
+from ..board.noise import gauss_blocks, seed_words
 from ..cache import cache_dir, cached, load_verified, private_tempdir, store
 from ..control.law import ControlLaw
 from ..errors import ThermoCasadiError
 from ..plant.network import MAX_SUBSTEP_S
 from ..plant.platinum import IEC_C
 from ..runtime.safety import SafetyLimits
+from .batch import BATCH_COLUMNS
 from .plants import HammersteinBatch, NetworkBatch
 
 if TYPE_CHECKING:
     from .batch import _Board
     from .sequencer import BatchSequencer
 
-#: gcc flags: no FMA contraction, so each C statement rounds as the numpy operation it mirrors.
-CFLAGS = ("-shared", "-fPIC", "-O2", "-ffp-contract=off", "-fno-fast-math")
+#: gcc flags: no FMA contraction, so each C statement rounds as the numpy operation it mirrors;
+#: no semantic interposition, so the law's generated C is inlined into the loop (values unchanged).
+CFLAGS = ("-shared", "-fPIC", "-O2", "-ffp-contract=off", "-fno-fast-math", "-fno-semantic-interposition")
 #: Samples per C call (the noise block of :mod:`thermo_casadi.board.noise`).
 SEGMENT = 256
 #: Layout of the C side's per-chip state (``batch_loop.c``: ``D_*`` doubles, ``I_*`` ints).
 _D_N, _I_N = 5, 9
 _D_LAST_T, _D_SETPOINT, _D_HOLD_START = 1, 2, 3
 _I_RUNNING, _I_OVER, _I_ROWS, _I_TRIP = 0, 2, 6, 7
-_N_COLUMNS = 13
+#: Words of one chip's Mersenne Twister state in the C loop (``c/mt19937.c``: 624 and the index).
+_MT_WORDS = 625
 #: Fan policy -> the C loop's code (``batch_loop.c``, step 5).
 _FAN_CODES = {"always_on": 0, "off": 1, "cooling": 2}
 
@@ -84,9 +90,11 @@ def loop_source(controller: ControlLaw) -> str:
         "LAW_ND": law.size1_out(2),
         "IEC_C": f"({IEC_C!r})",
     }
-    driver = resources.files(__package__).joinpath("c/batch_loop.c").read_text(encoding="utf-8")
+    c_dir = resources.files(__package__).joinpath("c")
+    driver = c_dir.joinpath("batch_loop.c").read_text(encoding="utf-8")
+    twister = c_dir.joinpath("mt19937.c").read_text(encoding="utf-8")
     defines = "".join(f"#define {k} {v}\n" for k, v in macros.items())
-    return gen.dump() + "\n" + defines + driver
+    return gen.dump() + "\n" + defines + driver + "\n" + twister
 
 
 def batch_library(controller: ControlLaw) -> Path:
@@ -129,16 +137,95 @@ def load_library(path: Path) -> ctypes.CDLL:
     lib = load_verified(path, "tc-batch-")  # what is loaded is what was built
     doubles = np.ctypeslib.ndpointer(dtype=np.float64, flags="C_CONTIGUOUS")
     ints = np.ctypeslib.ndpointer(dtype=np.intc, flags="C_CONTIGUOUS")
+    words = np.ctypeslib.ndpointer(dtype=np.uint32, flags="C_CONTIGUOUS")
+    longs = np.ctypeslib.ndpointer(dtype=np.int64, flags="C_CONTIGUOUS")
+    c_int = ctypes.c_int
     lib.tcb_run.argtypes = (
-        [ctypes.c_int] * 5 + [doubles] * 6 + [doubles, doubles, ints, doubles, doubles, doubles]
+        [c_int] * 5
+        + [doubles] * 4
+        + [c_int, doubles, doubles, doubles, doubles, ints, doubles, ctypes.POINTER(ctypes.c_void_p), doubles]
     )
-    lib.tcb_run.restype = ctypes.c_int
+    lib.tcb_run.restype = c_int
+    lib.tcb_mt_seed.argtypes = [c_int, words, longs, words]
+    lib.tcb_mt_seed.restype = None
+    lib.tcb_mt_uniforms.argtypes = [c_int, longs, words, c_int, doubles]
+    lib.tcb_mt_uniforms.restype = None
     _LOADED[key] = lib
     return lib
 
 
 def _flag(value: object) -> float:
     return 1.0 if value else 0.0
+
+
+def mt_states(lib: ctypes.CDLL, seeds: Sequence[int]) -> np.ndarray:
+    """Every seed's ``random.Random(seed)`` state, seeded in C at once: ``(N, 625)`` words, the index last.
+
+    Parameters
+    ----------
+    lib
+        The loaded batch library.
+    seeds
+        One seed per generator (any Python int; negative ones as ``random.seed`` takes them).
+
+    Returns
+    -------
+    numpy.ndarray
+        ``uint32`` rows: ``random.Random(seed).getstate()[1]`` per seed.
+    """
+    keys = [seed_words(s) for s in seeds]
+    starts = np.zeros(len(keys) + 1, dtype=np.int64)
+    np.cumsum([len(k) for k in keys], out=starts[1:])
+    flat = np.fromiter(itertools.chain.from_iterable(keys), dtype=np.uint32, count=int(starts[-1]))
+    states = np.empty((len(keys), _MT_WORDS), dtype=np.uint32)
+    lib.tcb_mt_seed(len(keys), flat, starts, states)
+    return states
+
+
+def mt_uniforms(lib: ctypes.CDLL, states: np.ndarray, which: np.ndarray, count: int) -> np.ndarray:
+    """The next ``count`` ``random()`` of the generators ``which`` (rows of ``states``, moved on in place).
+
+    Parameters
+    ----------
+    lib
+        The loaded batch library.
+    states
+        Generator states from :func:`mt_states`.
+    which
+        Rows of ``states`` to draw from.
+    count
+        Draws per generator.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(len(which), count)`` uniforms in ``[0, 1)``.
+    """
+    which = np.ascontiguousarray(which, dtype=np.int64)
+    out = np.empty((which.size, count))
+    lib.tcb_mt_uniforms(which.size, which, states, count, out)
+    return out
+
+
+class _Noise:
+    """The board's noise for the C loop: the chips' generators in C, ``gauss_blocks``' numpy transform."""
+
+    def __init__(self, lib: ctypes.CDLL, seeds: Sequence[int], std: np.ndarray) -> None:
+        self.lib, self.std = lib, std
+        self.noisy = np.flatnonzero(std > 0)
+        self.states = mt_states(lib, [seeds[i] for i in self.noisy])
+        self.block = np.zeros((std.size, SEGMENT))
+
+    def next_block(self, running: np.ndarray) -> np.ndarray:
+        """``(N, SEGMENT)``: the next samples of every running noisy chip (zeros for the others)."""
+        live = np.flatnonzero(running[self.noisy])  # stopped chips draw nothing: nobody reads them again
+        z = gauss_blocks(mt_uniforms(self.lib, self.states, live, SEGMENT))
+        chips = self.noisy[live]
+        if chips.size == self.std.size:
+            self.block = 0.0 + z * self.std[:, None]
+        else:
+            self.block[chips] = 0.0 + z * self.std[chips, None]
+        return self.block
 
 
 def run_compiled(
@@ -149,7 +236,8 @@ def run_compiled(
     fan_policy: str,
     safety: SafetyLimits,
     limit: int,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    kept: Sequence[str] = BATCH_COLUMNS,
+) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Run the compiled loop over a batch's board and sequencer (built by ``batch.py``).
 
     Parameters
@@ -161,19 +249,21 @@ def run_compiled(
     sequencer
         The batch's :class:`~thermo_casadi.robustness.sequencer.BatchSequencer` (its step table).
     params
-        The law's parameter vector.
+        The law's parameter vector, or one row per chip.
     fan_policy
         One of :data:`~thermo_casadi.runtime.loop.FAN_POLICIES`.
     safety
         The host interlock limits.
     limit
         Most samples to run.
+    kept
+        The log columns to write (of :data:`~thermo_casadi.robustness.batch.BATCH_COLUMNS`).
 
     Returns
     -------
     tuple
-        ``(log (13, K, N), rows (N,), trip code (N,), trip value (N,), over count (N,))``;
-        ``log`` is a view of chip-major memory (the C loop writes a chip's samples adjacent).
+        ``(columns {name: (K', N)}, rows (N,), trip code (N,), trip value (N,), over count (N,))``;
+        each column is valid up to each chip's row count (``K' >= max rows``).
 
     Raises
     ------
@@ -229,41 +319,47 @@ def run_compiled(
     istate[:, _I_RUNNING] = 1
     trip_val = np.zeros((n, 2))
     law_p = np.ascontiguousarray(params, dtype=float)
+    p_stride = law_p.shape[1] if law_p.ndim == 2 else 0
     lq_arr = np.array([float(c) for c in lq], dtype=float)
-    segments = []
+    noise = _Noise(lib, board.noise.seeds, board.noise.std)
+    columns = _Columns(kept, n, min(limit, 2 * SEGMENT))
     for k0 in range(0, limit, SEGMENT):
-        noise = board.noise.next_block(istate[:, _I_RUNNING] != 0)
         nk = min(SEGMENT, limit - k0)
-        out = np.full((_N_COLUMNS, n, nk), np.nan)
+        block = noise.next_block(istate[:, _I_RUNNING] != 0)
         alive = lib.tcb_run(
-            n,
-            k0,
-            nk,
-            noise.shape[1],
-            cfg.size,
-            cfg,
-            chipp,
-            steps,
-            law_p,
-            lq_arr,
-            x,
-            zs,
-            dstate,
-            istate,
-            noise,
-            out,
-            trip_val,
-        )
+            n, k0, nk, SEGMENT, cfg.size, cfg, chipp, steps, law_p, p_stride, lq_arr,
+            x, zs, dstate, istate, block, columns.pointers(k0 + nk), trip_val,
+        )  # fmt: skip
         if alive < 0:
             why = "the law's generated C returned an error" if alive == -1 else "its cfg[] layout differs"
             raise BatchBuildError(f"the compiled batch loop: {why}")
-        segments.append(out)
         if alive == 0:
             break
     rows = istate[:, _I_ROWS].astype(np.int64)
-    # (column, chip, sample) as the C loop writes it; the columns are (sample, chip) views of it
-    log = np.concatenate(segments, axis=2)[:, :, : int(rows.max())].transpose(0, 2, 1)
-    return log, rows, istate[:, _I_TRIP].copy(), trip_val[:, 0].copy(), trip_val[:, 1].astype(int)
+    return columns.kept, rows, istate[:, _I_TRIP].copy(), trip_val[:, 0].copy(), trip_val[:, 1].astype(int)
+
+
+class _Columns:
+    """The ``(samples, chips)`` columns the C loop writes, grown (doubling) as the run gets longer."""
+
+    def __init__(self, names: Sequence[str], n: int, capacity: int) -> None:
+        self.n, self.capacity = n, capacity
+        self.kept = {name: np.empty((capacity, n)) for name in names}
+        self._ptrs = (ctypes.c_void_p * len(BATCH_COLUMNS))()
+
+    def pointers(self, samples: int) -> ctypes.Array:
+        """The C loop's ``cols[]`` for a call writing rows up to ``samples`` (the rows before are kept)."""
+        if samples > self.capacity:
+            grown = max(samples, 2 * self.capacity)
+            for name, col in self.kept.items():
+                new = np.empty((grown, self.n))
+                new[: self.capacity] = col
+                self.kept[name] = new
+            self.capacity = grown
+        for j, name in enumerate(BATCH_COLUMNS):
+            col = self.kept.get(name)
+            self._ptrs[j] = None if col is None else col.ctypes.data
+        return self._ptrs
 
 
 def _plant_rows(plant: HammersteinBatch | NetworkBatch) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict]:

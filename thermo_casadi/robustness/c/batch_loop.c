@@ -113,135 +113,197 @@ static void network_rk4(const double* np_, double ta, double* t, double v, doubl
  * (npq); network: N_N parameters), then: */
 enum { P_AMBIENT, P_R0, P_A, P_B, P_VMAX, P_QUAD, P_OTC, P_TAIL };
 
-/* Run samples k0 .. k0+nk-1 (at most C_LIMIT) for every running chip.
- * noise[i*stride + (k-k0)] is chip i's noise at sample k; out[(col*n + i)*nk + (k-k0)] its log row.
- * Returns the number of chips still running, -1 if the law failed, -2 on a cfg[] of another layout. */
-int tcb_run(int n, int k0, int nk, int stride, int ncfg, const double* cfg, const double* chipp,
-            const double* steps, const double* law_p, const double* lq, double* x, double* zs,
-            double* dstate, int* istate, const double* noise, double* out, double* trip_val) {
-  const int nx = (int)cfg[C_NX], npq = (int)cfg[C_NPQ], nlq = (int)cfg[C_NLQ];
-  const int n_steps = (int)cfg[C_N_STEPS], limit = (int)cfg[C_LIMIT];
-  const int row_len = (int)cfg[C_ROW], network = cfg[C_KIND] == K_NETWORK;
-  const double dt = cfg[C_DT];
+/* Chips stepped side by side, one sample each in turn: their per-sample chains of dependent
+ * operations are independent, so the CPU overlaps them (one chip alone waits on its own latencies). */
+#ifndef TCB_GROUP
+#define TCB_GROUP 8
+#endif
+
+/* What one tcb_run call shares between its chips. */
+typedef struct {
+  const double *cfg, *chipp, *steps, *law_p, *lq, *noise;
+  double *x, *zs, *dstate, *trip_val;
+  double* const* cols;
+  int* istate;
+  int n, k0, stride, p_stride, nx, npq, nlq, n_steps, row_len, network, policy, nsub;
+  double dt;
+} run_t;
+
+/* One sample of chip i (the numpy loop's steps 1-5). Returns 1 if it runs on, 0 if it stopped, -1 if
+ * the law's generated C failed. */
+static inline int chip_sample(const run_t* r, int i, int k) {
+  const double* cfg = r->cfg;
+  const int nx = r->nx;
+  int* is = r->istate + (size_t)i * I_N;
+  double* ds = r->dstate + (size_t)i * D_N;
+  const double* row = r->chipp + (size_t)i * r->row_len;
+  const double *Ad = row, *Bd = row + nx * nx, *pq = row + nx * nx + nx, *tail = row + r->row_len - P_TAIL;
+  const double* law_p = r->law_p + (size_t)i * r->p_stride;
+  double* xi = r->x + (size_t)i * nx;
+  double* zi = r->zs + (size_t)i * LAW_NS;
   const double* l_arg[LAW_SZ_ARG > INIT_SZ_ARG ? LAW_SZ_ARG : INIT_SZ_ARG];
   double* l_res[LAW_SZ_RES > INIT_SZ_RES ? LAW_SZ_RES : INIT_SZ_RES];
   casadi_int iw[(LAW_SZ_IW > INIT_SZ_IW ? LAW_SZ_IW : INIT_SZ_IW) + 1];
   double w[(LAW_SZ_W > INIT_SZ_W ? LAW_SZ_W : INIT_SZ_W) + 1];
   double xn[64], znew[LAW_NS], diag[LAW_ND];
-  int alive = 0;
-  if (nx > 64 || ncfg != C_N) return -2; /* a cfg[] of another layout: refuse, do not read past it */
-  for (int i = 0; i < n; ++i) {
-    int* is = istate + (size_t)i * I_N;
-    double* ds = dstate + (size_t)i * D_N;
-    const double* row = chipp + (size_t)i * row_len;
-    const double *Ad = row, *Bd = row + nx * nx, *pq = row + nx * nx + nx, *tail = row + row_len - P_TAIL;
-    double* xi = x + (size_t)i * nx;
-    double* zi = zs + (size_t)i * LAW_NS;
-    for (int k = k0; k < k0 + nk && k < limit && is[I_RUNNING]; ++k) {
-      const double t_s = k * dt;
-      /* 1. the exchange: DAC of the previous command, the board's latch, ADC with noise, plant step */
-      double dac = volts_to_dac(cfg, ds[D_V]);
-      double t_true = network ? xi[0] : xi[nx - 1] + tail[P_AMBIENT];
-      if (is[I_LATCHED]) dac = 0.0;
-      if (c_to_code(cfg, t_true, tail[P_R0], tail[P_A], tail[P_B]) >= tail[P_OTC]) is[I_LATCHED] = 1;
-      if (is[I_LATCHED]) dac = 0.0;
-      const int latched = is[I_LATCHED];
-      const double adc = c_to_code(cfg, t_true + noise[(size_t)i * stride + (k - k0)], tail[P_R0], tail[P_A], tail[P_B]);
-      const double applied = dac;
-      double v = applied * cfg[C_VPC];
-      v = v + tail[P_QUAD] * v * v;
-      v = v > 0.0 ? v : 0.0;
-      v = v < tail[P_VMAX] ? v : tail[P_VMAX];
-      if (network) {
-        network_rk4(row, tail[P_AMBIENT], xi, v, cfg[C_PLANT_DT], (int)cfg[C_NSUB], is[I_FAN]);
-      } else {
-        double u = cfg[C_PLANT_V2] != 0.0 ? v * v : v;
-        double q = horner_q(u, pq, npq);
-        for (int r = 0; r < nx; ++r) {
-          double acc = Ad[r * nx] * xi[0];
-          for (int c = 1; c < nx; ++c) acc = acc + Ad[r * nx + c] * xi[c];
-          xn[r] = acc;
-        }
-        for (int r = 0; r < nx; ++r) xi[r] = xn[r] + Bd[r] * q;
-      }
-      /* 2. the host: calibration and interlocks */
-      const double temp = code_to_c(cfg, adc, tail[P_R0], tail[P_A], tail[P_B]);
-      const int bad = !isfinite(temp);
-      is[I_OVER] = temp > cfg[C_MAX_T] ? is[I_OVER] + 1 : 0;
-      const int hot = is[I_OVER] >= cfg[C_DEBOUNCE];
-      const double rate = (temp - ds[D_LAST_T]) / dt;
-      const int fast = isfinite(rate) && fabs(rate) > cfg[C_MAX_RATE];
-      ds[D_LAST_T] = temp;
-      if (latched || bad || hot || fast) {
-        is[I_TRIP] = latched ? T_BOARD : bad ? T_NONFINITE : hot ? T_OVER : T_RATE;
-        trip_val[2 * i] = is[I_TRIP] == T_RATE ? rate : temp;
-        trip_val[2 * i + 1] = is[I_OVER];
-        is[I_RUNNING] = 0;
-        break;
-      }
-      /* 3. the sequencer (robustness/sequencer.py as a state machine) */
-      const double dts = is[I_ENTERED] ? t_s - ds[D_LAST_TS] : 0.0;
-      ds[D_LAST_TS] = t_s;
-      for (int it = 0; it <= n_steps; ++it) {
-        if (!is[I_FINISHED] && is[I_INDEX] >= n_steps) is[I_FINISHED] = 1;
-        if (is[I_FINISHED]) break;
-        int j = is[I_INDEX] < n_steps - 1 ? is[I_INDEX] : n_steps - 1;
-        const double target = steps[4 * j], ramp = steps[4 * j + 1], hold = steps[4 * j + 2];
-        const int pause = steps[4 * j + 3] != 0.0;
-        if (!is[I_ENTERED]) {
-          is[I_ENTERED] = 1;
-          ds[D_HOLD_START] = NAN;
-          if (isnan(ds[D_SETPOINT])) ds[D_SETPOINT] = isnan(ramp) ? target : temp;
-        }
-        if (!pause && isnan(ds[D_HOLD_START]) && fabs(ds[D_SETPOINT] - target) < 1e-9 &&
-            fabs(temp - target) <= cfg[C_BAND])
-          ds[D_HOLD_START] = t_s;
-        if (!(pause || t_s - ds[D_HOLD_START] >= hold)) break;
-        is[I_INDEX] += 1;
-        is[I_ENTERED] = 0;
-      }
-      if (is[I_FINISHED]) { is[I_RUNNING] = 0; break; }
-      const int j = is[I_INDEX] < n_steps - 1 ? is[I_INDEX] : n_steps - 1;
-      const double target = steps[4 * j], ramp = steps[4 * j + 1];
-      if (isnan(ramp)) {
-        ds[D_SETPOINT] = target;
-      } else {
-        const double max_move = ramp * dts, delta = target - ds[D_SETPOINT];
-        ds[D_SETPOINT] = fabs(delta) <= max_move ? target : ds[D_SETPOINT] + max_move * (delta > 0 ? 1.0 : -1.0);
-      }
-      double sp = ds[D_SETPOINT];
-      /* 4. the law (CasADi-generated C) */
-      if (k == 0) {
-        l_arg[0] = &sp; l_arg[1] = &temp; l_arg[2] = law_p;
-        l_res[0] = zi;
-        if (INIT(l_arg, l_res, iw, w, 0)) return -1;
-      }
-      double v_cmd;
-      l_arg[0] = &sp; l_arg[1] = &temp; l_arg[2] = zi; l_arg[3] = law_p;
-      l_res[0] = &v_cmd; l_res[1] = znew; l_res[2] = diag;
-      if (LAW(l_arg, l_res, iw, w, 0)) return -1;
-      for (int s = 0; s < LAW_NS; ++s) zi[s] = znew[s];
-      ds[D_V] = v_cmd;
-      /* 5. the fan policy, and the log row */
-      const int policy = (int)cfg[C_FAN_POLICY];
-      const double fan = policy == 0 ? 1.0 : policy == 1 ? 0.0 : (sp < temp - 0.5 ? 1.0 : 0.0);
-      is[I_FAN] = fan != 0.0; /* the board's fan during the next plant step */
-      double q;
-      if (cfg[C_Q_DOMAIN] != 0.0) {
-        q = diag[2];
-      } else {
-        double u = cfg[C_LAW_V2] != 0.0 ? v_cmd * v_cmd : v_cmd;
-        q = horner_q(u, lq, nlq);
-      }
-      double* o = out + (size_t)i * nk + (k - k0); /* chip-major: a chip's samples are adjacent */
-      const size_t col = (size_t)nk * n;
-      o[L_T * col] = t_s; o[L_SP * col] = sp; o[L_TARGET * col] = target; o[L_TEMP * col] = temp;
-      o[L_VOLT * col] = applied * cfg[C_VPC]; o[L_CMD * col] = v_cmd; o[L_Q * col] = q;
-      o[L_INTEGRAL * col] = diag[5]; o[L_SAT * col] = diag[4]; o[L_ADC * col] = adc;
-      o[L_DAC * col] = applied; o[L_FAN * col] = fan; o[L_STEP * col] = j;
-      is[I_ROWS] += 1;
+  const double t_s = k * r->dt;
+  /* 1. the exchange: DAC of the previous command, the board's latch, ADC with noise, plant step */
+  double dac = volts_to_dac(cfg, ds[D_V]);
+  double t_true = r->network ? xi[0] : xi[nx - 1] + tail[P_AMBIENT];
+  if (is[I_LATCHED]) dac = 0.0;
+  if (c_to_code(cfg, t_true, tail[P_R0], tail[P_A], tail[P_B]) >= tail[P_OTC]) is[I_LATCHED] = 1;
+  if (is[I_LATCHED]) dac = 0.0;
+  const int latched = is[I_LATCHED];
+  const double adc =
+      c_to_code(cfg, t_true + r->noise[(size_t)i * r->stride + (k - r->k0)], tail[P_R0], tail[P_A], tail[P_B]);
+  const double applied = dac;
+  double v = applied * cfg[C_VPC];
+  v = v + tail[P_QUAD] * v * v;
+  v = v > 0.0 ? v : 0.0;
+  v = v < tail[P_VMAX] ? v : tail[P_VMAX];
+  if (r->network) {
+    network_rk4(row, tail[P_AMBIENT], xi, v, cfg[C_PLANT_DT], r->nsub, is[I_FAN]);
+  } else {
+    double u = cfg[C_PLANT_V2] != 0.0 ? v * v : v;
+    double q = horner_q(u, pq, r->npq);
+    for (int a = 0; a < nx; ++a) {
+      double acc = Ad[a * nx] * xi[0];
+      for (int c = 1; c < nx; ++c) acc = acc + Ad[a * nx + c] * xi[c];
+      xn[a] = acc;
     }
-    if (is[I_RUNNING] && is[I_ROWS] < limit) alive += 1;
+    for (int a = 0; a < nx; ++a) xi[a] = xn[a] + Bd[a] * q;
+  }
+  /* 2. the host: calibration and interlocks */
+  const double temp = code_to_c(cfg, adc, tail[P_R0], tail[P_A], tail[P_B]);
+  const int bad = !isfinite(temp);
+  is[I_OVER] = temp > cfg[C_MAX_T] ? is[I_OVER] + 1 : 0;
+  const int hot = is[I_OVER] >= cfg[C_DEBOUNCE];
+  const double rate = (temp - ds[D_LAST_T]) / r->dt;
+  const int fast = isfinite(rate) && fabs(rate) > cfg[C_MAX_RATE];
+  ds[D_LAST_T] = temp;
+  if (latched || bad || hot || fast) {
+    is[I_TRIP] = latched ? T_BOARD : bad ? T_NONFINITE : hot ? T_OVER : T_RATE;
+    r->trip_val[2 * i] = is[I_TRIP] == T_RATE ? rate : temp;
+    r->trip_val[2 * i + 1] = is[I_OVER];
+    is[I_RUNNING] = 0;
+    return 0;
+  }
+  /* 3. the sequencer (robustness/sequencer.py as a state machine) */
+  const int n_steps = r->n_steps;
+  const double* steps = r->steps;
+  const double dts = is[I_ENTERED] ? t_s - ds[D_LAST_TS] : 0.0;
+  ds[D_LAST_TS] = t_s;
+  for (int it = 0; it <= n_steps; ++it) {
+    if (!is[I_FINISHED] && is[I_INDEX] >= n_steps) is[I_FINISHED] = 1;
+    if (is[I_FINISHED]) break;
+    int j = is[I_INDEX] < n_steps - 1 ? is[I_INDEX] : n_steps - 1;
+    const double target = steps[4 * j], ramp = steps[4 * j + 1], hold = steps[4 * j + 2];
+    const int pause = steps[4 * j + 3] != 0.0;
+    if (!is[I_ENTERED]) {
+      is[I_ENTERED] = 1;
+      ds[D_HOLD_START] = NAN;
+      if (isnan(ds[D_SETPOINT])) ds[D_SETPOINT] = isnan(ramp) ? target : temp;
+    }
+    if (!pause && isnan(ds[D_HOLD_START]) && fabs(ds[D_SETPOINT] - target) < 1e-9 &&
+        fabs(temp - target) <= cfg[C_BAND])
+      ds[D_HOLD_START] = t_s;
+    if (!(pause || t_s - ds[D_HOLD_START] >= hold)) break;
+    is[I_INDEX] += 1;
+    is[I_ENTERED] = 0;
+  }
+  if (is[I_FINISHED]) {
+    is[I_RUNNING] = 0;
+    return 0;
+  }
+  const int j = is[I_INDEX] < n_steps - 1 ? is[I_INDEX] : n_steps - 1;
+  const double target = steps[4 * j], ramp = steps[4 * j + 1];
+  if (isnan(ramp)) {
+    ds[D_SETPOINT] = target;
+  } else {
+    const double max_move = ramp * dts, delta = target - ds[D_SETPOINT];
+    ds[D_SETPOINT] = fabs(delta) <= max_move ? target : ds[D_SETPOINT] + max_move * (delta > 0 ? 1.0 : -1.0);
+  }
+  double sp = ds[D_SETPOINT];
+  /* 4. the law (CasADi-generated C) */
+  if (k == 0) {
+    l_arg[0] = &sp;
+    l_arg[1] = &temp;
+    l_arg[2] = law_p;
+    l_res[0] = zi;
+    if (INIT(l_arg, l_res, iw, w, 0)) return -1;
+  }
+  double v_cmd;
+  l_arg[0] = &sp;
+  l_arg[1] = &temp;
+  l_arg[2] = zi;
+  l_arg[3] = law_p;
+  l_res[0] = &v_cmd;
+  l_res[1] = znew;
+  l_res[2] = diag;
+  if (LAW(l_arg, l_res, iw, w, 0)) return -1;
+  for (int s = 0; s < LAW_NS; ++s) zi[s] = znew[s];
+  ds[D_V] = v_cmd;
+  /* 5. the fan policy, and the log row (the columns asked for) */
+  const double fan = r->policy == 0 ? 1.0 : r->policy == 1 ? 0.0 : (sp < temp - 0.5 ? 1.0 : 0.0);
+  is[I_FAN] = fan != 0.0; /* the board's fan during the next plant step */
+  double* const* cols = r->cols;
+  const size_t at = (size_t)k * r->n + i; /* sample-major: (samples, chips) */
+  if (cols[L_Q]) {
+    double q;
+    if (cfg[C_Q_DOMAIN] != 0.0) {
+      q = diag[2];
+    } else {
+      double u = cfg[C_LAW_V2] != 0.0 ? v_cmd * v_cmd : v_cmd;
+      q = horner_q(u, r->lq, r->nlq);
+    }
+    cols[L_Q][at] = q;
+  }
+  if (cols[L_T]) cols[L_T][at] = t_s;
+  if (cols[L_SP]) cols[L_SP][at] = sp;
+  if (cols[L_TARGET]) cols[L_TARGET][at] = target;
+  if (cols[L_TEMP]) cols[L_TEMP][at] = temp;
+  if (cols[L_VOLT]) cols[L_VOLT][at] = applied * cfg[C_VPC];
+  if (cols[L_CMD]) cols[L_CMD][at] = v_cmd;
+  if (cols[L_INTEGRAL]) cols[L_INTEGRAL][at] = diag[5];
+  if (cols[L_SAT]) cols[L_SAT][at] = diag[4];
+  if (cols[L_ADC]) cols[L_ADC][at] = adc;
+  if (cols[L_DAC]) cols[L_DAC][at] = applied;
+  if (cols[L_FAN]) cols[L_FAN][at] = fan;
+  if (cols[L_STEP]) cols[L_STEP][at] = j;
+  is[I_ROWS] += 1;
+  return 1;
+}
+
+/* Run samples k0 .. k0+nk-1 (at most C_LIMIT) for every running chip.
+ * noise[i*stride + (k-k0)] is chip i's noise at sample k; law_p + i*p_stride its law's parameters
+ * (p_stride 0: one vector for all); cols[L_*] (NULL: not kept) a (samples, n) column, written at
+ * [k*n + i]. Returns the number of chips still running, -1 if the law failed, -2 on a cfg[] of
+ * another layout. */
+int tcb_run(int n, int k0, int nk, int stride, int ncfg, const double* cfg, const double* chipp,
+            const double* steps, const double* law_p, int p_stride, const double* lq, double* x, double* zs,
+            double* dstate, int* istate, const double* noise, double* const* cols, double* trip_val) {
+  if (ncfg != C_N || (int)cfg[C_NX] > 64) return -2; /* another layout: refuse, do not read past it */
+  const run_t r = {cfg, chipp, steps, law_p, lq, noise, x, zs, dstate, trip_val, cols, istate,
+                   n, k0, stride, p_stride, (int)cfg[C_NX], (int)cfg[C_NPQ], (int)cfg[C_NLQ],
+                   (int)cfg[C_N_STEPS], (int)cfg[C_ROW], cfg[C_KIND] == K_NETWORK,
+                   (int)cfg[C_FAN_POLICY], (int)cfg[C_NSUB], cfg[C_DT]};
+  const int limit = (int)cfg[C_LIMIT];
+  int alive = 0;
+  for (int g0 = 0; g0 < n; g0 += TCB_GROUP) {
+    const int g1 = g0 + TCB_GROUP < n ? g0 + TCB_GROUP : n;
+    for (int k = k0; k < k0 + nk && k < limit; ++k) {
+      int any = 0;
+      for (int i = g0; i < g1; ++i) {
+        if (!istate[(size_t)i * I_N + I_RUNNING]) continue;
+        if (chip_sample(&r, i, k) < 0) return -1;
+        any = 1;
+      }
+      if (!any) break;
+    }
+    for (int i = g0; i < g1; ++i) {
+      const int* is = istate + (size_t)i * I_N;
+      if (is[I_RUNNING] && is[I_ROWS] < limit) alive += 1;
+    }
   }
   return alive;
 }
