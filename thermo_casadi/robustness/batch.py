@@ -35,12 +35,13 @@ from __future__ import annotations
 import math
 import warnings
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Any
 
 import casadi as ca
 import numpy as np
 
+from ..board.calibration import Calibration
 from ..board.noise import BLOCK as NOISE_BLOCK
 from ..board.noise import gauss_block, mersenne_twister
 from ..board.simconfig import SimConfig
@@ -61,7 +62,7 @@ BATCH_COLUMNS = tuple(name for name in LOG_COLUMNS if name not in _NOT_IN_BATCH)
 
 
 #: Columns the figures of a chip need (:func:`~thermo_casadi.robustness.evaluate.chip_figures`).
-FIGURE_COLUMNS = ("t_s", "setpoint_c", "target_c", "temperature_c", "voltage_v")
+FIGURE_COLUMNS = ("t_s", "target_c", "temperature_c", "voltage_v")
 
 
 class BatchColumns(Mapping[str, np.ndarray]):
@@ -297,6 +298,12 @@ class GaussStreams:
         self._buffer, self._k = self.next_block(), 0
 
 
+#: The sensor fields one board shares between its chips (all but the film and the name).
+_ELECTRONICS = tuple(
+    f.name for f in fields(Calibration) if f.name not in ("r0_ohm", "a_per_c", "b_per_c2", "name")
+)
+
+
 class _Board:
     """The simulated board's firmware for many chips (no faults, no watchdog)."""
 
@@ -305,7 +312,7 @@ class _Board:
         self.plant = build_batch_plant(configs)
         sensors = [c.sensor for c in configs]
         self.sensor = sensors[0]
-        electronics = {s.replace(r0_ohm=1.0, a_per_c=0.0, b_per_c2=0.0, name="") for s in sensors}
+        electronics = {tuple(getattr(s, f) for f in _ELECTRONICS) for s in sensors}
         if len(electronics) != 1:
             raise ConfigError(
                 "a batch needs one board: the chips' sensor electronics differ (only the film may)"
@@ -518,9 +525,13 @@ def simulate_batch(
     film = tuple(np.array([getattr(s, k) for s in host]) for k in ("r0_ohm", "a_per_c", "b_per_c2"))
     board = _Board(configs)
     seq = BatchSequencer(program, n, final_hold_s=final_hold_s)
-    limit = max_samples or math.ceil((program.estimate_duration_s(start_c=25.0) * 4 + 20.0) / dt)
+    estimate = program.estimate_duration_s(start_c=25.0)
+    limit = max_samples or math.ceil((estimate * 4 + 20.0) / dt)
     if engine != "numpy":
-        compiled = _run_compiled(controller, board, seq, p, fan_policy, safety, limit, engine, names)
+        expected = min(limit, math.ceil(estimate * 1.25 / dt) + NOISE_BLOCK)  # log rows to allocate first
+        compiled = _run_compiled(
+            controller, board, seq, p, fan_policy, safety, (limit, expected), engine, names
+        )
         if compiled is not None:
             return compiled
     interlocks = _Interlocks(safety, dt, n)
@@ -604,7 +615,7 @@ def _run_compiled(
     params: np.ndarray,
     fan_policy: str,
     safety: SafetyLimits,
-    limit: int,
+    limits: tuple[int, int],
     engine: str,
     names: Sequence[str],
 ) -> BatchResult | None:
@@ -613,7 +624,7 @@ def _run_compiled(
 
     try:
         kept, rows, codes, values, over = run_compiled(
-            controller, board, seq, params, fan_policy, safety, limit, kept_columns(names)
+            controller, board, seq, params, fan_policy, safety, limits[0], kept_columns(names), limits[1]
         )
     except BatchBuildError as exc:
         if engine == "compiled":

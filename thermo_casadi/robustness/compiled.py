@@ -237,6 +237,7 @@ def run_compiled(
     safety: SafetyLimits,
     limit: int,
     kept: Sequence[str] = BATCH_COLUMNS,
+    expected: int | None = None,
 ) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Run the compiled loop over a batch's board and sequencer (built by ``batch.py``).
 
@@ -258,6 +259,8 @@ def run_compiled(
         Most samples to run.
     kept
         The log columns to write (of :data:`~thermo_casadi.robustness.batch.BATCH_COLUMNS`).
+    expected
+        Log rows to allocate at first (they grow if the run is longer; default ``limit``).
 
     Returns
     -------
@@ -322,7 +325,7 @@ def run_compiled(
     p_stride = law_p.shape[1] if law_p.ndim == 2 else 0
     lq_arr = np.array([float(c) for c in lq], dtype=float)
     noise = _Noise(lib, board.noise.seeds, board.noise.std)
-    columns = _Columns(kept, n, min(limit, 2 * SEGMENT))
+    columns = _Columns(kept, n, min(limit, expected or limit))
     for k0 in range(0, limit, SEGMENT):
         nk = min(SEGMENT, limit - k0)
         block = noise.next_block(istate[:, _I_RUNNING] != 0)
