@@ -219,6 +219,47 @@ def test_robust_gains_take_the_grid_point_with_the_most_chips_in_spec():
     assert score_gains(tuned, chips, program, Spec(), strong.kc, strong.ti_s) == strong
 
 
+def test_tune_runs_its_grid_as_one_batch_and_scores_as_one_batch_per_gain_pair(monkeypatch):
+    """``--tune``'s grid as a batch dimension: the table and the chosen gains of one batch per gain pair."""
+    from thermo_casadi.robustness import tuning
+    from thermo_casadi.robustness.batch import simulate_batch
+    from thermo_casadi.robustness.controller import build_from_recipe
+    from thermo_casadi.robustness.evaluate import chip_figures
+
+    monkeypatch.setattr(tuning, "GRID_BATCH", 10)  # 5 chips: two gain pairs a batch, three batches
+    spec = Spec()
+    chips = batch_from_spread(
+        load_spread(REPO / "configs" / "robustness" / "paper_batch.yaml"), 5, seed=8
+    ).chips
+    program = program_from_dict(SHORT)
+    recipe = resolve_controller("default")
+    kc_factors, ti_factors = (0.5, 1.0, 2.5), (0.8, 1.3)
+    tuned, points = tuning.robust_gains(
+        recipe, chips, program, spec, kc_factors=kc_factors, ti_factors=ti_factors, log=lambda _: None
+    )
+    law = build_from_recipe(recipe)
+    kc0, ti0 = recipe.gains["kc"], recipe.gains["ti_s"]
+    expected = []
+    for fk in kc_factors:
+        for ft in ti_factors:  # the path before: one batch of the chips per gain pair, every column
+            kc, ti = kc0 * fk, ti0 * ft
+            result = simulate_batch(law, chips, program, params=tuning.gains_params(recipe, law, kc, ti))
+            figures = [chip_figures(result.log(i), result.status[i], spec, {}) for i in range(result.n)]
+            worst = [
+                max(
+                    (f["overshoot_c"] or 0.0) / 0.8,
+                    (f["hold_error_c"] if f["hold_error_c"] is not None else 1e3) / 0.1,
+                )
+                for f in figures
+            ]
+            fraction = float(np.mean([f["in_spec"] for f in figures]))
+            expected.append(tuning.GridPoint(kc, ti, fraction, float(np.mean(worst))))
+    assert points == expected
+    assert len({p.fraction_in_spec for p in points}) > 1  # the gains matter on this grid
+    best = max(expected, key=lambda p: (p.fraction_in_spec, -p.mean_worst_ratio))
+    assert tuned.gains == {"kc": best.kc, "ti_s": best.ti_s}
+
+
 def test_a_programs_spec_is_the_base_the_command_line_overrides():
     program = program_from_dict({**SHORT, "spec": {"max_overshoot_c": 0.5, "hold_after_s": 4}})
     spec = parse_spec("hold=0.2", Spec(**dict(program.spec)))
