@@ -59,7 +59,21 @@ GRID_BATCH = 2400
 
 
 def gains_params(recipe: ControllerRecipe, law: ControlLaw, kc: float, ti_s: float) -> np.ndarray:
-    """The law's parameter vector with the gains ``(kc, ti_s)`` (``tt_s`` follows ``ti`` unless set)."""
+    """The law's parameter vector with the gains ``(kc, ti_s)`` (``tt_s`` follows ``ti`` unless set).
+
+    Parameters
+    ----------
+    recipe
+        The controller (its ``params``, if given, are the base).
+    law
+        The law built from ``recipe``.
+    kc, ti_s
+        The gains.
+
+    Returns
+    -------
+    numpy.ndarray
+    """
     names = law.param_names
     p = np.array(recipe.params if recipe.params is not None else law.params, dtype=float)
     p[names.index("kc")] = kc
