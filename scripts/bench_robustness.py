@@ -5,14 +5,17 @@ Everything in one run on the same machine:
 1. baseline: the paper's Fig. 10 program with the default controller through
    the pty lock-step path (the loop, the driver, the protocol, the simulated
    board on a pseudo-terminal, the compiled C law): plant-samples per second
-   of the loop alone (controller compile, metrics and report not counted);
+   of the loop alone (controller compile, metrics and report not counted),
+   the faster of two runs;
 2. the batch path in this process (one core): ``--chips`` chips of the
    issue's batch (+-10 % time scale, +-8 % gain, +-2 C ambient) through
    :func:`thermo_casadi.robustness.batch.simulate_batch`: the compiled loop
    (:mod:`thermo_casadi.robustness.compiled`; first call: library load from
-   the per-user cache, plant set-up; then a second call, and the chips'
-   set-up timed alone), then the numpy loop: chip-samples per second and the
-   ratios to the baseline and between the two;
+   the per-user cache; then the median of 3 calls keeping the figures'
+   columns, as a study does, with the chips' Python set-up timed alone; then
+   every log column, on at most 2,000 chips), then the numpy loop (at most
+   1,000 chips): chip-samples per second and the ratios to the baseline and
+   between the two;
 3. the whole study (``thermo-casadi robustness`` minus the plot): the same
    chips x Fig. 10 on a Dask LocalCluster with 1 and with 2 worker processes
    (cluster start-up included), the wall time and the 1 -> 2 worker scaling.
@@ -27,12 +30,13 @@ from __future__ import annotations
 
 import argparse
 import os
+import statistics
 import tempfile
 import time
 from pathlib import Path
 
 from thermo_casadi.pcr.program import load_program
-from thermo_casadi.robustness.batch import _Board, simulate_batch
+from thermo_casadi.robustness.batch import FIGURE_COLUMNS, _Board, simulate_batch
 from thermo_casadi.robustness.controller import build_from_recipe, resolve_controller
 from thermo_casadi.robustness.evaluate import Spec
 from thermo_casadi.robustness.execute import Execution
@@ -43,21 +47,34 @@ from thermo_casadi.session import Session
 REPO = Path(__file__).resolve().parents[1]
 
 
-def pty_baseline(program, out: Path) -> float:
-    """Chip-samples per second of the lock-step loop over the pty (one chip)."""
+def pty_baseline(program, out: Path, runs: int = 2) -> float:
+    """Chip-samples per second of the lock-step loop over the pty (one chip; the fastest of ``runs``)."""
+    rates = []
     with Session.open("sim") as session:
         prepared = session.prepare("default", workdir=out / "codegen")
-        result = session.run(program, prepared, out_dir=out / "pty", report_limits=False)
-    loop_s = result.loop.timing["wall_s"]
-    print(f"pty lock-step path: {result.loop.samples} chip-samples in {loop_s:.2f} s (loop only)")
-    return result.loop.samples / loop_s
+        for i in range(runs):
+            result = session.run(program, prepared, out_dir=out / f"pty{i}", report_limits=False)
+            loop_s = result.loop.timing["wall_s"]
+            print(f"pty lock-step path: {result.loop.samples} chip-samples in {loop_s:.2f} s (loop only)")
+            rates.append(result.loop.samples / loop_s)
+    return max(rates)  # the baseline at its best: the ratios are not flattered by a slow pty run
 
 
-def timed_batch(law, chips, program, engine: str) -> tuple[float, int]:
-    """Wall time and chip-samples of one :func:`simulate_batch` call on ``engine``."""
-    t0 = time.perf_counter()
-    result = simulate_batch(law, chips, program, engine=engine)
-    return time.perf_counter() - t0, int(result.rows.sum())
+def timed_batch(law, chips, program, engine: str, columns=None, calls: int = 1) -> tuple[float, int]:
+    """Wall time (the median of ``calls``) and chip-samples of a :func:`simulate_batch` call on ``engine``."""
+    walls = []
+    for _ in range(calls):
+        t0 = time.perf_counter()
+        result = simulate_batch(law, chips, program, engine=engine, columns=columns)
+        walls.append(time.perf_counter() - t0)
+    return statistics.median(walls), int(result.rows.sum())
+
+
+def report_rate(label: str, chips: int, samples: int, wall: float) -> float:
+    """Print one path's figure; its chip-samples per second."""
+    rate = samples / wall
+    print(f"{label}: {chips} chips, {samples} chip-samples in {wall:.2f} s = {rate:,.0f} chip-samples/s")
+    return rate
 
 
 def main() -> None:
@@ -75,32 +92,38 @@ def main() -> None:
     base = pty_baseline(program, out)
     recipe = resolve_controller("default")
     law = build_from_recipe(recipe)
-    rates = []
-    for label in ("first call (library load, plant set-up)", "second call"):
-        wall, samples = timed_batch(law, batch.chips, program, "compiled")
-        rates.append(samples / wall)
-        print(
-            f"compiled batch path, 1 core, {label}: {len(batch.chips)} chips, {samples} chip-samples "
-            f"in {wall:.2f} s = {samples / wall:,.0f} chip-samples/s"
-        )
+    chips = batch.chips
+    wall, samples = timed_batch(law, chips, program, "compiled", FIGURE_COLUMNS)
+    first = report_rate("compiled batch path, 1 core, first call (library load)", len(chips), samples, wall)
+    wall, samples = timed_batch(law, chips, program, "compiled", FIGURE_COLUMNS, calls=3)
+    fast = report_rate(
+        "compiled batch path, 1 core, the figures' columns (t_s, target_c, temperature_c, voltage_v: "
+        "what a study keeps; median of 3 calls)",
+        len(chips),
+        samples,
+        wall,
+    )
     t0 = time.perf_counter()
-    _Board(batch.chips)
+    _Board(chips)
     setup = time.perf_counter() - t0
     print(
-        f"  of which the chips' set-up (exact ZOH per chip, noise generators): {setup:.2f} s; "
-        f"the loop alone: {samples / max(wall - setup, 1e-9):,.0f} chip-samples/s"
+        f"  of which the chips' set-up in Python (exact ZOH per chip, films, supply): {setup:.2f} s; "
+        f"the rest (seeding and noise, the C loop, the logs): {samples / max(wall - setup, 1e-9):,.0f} "
+        "chip-samples/s"
     )
-    wall, samples = timed_batch(law, batch.chips, program, "numpy")
-    numpy_rate = samples / wall
-    print(
-        f"numpy batch path, 1 core: {len(batch.chips)} chips, {samples} chip-samples in {wall:.2f} s "
-        f"= {numpy_rate:,.0f} chip-samples/s"
+    some = chips[: min(len(chips), 2000)]  # every column of 20,000 chips would be 2 GB of logs
+    wall, samples = timed_batch(law, some, program, "compiled", None, calls=3)
+    full = report_rate(
+        "compiled batch path, 1 core, all 13 log columns (median of 3)", len(some), samples, wall
     )
+    some = chips[: min(len(chips), 1000)]
+    wall, samples = timed_batch(law, some, program, "numpy")
+    numpy_rate = report_rate("numpy batch path, 1 core, all 13 log columns", len(some), samples, wall)
     print(f"pty path: {base:,.0f} chip-samples/s")
     print(
-        f"RATIO batch / pty per core: {rates[0] / base:,.0f}x (first call), {rates[1] / base:,.0f}x "
-        f"(second call); numpy batch / pty: {numpy_rate / base:,.0f}x; "
-        f"compiled / numpy batch: {rates[1] / numpy_rate:.1f}x; target >= 10,000x"
+        f"RATIO batch / pty per core: {fast / base:,.0f}x (the figures' columns), {full / base:,.0f}x "
+        f"(all columns), {first / base:,.0f}x (first call); numpy batch / pty: {numpy_rate / base:,.0f}x; "
+        f"compiled / numpy batch: {full / numpy_rate:.1f}x; target >= 10,000x"
     )
     if args.skip_dask:
         return

@@ -62,6 +62,16 @@ _MT_WORDS = 625
 #: Fan policy -> the C loop's code (``batch_loop.c``, step 5).
 _FAN_CODES = {"always_on": 0, "off": 1, "cooling": 2}
 
+#: Put before the law's C: its ``exp`` calls take only parameters (``exp(-dt / tau)``), the same every
+#: sample, so the last argument's value is kept (per thread); the same ``exp``, called less often.
+_EXP_MEMO = """static _Thread_local double tcb_exp_x = NAN, tcb_exp_y = NAN;
+static inline double tcb_exp(double x) {
+  if (x != tcb_exp_x) { tcb_exp_y = exp(x); tcb_exp_x = x; }
+  return tcb_exp_y;
+}
+#define exp tcb_exp
+"""
+
 _LOADED: dict[str, ctypes.CDLL] = {}
 
 
@@ -94,7 +104,8 @@ def loop_source(controller: ControlLaw) -> str:
     driver = c_dir.joinpath("batch_loop.c").read_text(encoding="utf-8")
     twister = c_dir.joinpath("mt19937.c").read_text(encoding="utf-8")
     defines = "".join(f"#define {k} {v}\n" for k, v in macros.items())
-    return gen.dump() + "\n" + defines + driver + "\n" + twister
+    law_c = gen.dump().replace("#include <math.h>\n", "#include <math.h>\n" + _EXP_MEMO, 1)
+    return law_c + "\n" + defines + driver + "\n" + twister
 
 
 def batch_library(controller: ControlLaw) -> Path:

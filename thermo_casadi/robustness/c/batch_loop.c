@@ -131,7 +131,7 @@ typedef struct {
 
 /* One sample of chip i (the numpy loop's steps 1-5). Returns 1 if it runs on, 0 if it stopped, -1 if
  * the law's generated C failed. */
-static inline int chip_sample(const run_t* r, int i, int k) {
+__attribute__((flatten)) static inline int chip_sample(const run_t* r, int i, int k) {
   const double* cfg = r->cfg;
   const int nx = r->nx;
   int* is = r->istate + (size_t)i * I_N;
