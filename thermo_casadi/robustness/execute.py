@@ -27,7 +27,7 @@ from ..board.simconfig import plant_file_dict, sim_config_from_reader
 from ..config import ConfigReader
 from ..errors import ConfigError
 from ..pcr.program import Program, program_from_dict, program_to_dict
-from .batch import simulate_batch
+from .batch import FIGURE_COLUMNS, simulate_batch
 from .controller import ControllerRecipe, build_from_recipe
 from .evaluate import Spec, chip_figures
 
@@ -81,6 +81,7 @@ def run_chunk(task: ChunkTask) -> list[dict[str, Any]]:
         params=task.recipe.params,
         final_hold_s=task.final_hold_s,
         fan_policy=task.fan_policy,
+        columns=FIGURE_COLUMNS,  # the figures' columns only: the loop writes a third of the log
     )
     min_times = {(a, b): t for a, b, t in task.min_times}
     records = []
