@@ -1477,11 +1477,15 @@ def render_bench_mpc(d: dict, rec: dict) -> dict[str, str]:
 
 def render_bench_robustness(d: dict, rec: dict) -> dict[str, str]:
     ratio = grab(
-        r"RATIO batch / pty per core: ([\d,]+)x \(first call\), ([\d,]+)x", d["output"], "bench_robustness"
+        r"RATIO batch / pty per core: ([\d,]+)x \(the figures' columns\), ([\d,]+)x \(all columns\), "
+        r"([\d,]+)x \(first call\)",
+        d["output"],
+        "bench_robustness",
     )
     return {
         "figures:bench_robustness": _bench_block("bench_robustness", d),
-        "figure:robustness_ratio": f"{ratio.group(2)}x per core ({ratio.group(1)}x on the first call)",
+        "figure:robustness_ratio": f"{ratio.group(1)}x per core keeping the figures' columns "
+        f"({ratio.group(2)}x keeping every column, {ratio.group(3)}x on the first call)",
     }
 
 
