@@ -95,6 +95,17 @@ def test_compiled_loop_trips_as_the_numpy_batch():
     assert "over_temperature" in fast.trip_reason
 
 
+def test_compiled_loop_draws_noise_in_slices_of_chips_as_the_numpy_batch(monkeypatch):
+    """The noise made a few chips at a time, some of them stopped early: still each chip's own stream."""
+    monkeypatch.setattr(compiled._Noise, "ROWS", 3)
+    law = build_from_recipe(resolve_controller("default"))
+    chips = _chips(8, seed=5)
+    limits = SafetyLimits(max_temperature_c=89.9)
+    fast = simulate_batch(law, chips, SHORT, safety=limits, engine="compiled")
+    _assert_same(fast, simulate_batch(law, chips, SHORT, safety=limits, engine="numpy"))
+    assert len(set(fast.rows.tolist())) > 1  # chips stopped at different samples
+
+
 def test_compiled_loop_gains_are_run_time_data(tmp_path, monkeypatch):
     """New gains (``--tune``'s grid) reuse the library: one build in the per-user cache, mode 0700."""
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))

@@ -154,7 +154,8 @@ def load_library(path: Path) -> ctypes.CDLL:
     lib.tcb_run.argtypes = (
         [c_int] * 5
         + [doubles] * 4
-        + [c_int, doubles, doubles, doubles, doubles, ints, doubles, ctypes.POINTER(ctypes.c_void_p), doubles]
+        + [c_int, doubles, doubles, doubles, doubles, ints, doubles, ctypes.POINTER(ctypes.c_void_p), c_int]
+        + [doubles]
     )
     lib.tcb_run.restype = c_int
     lib.tcb_mt_seed.argtypes = [c_int, words, longs, words]
@@ -219,7 +220,15 @@ def mt_uniforms(lib: ctypes.CDLL, states: np.ndarray, which: np.ndarray, count: 
 
 
 class _Noise:
-    """The board's noise for the C loop: the chips' generators in C, ``gauss_blocks``' numpy transform."""
+    """The board's noise for the C loop: the chips' generators in C, ``gauss_blocks``' numpy transform.
+
+    The transform runs on rows of :data:`ROWS` chips at a time into buffers kept
+    between calls (element by element the same arithmetic; memory and cache stay
+    flat with the chip count).
+    """
+
+    #: Chips per ``gauss_blocks`` call.
+    ROWS = 1024
 
     def __init__(self, lib: ctypes.CDLL, seeds: Sequence[int], std: np.ndarray) -> None:
         self.lib, self.std = lib, std
@@ -229,13 +238,14 @@ class _Noise:
 
     def next_block(self, running: np.ndarray) -> np.ndarray:
         """``(N, SEGMENT)``: the next samples of every running noisy chip (zeros for the others)."""
-        live = np.flatnonzero(running[self.noisy])  # stopped chips draw nothing: nobody reads them again
-        z = gauss_blocks(mt_uniforms(self.lib, self.states, live, SEGMENT))
-        chips = self.noisy[live]
-        if chips.size == self.std.size:
-            self.block = 0.0 + z * self.std[:, None]
-        else:
-            self.block[chips] = 0.0 + z * self.std[chips, None]
+        chips = self.noisy[running[self.noisy]]  # stopped chips draw nothing: nobody reads them again
+        live = np.flatnonzero(running[self.noisy])
+        for r0 in range(0, live.size, self.ROWS):
+            rows = chips[r0 : r0 + self.ROWS]
+            z = gauss_blocks(mt_uniforms(self.lib, self.states, live[r0 : r0 + self.ROWS], SEGMENT))
+            if rows[-1] - rows[0] == rows.size - 1:  # a run of chips: a slice, not a gather
+                rows = slice(int(rows[0]), int(rows[-1]) + 1)
+            self.block[rows] = 0.0 + z * self.std[rows, None]
         return self.block
 
 
@@ -342,7 +352,7 @@ def run_compiled(
         block = noise.next_block(istate[:, _I_RUNNING] != 0)
         alive = lib.tcb_run(
             n, k0, nk, SEGMENT, cfg.size, cfg, chipp, steps, law_p, p_stride, lq_arr,
-            x, zs, dstate, istate, block, columns.pointers(k0 + nk), trip_val,
+            x, zs, dstate, istate, block, columns.pointers(k0 + nk), columns.capacity, trip_val,
         )  # fmt: skip
         if alive < 0:
             why = "the law's generated C returned an error" if alive == -1 else "its cfg[] layout differs"
@@ -350,24 +360,29 @@ def run_compiled(
         if alive == 0:
             break
     rows = istate[:, _I_ROWS].astype(np.int64)
-    return columns.kept, rows, istate[:, _I_TRIP].copy(), trip_val[:, 0].copy(), trip_val[:, 1].astype(int)
+    kept = {name: col.T for name, col in columns.kept.items()}  # (samples, chips) views
+    return kept, rows, istate[:, _I_TRIP].copy(), trip_val[:, 0].copy(), trip_val[:, 1].astype(int)
 
 
 class _Columns:
-    """The ``(samples, chips)`` columns the C loop writes, grown (doubling) as the run gets longer."""
+    """The columns the C loop writes, chip-major ``(chips, samples)``, grown (doubling) as runs get longer.
+
+    Chip-major: a chip's samples are adjacent, so each chip of the loop writes
+    along its own rows (one page, not one page per sample).
+    """
 
     def __init__(self, names: Sequence[str], n: int, capacity: int) -> None:
         self.n, self.capacity = n, capacity
-        self.kept = {name: np.empty((capacity, n)) for name in names}
+        self.kept = {name: np.empty((n, capacity)) for name in names}
         self._ptrs = (ctypes.c_void_p * len(BATCH_COLUMNS))()
 
     def pointers(self, samples: int) -> ctypes.Array:
-        """The C loop's ``cols[]`` for a call writing rows up to ``samples`` (the rows before are kept)."""
+        """The C loop's ``cols[]`` for a call writing samples up to ``samples`` (those before are kept)."""
         if samples > self.capacity:
             grown = max(samples, 2 * self.capacity)
             for name, col in self.kept.items():
-                new = np.empty((grown, self.n))
-                new[: self.capacity] = col
+                new = np.empty((self.n, grown))
+                new[:, : self.capacity] = col
                 self.kept[name] = new
             self.capacity = grown
         for j, name in enumerate(BATCH_COLUMNS):

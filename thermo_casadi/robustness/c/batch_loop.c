@@ -125,6 +125,7 @@ typedef struct {
   double *x, *zs, *dstate, *trip_val;
   double* const* cols;
   int* istate;
+  size_t col_stride;
   int n, k0, stride, p_stride, nx, npq, nlq, n_steps, row_len, network, policy, nsub;
   double dt;
 } run_t;
@@ -247,7 +248,7 @@ __attribute__((flatten)) static inline int chip_sample(const run_t* r, int i, in
   const double fan = r->policy == 0 ? 1.0 : r->policy == 1 ? 0.0 : (sp < temp - 0.5 ? 1.0 : 0.0);
   is[I_FAN] = fan != 0.0; /* the board's fan during the next plant step */
   double* const* cols = r->cols;
-  const size_t at = (size_t)k * r->n + i; /* sample-major: (samples, chips) */
+  const size_t at = (size_t)i * r->col_stride + k; /* chip-major: a chip's samples are adjacent */
   if (cols[L_Q]) {
     double q;
     if (cfg[C_Q_DOMAIN] != 0.0) {
@@ -276,15 +277,16 @@ __attribute__((flatten)) static inline int chip_sample(const run_t* r, int i, in
 
 /* Run samples k0 .. k0+nk-1 (at most C_LIMIT) for every running chip.
  * noise[i*stride + (k-k0)] is chip i's noise at sample k; law_p + i*p_stride its law's parameters
- * (p_stride 0: one vector for all); cols[L_*] (NULL: not kept) a (samples, n) column, written at
- * [k*n + i]. Returns the number of chips still running, -1 if the law failed, -2 on a cfg[] of
+ * (p_stride 0: one vector for all); cols[L_*] (NULL: not kept) an (n, col_stride) column, written
+ * at [i*col_stride + k]. Returns the number of chips still running, -1 if the law failed, -2 on a cfg[] of
  * another layout. */
 int tcb_run(int n, int k0, int nk, int stride, int ncfg, const double* cfg, const double* chipp,
             const double* steps, const double* law_p, int p_stride, const double* lq, double* x, double* zs,
-            double* dstate, int* istate, const double* noise, double* const* cols, double* trip_val) {
+            double* dstate, int* istate, const double* noise, double* const* cols, int col_stride,
+            double* trip_val) {
   if (ncfg != C_N || (int)cfg[C_NX] > 64) return -2; /* another layout: refuse, do not read past it */
   const run_t r = {cfg, chipp, steps, law_p, lq, noise, x, zs, dstate, trip_val, cols, istate,
-                   n, k0, stride, p_stride, (int)cfg[C_NX], (int)cfg[C_NPQ], (int)cfg[C_NLQ],
+                   (size_t)col_stride, n, k0, stride, p_stride, (int)cfg[C_NX], (int)cfg[C_NPQ], (int)cfg[C_NLQ],
                    (int)cfg[C_N_STEPS], (int)cfg[C_ROW], cfg[C_KIND] == K_NETWORK,
                    (int)cfg[C_FAN_POLICY], (int)cfg[C_NSUB], cfg[C_DT]};
   const int limit = (int)cfg[C_LIMIT];
