@@ -62,8 +62,9 @@ def pty_baseline(program, out: Path, runs: int = 2) -> float:
 
 def timed_batch(law, chips, program, engine: str, columns=None, calls: int = 1) -> tuple[float, int]:
     """Wall time (the median of ``calls``) and chip-samples of a :func:`simulate_batch` call on ``engine``."""
-    walls = []
+    walls, result = [], None
     for _ in range(calls):
+        result = None  # one batch's logs alive at a time
         t0 = time.perf_counter()
         result = simulate_batch(law, chips, program, engine=engine, columns=columns)
         walls.append(time.perf_counter() - t0)
