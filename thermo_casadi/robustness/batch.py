@@ -50,16 +50,11 @@ from ..control.law import ControlLaw
 from ..errors import ConfigError
 from ..identify.functions import JIT_OPTIONS
 from ..pcr.program import Program
-from ..runtime.loop import FAN_POLICIES, LOG_COLUMNS, fan_wanted
+from ..runtime.loop import FAN_POLICIES, fan_wanted
 from ..runtime.safety import SafetyLimits
+from .columns import BATCH_COLUMNS
 from .plants import BatchPlant, HammersteinBatch, NetworkBatch
 from .sequencer import BatchSequencer
-
-#: Text columns of ``log.csv`` a batch does not keep (and ``stage`` / ``cycle``, which ``step`` implies).
-_NOT_IN_BATCH = ("stage", "cycle", "step_name", "flags", "late_ms", "record")
-#: Columns of a chip's log: ``log.csv``'s numeric ones, in its order.
-BATCH_COLUMNS = tuple(name for name in LOG_COLUMNS if name not in _NOT_IN_BATCH)
-
 
 #: Columns the figures of a chip need (:func:`~thermo_casadi.robustness.evaluate.chip_figures`).
 FIGURE_COLUMNS = ("t_s", "target_c", "temperature_c", "voltage_v")

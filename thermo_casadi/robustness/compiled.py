@@ -41,7 +41,7 @@ from ..errors import ThermoCasadiError
 from ..plant.network import MAX_SUBSTEP_S
 from ..plant.platinum import IEC_C
 from ..runtime.safety import SafetyLimits
-from .batch import BATCH_COLUMNS
+from .columns import BATCH_COLUMNS
 from .plants import HammersteinBatch, NetworkBatch
 
 if TYPE_CHECKING:
