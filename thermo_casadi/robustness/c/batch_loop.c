@@ -113,8 +113,9 @@ static void network_rk4(const double* np_, double ta, double* t, double v, doubl
  * (npq); network: N_N parameters), then: */
 enum { P_AMBIENT, P_R0, P_A, P_B, P_VMAX, P_QUAD, P_OTC, P_TAIL };
 
-/* Chips stepped side by side, one sample each in turn: their per-sample chains of dependent
- * operations are independent, so the CPU overlaps them (one chip alone waits on its own latencies). */
+/* Chips stepped side by side, one sample each in turn (their chains are independent). Measured on
+ * the 2-core AMD VM: no faster than 1 chip at a time for 1 to 16 (the loop is bound by its ~815
+ * instructions a chip-sample, not by one chain's latency); kept as the order a SIMD version needs. */
 #ifndef TCB_GROUP
 #define TCB_GROUP 8
 #endif
