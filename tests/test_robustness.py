@@ -118,23 +118,30 @@ def _small_study(tmp_path, name, workers, chunk_size=2, n=6):
     settings = StudySettings(spec=Spec(), workers=workers, chunk_size=chunk_size, plots=False)
     out = tmp_path / name
     run_study(recipe, program_from_dict(SHORT), batch, out, settings, seed=2, log=lambda _: None)
-    return json.loads((out / "robustness.json").read_text(encoding="utf-8"))
+    return _study_files(out)
+
+
+def _study_files(out: Path) -> dict:
+    """``robustness.json`` with the streamed ``samples.jsonl`` records as its ``samples``."""
+    data = json.loads((out / "robustness.json").read_text(encoding="utf-8"))
+    lines = (out / data["samples_file"]).read_text(encoding="utf-8").splitlines()
+    return {**data, "samples": [json.loads(line) for line in lines]}
 
 
 def test_interrupted_study_keeps_a_partial_json(tmp_path, monkeypatch):
     calls = []
     real = execute.run_chunk
 
-    def flaky(task):
+    def flaky(task, shipment=None):
         calls.append(task)
         if len(calls) == 2:
             raise KeyboardInterrupt
-        return real(task)
+        return real(task, shipment)
 
     monkeypatch.setattr(execute, "run_chunk", flaky)
     with pytest.raises(KeyboardInterrupt):
         _small_study(tmp_path, "partial", workers=1)
-    data = json.loads((tmp_path / "partial" / "robustness.json").read_text(encoding="utf-8"))
+    data = _study_files(tmp_path / "partial")
     assert data["complete"] is False and data["samples_run"] == 2
     assert [s["index"] for s in data["samples"]] == [0, 1]
     assert all("parameters" in s and "b2" in s["parameters"] for s in data["samples"])
@@ -147,6 +154,8 @@ def test_dask_two_workers_give_the_same_json_as_one_process(tmp_path):
     two = _small_study(tmp_path, "two", workers=2)
     assert one["execution"]["mode"] == "single-process" and two["execution"]["mode"] == "dask"
     assert two["execution"]["workers"] == 2 and two["execution"]["chunks"] == 3
+    assert two["execution"]["shipped"] is True  # the loop went to the workers as bytes
+    assert two["execution"]["threads"].startswith("pinned to 1 in 2 workers")
     for d in (one, two):
         d.pop("execution")
         d["worst"].pop("plant_file")  # in each run's own folder
@@ -178,7 +187,7 @@ def test_worst_chip_replays_with_run_plant(tmp_path, capsys):
     assert code == 0
     for name in ("robustness.json", "summary.txt", "robustness.png", "worst_plant.yaml"):
         assert (out / name).is_file()
-    data = json.loads((out / "robustness.json").read_text(encoding="utf-8"))
+    data = _study_files(out)
     replay_dir = tmp_path / "replay"
     worst = next(s for s in data["samples"] if s["index"] == data["worst"]["index"])
     assert "in spec:" in (out / "summary.txt").read_text(encoding="utf-8")

@@ -168,6 +168,54 @@ def copy_atomic(source: str | Path, path: str | Path) -> Path:
         return _replace_with(path, lambda fh: shutil.copyfileobj(src, fh))
 
 
+class StagedFile:
+    """A file written in pieces (a stream of records) under a staged name and renamed into place at the end.
+
+    Opened like :func:`_replace_with`'s staged file (a fresh name, created
+    exclusively, no link followed); :meth:`finish` flushes it and renames it
+    over ``path`` (a link planted there is replaced, never written through).
+    Until then, readers of ``path`` see the previous file or none.
+
+    Parameters
+    ----------
+    path
+        The file it becomes (normally from :func:`inside`).
+    encoding
+        Text encoding.
+
+    Raises
+    ------
+    ConfigError
+        If ``path`` is a symbolic link.
+    """
+
+    def __init__(self, path: str | Path, encoding: str = "utf-8") -> None:
+        self.path = refuse_symlink(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.staged = self.path.with_name(f".{self.path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
+        flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0)
+        self._fh = os.fdopen(os.open(self.staged, flags, 0o666), "w", encoding=encoding)
+
+    def write(self, text: str) -> None:
+        """Append ``text`` to the staged file."""
+        self._fh.write(text)
+
+    def flush(self) -> None:
+        """Push what was written to the OS (a crash keeps it in the staged file)."""
+        self._fh.flush()
+
+    def finish(self) -> Path:
+        """Close the staged file and rename it to ``path``; returns ``path``."""
+        self._fh.close()
+        os.replace(self.staged, self.path)
+        return self.path
+
+    def discard(self) -> None:
+        """Close and remove the staged file (``path`` is left as it was)."""
+        self._fh.close()
+        self.staged.unlink(missing_ok=True)
+
+
 def _replace_with(path: str | Path, fill: Callable[[BinaryIO], object]) -> Path:
     path = refuse_symlink(path)
     path.parent.mkdir(parents=True, exist_ok=True)

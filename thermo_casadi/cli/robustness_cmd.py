@@ -25,8 +25,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="run one controller on a batch of chips (Monte Carlo over a spread or a fit's covariance)",
         description="Draw a batch of chips from a spread YAML and / or an identification's covariance, "
         "run the program on every chip with the same controller (in-process batch simulation of the "
-        "lock-step board, on Dask when installed), and write robustness.json, summary.txt, "
-        "robustness.png and worst_plant.yaml (replay it with: run --plant worst_plant.yaml).",
+        "lock-step board, on Dask when installed), and write robustness.json, samples.jsonl (one line "
+        "per chip, streamed), summary.txt, robustness.png and worst_plant.yaml (replay it with: "
+        "run --plant worst_plant.yaml).",
     )
     p.add_argument(
         "--program", type=Path, default=None, help="PCR program YAML or shipped name (default paper_fig10)"
@@ -53,7 +54,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--plant", type=Path, help="base chip (plant YAML; default: the spread's plant, else model 4)"
     )
-    p.add_argument("--samples", type=values.integer(1), default=1000, help="chips to draw (default 1000)")
+    p.add_argument(
+        "--samples",
+        type=values.integer(1),
+        default=1000,
+        help="chips to run (default 1000); draws a check rejects are replaced by new draws",
+    )
     p.add_argument(
         "--seed",
         type=values.integer(0),
@@ -76,7 +82,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="LocalCluster worker processes (default: one per core; 1 = no Dask)",
     )
     p.add_argument(
-        "--chunk-size", type=values.integer(1), help="chips per chunk (default: 2 chunks per worker, <= 500)"
+        "--chunk-size",
+        type=values.integer(1),
+        help="chips per chunk (default: ~1 s of work each, from the measured cost per chip)",
     )
     p.add_argument(
         "--final-hold", type=values.seconds, default=10.0, help="seconds of a final 'hold_s: 0' step (10)"
@@ -112,8 +120,8 @@ def run(args: argparse.Namespace) -> int:
     from ..robustness.evaluate import Spec, parse_spec
     from ..robustness.execute import plan_execution
     from ..robustness.spread import (
-        batch_from_identification,
-        batch_from_spread,
+        draws_from_identification,
+        draws_from_spread,
         load_fitted_model,
         load_spread,
     )
@@ -130,13 +138,19 @@ def run(args: argparse.Namespace) -> int:
     spread = load_spread(args.spread, base) if args.spread else None
     if args.from_identification:
         fitted = load_fitted_model(args.from_identification, args.fit)
-        batch = batch_from_identification(fitted, args.samples, args.seed, base=base, spec=spread)
+
+        def top_up(round_: int, start: int, n: int):
+            return draws_from_identification(fitted, n, args.seed, base, spread, round_, start)
+
         nominal_model = fitted.model
         board = (spread.base if spread else base) or load_sim_config(None)
         nominal = board.replace(kind="hammerstein", model=fitted.model.replace(dt_s=board.dt_s), network=None)
     else:
         assert spread is not None
-        batch = batch_from_spread(spread, args.samples, args.seed)
+
+        def top_up(round_: int, start: int, n: int):
+            return draws_from_spread(spread, n, args.seed, round_, start)
+
         nominal = spread.base
         nominal_model = nominal.model
     model = load_model(args.model) if args.model else nominal_model
@@ -156,7 +170,7 @@ def run(args: argparse.Namespace) -> int:
     payload = run_study(
         recipe,
         program,
-        batch,
+        top_up(0, 0, args.samples),  # made into chips chunk by chunk where they run
         args.out,
         settings,
         requested=args.samples,
@@ -164,9 +178,11 @@ def run(args: argparse.Namespace) -> int:
         nominal=nominal,
         log=_say(args),
         execution=execution,
+        top_up=top_up,
     )
     files = [
         "robustness.json",
+        "samples.jsonl",
         "summary.txt",
         *([] if args.no_plots else ["robustness.png"]),
         "worst_plant.yaml",

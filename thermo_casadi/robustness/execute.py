@@ -1,12 +1,18 @@
 """Running a batch in chunks: in this process, or on ``dask.distributed`` (a LocalCluster or a scheduler).
 
 The chips are cut into chunks; each chunk is one :func:`run_chunk` call
-(simulate the chunk's chips together, compute each chip's figures). With
-Dask the chunks go to the workers and their results stream back as they
-finish (``as_completed``); ``on_chunk`` is called for each one, so the
-caller can show progress and keep a partial ``robustness.json`` on disk.
-Results do not depend on where or in which order chunks ran: every chip
-carries its own parameters and noise seed.
+(make the chunk's chips from their draws, simulate them together, compute
+each chip's figures). Chunk sizes are chosen so a chunk takes about
+:data:`CHUNK_TARGET_S` (:class:`ChunkPlanner`: a small pilot chunk first, then
+sizes from the per-chip cost measured on the chunks that came back). With
+Dask the chunks go to the workers, a bounded number in flight, and their
+results are handed to ``on_chunk`` in chunk order (so the streamed file is
+the same wherever the chips ran, and memory is bounded by the window, not
+the batch). The compiled loop is built once on the client and shipped to the
+workers as bytes (:mod:`.ship`); the workers run with BLAS / OpenMP pinned
+to one thread (:data:`THREAD_ENV`, set by the nanny before the worker
+process imports numpy). Results do not depend on where or in which chunk a
+chip ran: every chip carries its own parameters and noise seed.
 
 Dask is optional (the ``robustness`` extra). Without it, or with
 ``workers=1`` and no scheduler, everything runs here, and :attr:`Execution.mode`
@@ -15,11 +21,11 @@ says so.
 
 from __future__ import annotations
 
-import contextlib
 import math
 import os
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -30,9 +36,28 @@ from ..pcr.program import Program, program_from_dict, program_to_dict
 from .batch import simulate_batch
 from .controller import ControllerRecipe, build_from_recipe
 from .evaluate import Spec, chip_figures
+from .ship import LibraryShipment, install_library, pack_library
+from .spread import Draws, chip_parameters
 
 #: Environment variable naming a Dask scheduler (as ``--scheduler``).
 SCHEDULER_ENV = "DASK_SCHEDULER_ADDRESS"
+#: Seconds one chunk should take on a worker.
+CHUNK_TARGET_S = 1.0
+#: Chips in the pilot chunks, before any per-chip cost is known.
+PILOT_CHIPS = 16
+#: Most chips in a chunk (bounds a chunk's logs in memory: ~1.4 MB per 100 chips of Fig. 10).
+MAX_CHUNK = 2000
+#: BLAS / OpenMP thread pools pinned to one per worker (one worker process per core).
+THREAD_ENV = {
+    "OMP_NUM_THREADS": "1",
+    "OPENBLAS_NUM_THREADS": "1",
+    "MKL_NUM_THREADS": "1",
+    "NUMEXPR_NUM_THREADS": "1",
+    "VECLIB_MAXIMUM_THREADS": "1",
+}
+
+#: A chunk's chips: draws made on the worker, or ``(index, plant mapping, parameters)`` made already.
+ChunkChips = Draws | tuple[tuple[int, dict[str, Any], dict[str, Any]], ...]
 
 
 @dataclass(frozen=True)
@@ -46,7 +71,8 @@ class ChunkTask:
     program
         The program as its mapping.
     chips
-        ``(index, plant file mapping)`` per chip.
+        The chunk's draws (:class:`~thermo_casadi.robustness.spread.Draws`, made into chips on the
+        worker), or ``(index, plant file mapping, parameters)`` per chip.
     spec
         The spec chips are judged against.
     min_times
@@ -61,7 +87,7 @@ class ChunkTask:
 
     recipe: ControllerRecipe
     program: dict[str, Any]
-    chips: tuple[tuple[int, dict[str, Any]], ...]
+    chips: ChunkChips
     spec: Spec
     min_times: tuple[tuple[float, float, float], ...]
     final_hold_s: float = 10.0
@@ -69,26 +95,70 @@ class ChunkTask:
     band_c: float = 0.5
 
 
-def run_chunk(task: ChunkTask) -> list[dict[str, Any]]:
-    """Simulate one chunk's chips together; one record ``{index, **figures}`` per chip."""
-    controller = build_from_recipe(task.recipe)
-    program = program_from_dict(task.program)
-    configs = [sim_config_from_reader(ConfigReader(chip, prefix=f"chip {i}")) for i, chip in task.chips]
-    result = simulate_batch(
-        controller,
-        configs,
-        program,
-        params=task.recipe.params,
-        final_hold_s=task.final_hold_s,
-        fan_policy=task.fan_policy,
-    )
-    min_times = {(a, b): t for a, b, t in task.min_times}
+@dataclass(frozen=True)
+class ChunkResult:
+    """What a chunk sends back.
+
+    Attributes
+    ----------
+    records
+        ``{index, **figures, trip, parameters}`` per chip that ran, in index order.
+    rejected
+        The chunk's draws that were not run, ``{index, reason, parameters}``.
+    compute_s
+        Wall time of the chunk on its worker (making, simulating, judging the chips).
+    draws
+        Draws the chunk covered (chips run + rejected).
+    """
+
+    records: list[dict[str, Any]]
+    rejected: list[dict[str, Any]]
+    compute_s: float
+    draws: int
+
+
+def run_chunk(task: ChunkTask, shipment: LibraryShipment | None = None) -> ChunkResult:
+    """Make one chunk's chips, simulate them together, judge each one.
+
+    Parameters
+    ----------
+    task
+        The chunk.
+    shipment
+        The compiled loop sent by the client, installed in this worker's cache once
+        (``None``: found in, or built into, the local cache).
+
+    Returns
+    -------
+    ChunkResult
+    """
+    t0 = time.perf_counter()
+    install_library(shipment)
+    if isinstance(task.chips, Draws):
+        configs, params, rejected = task.chips.make()
+        indices = [p["index"] for p in params]
+        params = [{k: v for k, v in p.items() if k != "index"} for p in params]
+    else:
+        indices = [i for i, _, _ in task.chips]
+        configs = [sim_config_from_reader(ConfigReader(c, prefix=f"chip {i}")) for i, c, _ in task.chips]
+        params, rejected = [p for _, _, p in task.chips], []
     records = []
-    for j, (index, _) in enumerate(task.chips):
-        figures = chip_figures(result.log(j), result.status[j], task.spec, min_times, task.band_c)
-        figures["trip"] = result.trip_reason[j]
-        records.append({"index": index, **figures})
-    return records
+    if configs:
+        recipe = task.recipe
+        result = simulate_batch(
+            build_from_recipe(recipe),
+            configs,
+            program_from_dict(task.program),
+            params=recipe.params,
+            final_hold_s=task.final_hold_s,
+            fan_policy=task.fan_policy,
+        )
+        min_times = {(a, b): t for a, b, t in task.min_times}
+        for j, index in enumerate(indices):
+            figures = chip_figures(result.log(j), result.status[j], task.spec, min_times, task.band_c)
+            figures["trip"] = result.trip_reason[j]
+            records.append({"index": index, **figures, "parameters": params[j]})
+    return ChunkResult(records, rejected, time.perf_counter() - t0, len(configs) + len(rejected))
 
 
 def make_tasks(
@@ -134,7 +204,7 @@ def make_tasks(
         ChunkTask(
             recipe,
             program_dict,
-            tuple((i, plant_file_dict(c)) for i, c in chips[k : k + chunk_size]),
+            tuple((i, plant_file_dict(c), chip_parameters(c)) for i, c in chips[k : k + chunk_size]),
             spec,
             times,
             final_hold_s,
@@ -163,6 +233,14 @@ class Execution:
         Why it ran single-process, if it did.
     wall_s
         Wall time of the whole batch.
+    chunk_wall_s
+        Each chunk's time on its worker.
+    per_chip_s
+        The measured cost of one chip on a worker (what chunk sizes were chosen from).
+    threads
+        The workers' BLAS / OpenMP thread settings as seen in the workers.
+    shipped
+        Whether the compiled loop was sent to the workers as bytes.
     """
 
     mode: str
@@ -172,6 +250,9 @@ class Execution:
     note: str = ""
     wall_s: float = 0.0
     chunk_wall_s: list[float] = field(default_factory=list)
+    per_chip_s: float | None = None
+    threads: str = ""
+    shipped: bool = False
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready."""
@@ -182,16 +263,78 @@ class Execution:
             "chunks": self.chunks,
             "note": self.note,
             "wall_s": self.wall_s,
+            "per_chip_s": self.per_chip_s,
+            "threads": self.threads,
+            "shipped": self.shipped,
         }
 
 
-def default_chunk_size(n_chips: int, workers: int) -> int:
-    """Two chunks per worker (streaming, some balance), at most 500 chips per chunk.
+class ChunkPlanner:
+    """Chunk boundaries over ``total`` draws: ~``target_s`` per chunk from the per-chip cost measured so far.
 
-    A sample of a batch costs a fixed ~100 numpy calls however many chips it
-    holds, so big chunks are cheaper per chip.
+    Until a chunk has come back, chunks have ``pilot`` chips; then
+    ``target_s / cost per chip`` (at most :data:`MAX_CHUNK`, and at most an
+    even share of what is left per worker, so the last chunks end together).
+    A ``fixed`` size overrides all of it (``--chunk-size``).
+
+    Parameters
+    ----------
+    total
+        Draws to cut.
+    workers
+        Workers sharing them.
+    fixed
+        Chips per chunk, if given.
+    target_s
+        Seconds a chunk should take.
+    pilot
+        Chips per chunk before any cost is known.
     """
-    return max(1, min(500, math.ceil(n_chips / max(1, 2 * workers))))
+
+    def __init__(
+        self,
+        total: int,
+        workers: int = 1,
+        fixed: int | None = None,
+        target_s: float = CHUNK_TARGET_S,
+        pilot: int = PILOT_CHIPS,
+    ) -> None:
+        if fixed is not None and fixed < 1:
+            raise ConfigError(f"chunk size = {fixed!r}: expected an integer >= 1")
+        self.total, self.workers, self.fixed = total, max(1, workers), fixed
+        self.target_s, self.pilot = target_s, pilot
+        self.position = 0
+        self._chips = 0
+        self._seconds = 0.0
+
+    def restart(self, total: int) -> None:
+        """Cut a new range of ``total`` draws, keeping the measured cost."""
+        self.total, self.position = total, 0
+
+    @property
+    def per_chip_s(self) -> float | None:
+        """Mean measured seconds per draw, ``None`` before the first chunk."""
+        return self._seconds / self._chips if self._chips else None
+
+    def observe(self, draws: int, seconds: float) -> None:
+        """A chunk of ``draws`` took ``seconds`` on its worker."""
+        self._chips += draws
+        self._seconds += seconds
+
+    def next(self) -> tuple[int, int] | None:
+        """The next chunk ``(start, end)``, or ``None`` when every draw is in a chunk."""
+        remaining = self.total - self.position
+        if remaining <= 0:
+            return None
+        if self.fixed is not None:
+            size = self.fixed
+        else:
+            cost = self.per_chip_s
+            size = self.pilot if cost is None else round(self.target_s / max(cost, 1e-9))
+            size = max(1, min(size, MAX_CHUNK, math.ceil(remaining / self.workers)))
+        start = self.position
+        self.position = min(self.total, start + size)
+        return start, self.position
 
 
 def dask_available() -> bool:
@@ -279,36 +422,103 @@ def plan_execution(scheduler: str | None, workers: int | None) -> Execution:
     return Execution("dask", workers=n)
 
 
-def run_tasks(
-    tasks: Sequence[ChunkTask],
-    execution: Execution,
-    on_chunk: Callable[[list[dict[str, Any]]], None],
-) -> Execution:
-    """Run every task where ``execution`` says, calling ``on_chunk`` with each chunk's records as it ends.
+class Runner:
+    """Runs chunks where an :class:`Execution` says; made by :func:`open_runner`."""
 
-    A ``KeyboardInterrupt`` propagates after the cluster is shut down; the
-    chunks already passed to ``on_chunk`` are the caller's to keep.
+    def __init__(self, execution: Execution, client: Any = None, shipment: Any = None) -> None:
+        self.execution = execution
+        self.client = client
+        self.shipment = shipment
+
+    def run(
+        self,
+        planner: ChunkPlanner,
+        make_task: Callable[[int, int], ChunkTask],
+        on_chunk: Callable[[ChunkResult], None],
+    ) -> None:
+        """Run chunks until ``planner`` has none left; ``on_chunk`` gets each result in chunk order.
+
+        Parameters
+        ----------
+        planner
+            Gives chunk boundaries, learns from the chunks' times.
+        make_task
+            ``(start, end)`` -> the chunk's task.
+        on_chunk
+            Called with each chunk's result, in chunk order.
+        """
+        ex = self.execution
+        if self.client is None:
+            while (span := planner.next()) is not None:
+                result = run_chunk(make_task(*span))
+                self._done(planner, result)
+                on_chunk(result)
+            return
+        from dask.distributed import as_completed
+
+        window = 3 * max(1, ex.workers)  # chunks in flight or waiting for their turn: bounds memory
+        order: dict[Any, int] = {}
+        ready: dict[int, ChunkResult] = {}
+        stream = as_completed()
+        submitted = delivered = 0
+
+        def fill() -> None:
+            nonlocal submitted
+            while len(order) + len(ready) < window and (span := planner.next()) is not None:
+                future = self.client.submit(run_chunk, make_task(*span), self.shipment, pure=False)
+                order[future] = submitted
+                submitted += 1
+                stream.add(future)
+
+        fill()
+        for future in stream:
+            result = future.result()
+            ready[order.pop(future)] = result
+            self._done(planner, result)
+            while delivered in ready:
+                on_chunk(ready.pop(delivered))
+                delivered += 1
+            fill()
+
+    def _done(self, planner: ChunkPlanner, result: ChunkResult) -> None:
+        planner.observe(result.draws, result.compute_s)
+        self.execution.chunks += 1
+        self.execution.chunk_wall_s.append(result.compute_s)
+        self.execution.per_chip_s = planner.per_chip_s
+
+
+@contextmanager
+def open_runner(execution: Execution, recipe: ControllerRecipe) -> Iterator[Runner]:
+    """A :class:`Runner` for ``execution``; on Dask, the cluster (started or joined) is closed on exit.
+
+    On Dask the compiled loop is built here once and sent to every worker as
+    bytes (:mod:`.ship`); the workers' thread settings are read back into
+    :attr:`Execution.threads`. A ``KeyboardInterrupt`` propagates after the
+    cluster is shut down.
+
+    Parameters
+    ----------
+    execution
+        Where to run (updated: scheduler address, workers, wall time).
+    recipe
+        The controller (whose loop is built and shipped).
     """
-    execution.chunks = len(tasks)
     start = time.perf_counter()
     try:
         if execution.mode == "single-process":
-            for task in tasks:
-                t0 = time.perf_counter()
-                on_chunk(run_chunk(task))
-                execution.chunk_wall_s.append(time.perf_counter() - t0)
-        else:
-            _run_on_dask(tasks, execution, on_chunk)
+            yield Runner(execution)
+            return
+        with _dask_client(execution, recipe) as (client, shipment):
+            yield Runner(execution, client, shipment)
     finally:
         execution.wall_s = time.perf_counter() - start
-    return execution
 
 
-def _run_on_dask(
-    tasks: Sequence[ChunkTask], execution: Execution, on_chunk: Callable[[list[dict[str, Any]]], None]
-) -> None:
-    from dask.distributed import Client, LocalCluster, as_completed
+@contextmanager
+def _dask_client(execution: Execution, recipe: ControllerRecipe) -> Iterator[tuple[Any, Any]]:
+    from dask.distributed import Client, LocalCluster
 
+    shipment = pack_library(build_from_recipe(recipe))
     cluster = None
     if execution.scheduler:
         try:
@@ -320,37 +530,46 @@ def _run_on_dask(
                 f"({type(exc).__name__}: {first})"
             ) from None
     else:
-        _build_loop_here(tasks)
         cluster = LocalCluster(
             n_workers=execution.workers,
             threads_per_worker=1,
             processes=True,
             dashboard_address=None,
             silence_logs=40,
+            env=THREAD_ENV,  # set by the nanny before the worker process imports numpy
         )
         client = Client(cluster)
         execution.scheduler = cluster.scheduler_address
     try:
         if not execution.workers:
             execution.workers = len(client.scheduler_info().get("workers", {}))
-        futures = client.map(run_chunk, list(tasks), pure=False)
-        for future in as_completed(futures):
-            on_chunk(future.result())
+        execution.threads = _thread_settings(client.run(_worker_threads))
+        future = None
+        if shipment is not None:
+            future = client.scatter(shipment, broadcast=True)
+            execution.shipped = True
+        yield client, future
     finally:
         client.close()
         if cluster is not None:
             cluster.close()
 
 
-def _build_loop_here(tasks: Sequence[ChunkTask]) -> None:
-    """Build the compiled batch loop before a LocalCluster starts: its workers share this user's cache.
+def _worker_threads() -> dict[str, str | None]:
+    """The thread settings a worker process runs with (called on the workers)."""
+    return {k: os.environ.get(k) for k in THREAD_ENV}
 
-    Otherwise every worker would compile the same library at once on its
-    first chunk; now each only loads it. Without a compiler nothing is built
-    (the workers fall back to the numpy loop and warn).
-    """
-    from .compiled import BatchBuildError, batch_library
 
-    if tasks:
-        with contextlib.suppress(BatchBuildError):
-            batch_library(build_from_recipe(tasks[0].recipe))
+def _thread_settings(per_worker: dict[str, dict[str, str | None]]) -> str:
+    """One line for the workers' thread settings: pinned to 1 everywhere, or which worker is not."""
+    unpinned = sorted(
+        w for w, env in per_worker.items() if any(env.get(k) != v for k, v in THREAD_ENV.items())
+    )
+    if not unpinned:
+        return f"pinned to 1 in {len(per_worker)} workers ({', '.join(THREAD_ENV)})"
+    return f"NOT pinned in {len(unpinned)} of {len(per_worker)} workers (set {', '.join(THREAD_ENV)}=1)"
+
+
+def _build_loop_here(tasks: Sequence[ChunkTask]) -> LibraryShipment | None:
+    """Build the compiled batch loop here (this user's cache) for ``tasks``' controller; its shipment."""
+    return pack_library(build_from_recipe(tasks[0].recipe)) if tasks else None

@@ -1,4 +1,9 @@
-"""The human side of a robustness study: ``summary.txt``, ``robustness.png``, ``worst_plant.yaml``."""
+"""The human side of a robustness study: ``summary.txt``, ``robustness.png``, ``worst_plant.yaml``.
+
+All three are built from the streamed ``samples.jsonl`` in one pass
+(:func:`~thermo_casadi.robustness.stream.tally_samples`), never from the
+records in memory.
+"""
 
 from __future__ import annotations
 
@@ -16,7 +21,7 @@ from ..safepath import inside, write_atomic
 from ..serialize import write_json, write_yaml
 from .batch import simulate_batch
 from .controller import ControllerRecipe, build_from_recipe
-from .evaluate import Spec
+from .stream import SAMPLES_NAME, Tally, tally_samples
 
 #: Figures summarised by quantiles: key, label, unit.
 FIGURES = (
@@ -32,15 +37,6 @@ JSON_NAME = "robustness.json"
 WORST_PLANT_NAME = "worst_plant.yaml"
 
 
-def ranking_key(record: dict[str, Any], spec: Spec) -> float:
-    """How bad a chip is: out of spec first, then its worst figure relative to the spec."""
-    over = (record["overshoot_c"] or 0.0) / max(spec.max_overshoot_c, 1e-9)
-    hold = (record["hold_error_c"] if record["hold_error_c"] is not None else 1e9) / max(
-        spec.max_hold_error_c, 1e-9
-    )
-    return (0.0 if record["in_spec"] else 1e6) + max(over, hold)
-
-
 def write_worst_plant(out: Path, chip: SimConfig, record: dict[str, Any]) -> Path:
     """The worst chip as a plant file (with what it scored), replayable with ``run --plant``."""
     data = plant_file_dict(chip)
@@ -49,10 +45,6 @@ def write_worst_plant(out: Path, chip: SimConfig, record: dict[str, Any]) -> Pat
         f"{record['overshoot_c']} C, hold error {record['hold_error_c']} C, in spec: {record['in_spec']}"
     )
     return write_yaml(out / WORST_PLANT_NAME, data)
-
-
-def _values(samples: list[dict[str, Any]], key: str) -> np.ndarray:
-    return np.array([s[key] for s in samples if s.get(key) is not None], dtype=float)
 
 
 def describe_source(source: dict[str, Any]) -> str:
@@ -72,15 +64,26 @@ def describe_source(source: dict[str, Any]) -> str:
     return f"{source.get('base_plant')} ({source.get('file') or 'spread'}): {spreads or 'no spread'}"
 
 
-def summary_text(payload: dict[str, Any]) -> str:
-    """``summary.txt``: the batch, the quantiles of each figure, the fraction in spec, the worst chip."""
+def summary_text(payload: dict[str, Any], tally: Tally) -> str:
+    """``summary.txt``: the batch, the quantiles of each figure, the fraction in spec, the worst chip.
+
+    Parameters
+    ----------
+    payload
+        The ``robustness.json`` content.
+    tally
+        The chips' figures (:func:`~thermo_casadi.robustness.stream.tally_samples`).
+
+    Returns
+    -------
+    str
+    """
     spec = payload["spec"]
-    samples = payload["samples"]
     lines = [
         f"robustness of {payload['controller']['label']} on {payload['program']['name']}",
         f"batch: {describe_source(payload['source'])}",
-        f"samples: {payload['samples_requested']} drawn, {len(payload['rejected'])} rejected "
-        f"(not run), {payload['samples_run']} run (seed {payload['seed']})"
+        f"samples: {payload['samples_requested']} asked for, {payload['samples_run']} run, "
+        f"{len(payload['rejected'])} draws rejected (not run) (seed {payload['seed']})"
         + ("" if payload["complete"] else "  [INCOMPLETE: interrupted]"),
         f"spec: overshoot <= {spec['max_overshoot_c']:g} C, |error| <= {spec['max_hold_error_c']:g} C "
         f"from {spec['hold_after_s']:g} s after each step, every transition settled",
@@ -88,7 +91,7 @@ def summary_text(payload: dict[str, Any]) -> str:
         f"{'figure':44s} {'p5':>9s} {'median':>9s} {'p95':>9s} {'max':>9s}",
     ]
     for key, label, unit in FIGURES:
-        v = _values(samples, key)
+        v = tally.values[key]
         name = f"{label.format(after=spec['hold_after_s'])} ({unit})"
         if v.size == 0:
             lines.append(f"{name:44s} {'-':>9s}")
@@ -99,9 +102,8 @@ def summary_text(payload: dict[str, Any]) -> str:
     if n:
         ok = payload["in_spec"]
         lines += ["", f"in spec: {ok} of {n} chips = {100.0 * ok / n:.1f} %"]
-        tripped = sum(1 for s in samples if s["status"] != "completed")
-        if tripped:
-            lines.append(f"tripped: {tripped} chips (an interlock stopped the run)")
+        if tally.tripped:
+            lines.append(f"tripped: {tally.tripped} chips (an interlock stopped the run)")
     if payload["rejected"]:
         reasons: dict[str, int] = {}
         for r in payload["rejected"]:
@@ -128,25 +130,27 @@ def write_report(
     payload: dict[str, Any],
     recipe: ControllerRecipe,
     program: Program,
-    batch: Any,
+    chip_of: Callable[[int], SimConfig],
     settings: Any,
     nominal: SimConfig | None,
     log: Callable[[str], None] = print,
 ) -> None:
-    """Write ``worst_plant.yaml``, ``summary.txt`` and ``robustness.png``; add ``worst`` to the JSON.
+    """Write ``worst_plant.yaml``, ``summary.txt`` and ``robustness.png`` from ``samples.jsonl``.
+
+    Adds ``worst`` to ``payload`` and rewrites ``robustness.json``.
 
     Parameters
     ----------
     out
-        The output folder.
+        The output folder (holds ``samples.jsonl``).
     payload
         The ``robustness.json`` content (gets a ``worst`` entry).
     recipe
         The controller (re-simulates the worst chips for their traces).
     program
         The program.
-    batch
-        The :class:`~thermo_casadi.robustness.spread.Batch`.
+    chip_of
+        Chip index -> its configuration (the worst chips are made again).
     settings
         The study's settings.
     nominal
@@ -154,22 +158,21 @@ def write_report(
     log
         Where the summary is printed.
     """
-    samples = payload["samples"]
     spec = settings.spec
-    ranked = sorted(samples, key=lambda s: -ranking_key(s, spec))
-    chips = {p["index"]: c for p, c in zip(batch.parameters, batch.chips, strict=True)}
+    tally = tally_samples(inside(out, SAMPLES_NAME), spec, keep_worst=WORST_TRACES)
+    ranked = tally.worst
     if ranked:
         worst = ranked[0]
-        path = write_worst_plant(out, chips[worst["index"]], worst)
+        path = write_worst_plant(out, chip_of(worst["index"]), worst)
         payload["worst"] = {**{k: worst[k] for k in ("index", "overshoot_c", "hold_error_c", "in_spec")}}
         payload["worst"]["plant_file"] = str(path)
         write_json(inside(out, JSON_NAME), payload)
-    text = summary_text(payload)
+    text = summary_text(payload, tally)
     write_atomic(inside(out, "summary.txt"), text)
     log(text.rstrip())
     if settings.plots and ranked:
-        shown = [chips[s["index"]] for s in ranked[:WORST_TRACES]]
-        labels = [f"chip {s['index']}" for s in ranked[:WORST_TRACES]]
+        shown = [chip_of(s["index"]) for s in ranked]
+        labels = [f"chip {s['index']}" for s in ranked]
         if nominal is not None and nominal.kind == shown[0].kind:
             shown.append(nominal)
             labels.append("nominal")
@@ -181,10 +184,10 @@ def write_report(
             final_hold_s=settings.final_hold_s,
             fan_policy=settings.fan_policy,
         )
-        plot_study(out / "robustness.png", payload, traces, labels)
+        plot_study(out / "robustness.png", payload, tally, traces, labels)
 
 
-def plot_study(path: Path, payload: dict[str, Any], traces: Any, labels: list[str]) -> Path:
+def plot_study(path: Path, payload: dict[str, Any], tally: Tally, traces: Any, labels: list[str]) -> Path:
     """Histograms of the figures (spec limits marked) over the worst runs' traces against the nominal.
 
     Parameters
@@ -193,6 +196,8 @@ def plot_study(path: Path, payload: dict[str, Any], traces: Any, labels: list[st
         The PNG to write.
     payload
         The ``robustness.json`` content.
+    tally
+        The chips' figures.
     traces
         A :class:`~thermo_casadi.robustness.batch.BatchResult` of the chips to draw.
     labels
@@ -204,10 +209,9 @@ def plot_study(path: Path, payload: dict[str, Any], traces: Any, labels: list[st
     """
     fig, axes = new_figure(3, 2, width=11.0, height=10.0, sharex=False)
     spec = payload["spec"]
-    samples = payload["samples"]
     limits = {"overshoot_c": spec["max_overshoot_c"], "hold_error_c": spec["max_hold_error_c"]}
     for ax, (key, label, unit) in zip(axes[:4], FIGURES[:4], strict=True):
-        v = _values(samples, key)
+        v = tally.values[key]
         if v.size:
             ax.hist(v, bins=40, color="tab:blue", alpha=0.8)
         if key in limits:

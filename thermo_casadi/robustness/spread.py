@@ -38,7 +38,7 @@ from typing import Any
 
 import numpy as np
 
-from ..board.simconfig import SimConfig, default_sim_config, load_sim_config
+from ..board.simconfig import SimConfig, default_sim_config, load_sim_config, plant_file_dict
 from ..config import ConfigReader
 from ..control.inversion import increasing_range
 from ..deprecation import renamed_kwargs
@@ -277,16 +277,34 @@ def check_chip(config: SimConfig, v_max_v: float) -> str | None:
 
 def batch_from_spread(spec: SpreadSpec, n: int, seed: int) -> Batch:
     """``n`` chips drawn from ``spec`` with ``seed`` (uniform and normal draws from one numpy generator)."""
-    rng = np.random.default_rng(seed)
-    by_name = {s.name: s for s in spec.spreads}
-    columns = {s.name: s.draw(rng, n) for s in spec.spreads}
-    chips, params, rejected = [], [], []
-    for i in range(n):
-        chip = _apply(spec.base, {k: float(v[i]) for k, v in columns.items()}, by_name)
-        chip = chip.replace(seed=chip_seed(seed, i), name=f"{spec.base.name}_chip{i}")
-        _admit(chip, i, chips, params, rejected)
+    return draws_from_spread(spec, n, seed).batch()
+
+
+def draws_from_spread(spec: SpreadSpec, n: int, seed: int, round_: int = 0, start: int = 0) -> Draws:
+    """The draws of ``n`` chips from ``spec`` with ``seed``, made into chips later (:class:`Draws`).
+
+    Parameters
+    ----------
+    spec
+        The spread.
+    n
+        Draws.
+    seed
+        The batch's seed.
+    round_
+        0 for the batch; ``r >= 1`` for the ``r``-th top-up (draws replacing rejected ones), from
+        its own generator ``default_rng([seed, r])`` so round 0 is the batch of any size.
+    start
+        Index of the first draw (top-ups continue after the batch).
+
+    Returns
+    -------
+    Draws
+    """
+    rng = np.random.default_rng(seed if round_ == 0 else [seed, round_])
+    columns = np.stack([s.draw(rng, n) for s in spec.spreads], axis=1) if spec.spreads else np.zeros((n, 0))
     source = {"kind": "spread", "file": spec.source, "base_plant": spec.base.name, "spreads": spec.describe()}
-    return Batch(tuple(chips), tuple(params), tuple(rejected), source)
+    return Draws(plant_file_dict(spec.base), spec.spreads, columns, seed, start, source=source)
 
 
 # -- chips from an identification ----------------------------------------------------------------
@@ -379,38 +397,137 @@ def batch_from_identification(
     -------
     Batch
     """
-    rng = np.random.default_rng(seed)
+    return draws_from_identification(fitted, n, seed, base=base, spec=spec).batch()
+
+
+def draws_from_identification(
+    fitted: FittedModel,
+    n: int,
+    seed: int,
+    base: SimConfig | None = None,
+    spec: SpreadSpec | None = None,
+    round_: int = 0,
+    start: int = 0,
+) -> Draws:
+    """The draws of :func:`batch_from_identification`, made into chips later (:class:`Draws`).
+
+    Parameters
+    ----------
+    fitted, n, seed, base, spec
+        As in :func:`batch_from_identification`.
+    round_, start
+        As in :func:`draws_from_spread` (top-ups of rejected draws).
+
+    Returns
+    -------
+    Draws
+    """
+    rng = np.random.default_rng(seed if round_ == 0 else [seed, round_])
     board = (spec.base if spec is not None else base) or default_sim_config()
     draws = draw_from_covariance(fitted, n, rng)
-    extra = {s.name: s.draw(rng, n) for s in spec.spreads} if spec is not None else {}
-    by_name = {s.name: s for s in spec.spreads} if spec is not None else {}
-    dt = board.dt_s
-    chips, params, rejected = [], [], []
-    names = fitted.names
-    for i in range(n):
-        values = dict(zip(names, draws[i].tolist(), strict=True))
-        ambient = values.pop("ambient_c", fitted.model.ambient_c)
-        chip_params = {k: values.get(k, v) for k, v in fitted.model.params.items()}
-        try:
-            model = fitted.model.replace(params=chip_params, ambient_c=ambient, dt_s=dt)
-        except ConfigError as exc:
-            rejected.append(
-                {"index": i, "reason": str(exc), "parameters": {**chip_params, "ambient_c": ambient}}
-            )
-            continue
-        chip = board.replace(kind="hammerstein", model=model, network=None)
-        if extra:
-            chip = _apply(chip, {k: float(v[i]) for k, v in extra.items()}, by_name)
-        chip = chip.replace(seed=chip_seed(seed, i), name=f"{fitted.model.name}_draw{i}")
-        _admit(chip, i, chips, params, rejected)
+    spreads = spec.spreads if spec is not None else ()
+    extra = [s.draw(rng, n) for s in spreads]
+    columns = np.stack(extra, axis=1) if extra else np.zeros((n, 0))
     source = {
         "kind": "identification",
         "model": fitted.model.name,
         "file": fitted.model.source,
-        "sampled": list(names),
+        "sampled": list(fitted.names),
         "spreads": spec.describe() if spec is not None else [],
     }
-    return Batch(tuple(chips), tuple(params), tuple(rejected), source)
+    # the fitted model travels inside a plant mapping (a SimConfig does not pickle)
+    fit_plant = plant_file_dict(board.replace(kind="hammerstein", model=fitted.model, network=None))
+    fit = (fit_plant, fitted.model.name, tuple(fitted.names), draws)
+    return Draws(plant_file_dict(board), spreads, columns, seed, start, fit=fit, source=source)
+
+
+@dataclass(frozen=True)
+class Draws:
+    """A batch's random numbers, made into chips on demand: a slice of it is what a worker gets.
+
+    Drawing the numbers is cheap and keeps the generator's order (the same
+    chips as :class:`Batch` of any size); making a chip (its model, the
+    checks of :func:`check_chip`) costs about as much as simulating it, so
+    it happens where the chip runs, a chunk at a time.
+
+    Attributes
+    ----------
+    base
+        The board around every chip, as a plant mapping (picklable).
+    spreads
+        The spread entries, one column of ``columns`` each.
+    columns
+        ``(n, len(spreads))`` deviations (factors or offsets).
+    seed
+        The batch's seed (each chip's noise seed derives from it and its index).
+    start
+        Index of row 0.
+    fit
+        Identification draws: ``(plant mapping with the fitted model, its name, sampled names,
+        (n, len(names)) draws)``; ``None`` for a spread.
+    source
+        How the batch was made (JSON-ready).
+    """
+
+    base: dict[str, Any]
+    spreads: tuple[Spread, ...]
+    columns: np.ndarray
+    seed: int
+    start: int = 0
+    fit: tuple[dict[str, Any], str, tuple[str, ...], np.ndarray] | None = None
+    source: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def size(self) -> int:
+        """Draws held."""
+        return int(self.columns.shape[0])
+
+    def part(self, i0: int, i1: int) -> Draws:
+        """Rows ``i0:i1`` (positions in this object) as their own :class:`Draws`."""
+        fit = None if self.fit is None else (*self.fit[:3], self.fit[3][i0:i1])
+        return replace(self, columns=self.columns[i0:i1], start=self.start + i0, fit=fit)
+
+    def make(self) -> tuple[list[SimConfig], list[dict[str, Any]], list[dict[str, Any]]]:
+        """Every draw made into a chip: ``(chips, their parameters with index, rejected draws)``."""
+        from ..board.simconfig import sim_config_from_reader
+
+        base = sim_config_from_reader(ConfigReader(self.base, prefix="batch base plant"))
+        by_name = {s.name: s for s in self.spreads}
+        chips: list[SimConfig] = []
+        params: list[dict[str, Any]] = []
+        rejected: list[dict[str, Any]] = []
+        if self.fit is not None:
+            fit_plant, fit_name, names, values = self.fit
+            model = sim_config_from_reader(ConfigReader(fit_plant, prefix="fitted model")).model
+            assert model is not None
+            model = model.replace(name=fit_name)
+        for row in range(self.size):
+            i = self.start + row
+            chip: SimConfig = base
+            if self.fit is not None:
+                drawn = dict(zip(names, values[row].tolist(), strict=True))
+                ambient = drawn.pop("ambient_c", model.ambient_c)
+                chip_params = {k: drawn.get(k, v) for k, v in model.params.items()}
+                try:
+                    fitted = model.replace(params=chip_params, ambient_c=ambient, dt_s=base.dt_s)
+                except ConfigError as exc:
+                    rejected.append(
+                        {"index": i, "reason": str(exc), "parameters": {**chip_params, "ambient_c": ambient}}
+                    )
+                    continue
+                chip = base.replace(kind="hammerstein", model=fitted, network=None)
+            if self.spreads:
+                row_draws = {s.name: float(self.columns[row, j]) for j, s in enumerate(self.spreads)}
+                chip = _apply(chip, row_draws, by_name)
+            name = f"{fit_name}_draw{i}" if self.fit is not None else f"{base.name}_chip{i}"
+            chip = chip.replace(seed=chip_seed(self.seed, i), name=name)
+            _admit(chip, i, chips, params, rejected)
+        return chips, params, rejected
+
+    def batch(self) -> Batch:
+        """All chips made here, as a :class:`Batch`."""
+        chips, params, rejected = self.make()
+        return Batch(tuple(chips), tuple(params), tuple(rejected), self.source)
 
 
 def _admit(chip: SimConfig, index: int, chips: list, params: list, rejected: list) -> None:
