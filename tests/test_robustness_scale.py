@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import json
+import os
 import shutil
+import sys
 import tracemalloc
 from pathlib import Path
 
@@ -162,3 +164,56 @@ def test_samples_is_the_chip_count_run_rejected_draws_are_replaced(tmp_path, cap
     assert (
         f"samples: 12 asked for, 12 run, {len(rejected)} draws rejected" in (out / "summary.txt").read_text()
     )
+
+
+@pytest.mark.slow
+def test_a_study_on_a_shell_started_scheduler_and_two_workers_equals_the_in_process_run(tmp_path):
+    """``dask scheduler`` + 2 ``dask worker`` processes, as the docs start them; killed at the end."""
+    pytest.importorskip("dask.distributed")
+    from thermo_casadi.robustness.shell_cluster import shell_cluster
+
+    program = tmp_path / "short.yaml"
+    program.write_text(json.dumps(SHORT), encoding="utf-8")
+    common = ["robustness", "--spread", str(SPREAD), "--program", str(program), "--samples", "6"]
+    common += ["--seed", "2", "--chunk-size", "2", "--no-plots"]
+    assert main([*common, "--workers", "1", "--out", str(tmp_path / "here")]) == 0
+    # the workers: their own empty cache and no C compiler on PATH, so the loop they run is the shipped one
+    env = {
+        **os.environ,
+        "XDG_CACHE_HOME": str(tmp_path / "worker_cache"),
+        "PATH": str(Path(sys.executable).parent),
+    }
+    with shell_cluster(2, tmp_path / "cluster", worker_env=env) as address:
+        assert main([*common, "--scheduler", address, "--out", str(tmp_path / "there")]) == 0
+        pids = _cluster_pids(address)
+    assert pids and not [p for p in pids if _alive(p)]  # every worker process is gone
+    here, there = (json.loads((tmp_path / d / "robustness.json").read_text()) for d in ("here", "there"))
+    ex = there.pop("execution")
+    assert ex["mode"] == "dask" and ex["scheduler"] == address and ex["workers"] == 2 and ex["shipped"]
+    assert ex["threads"].startswith("pinned to 1 in 2 workers")
+    here.pop("execution")
+    for d in (here, there):
+        d["worst"].pop("plant_file")
+    assert here == there
+    assert (tmp_path / "here" / "samples.jsonl").read_text() == (
+        tmp_path / "there" / "samples.jsonl"
+    ).read_text()
+    shipped = list((tmp_path / "worker_cache" / "thermo_casadi" / "batch").glob("*-libbatch.so"))
+    assert [p.name for p in shipped] == [
+        compiled.batch_library(build_from_recipe(resolve_controller("default"))).name
+    ]
+
+
+def _cluster_pids(address: str) -> list[int]:
+    from dask.distributed import Client
+
+    with Client(address, timeout="10s") as client:
+        return list(client.run(os.getpid).values())
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    return Path(f"/proc/{pid}/stat").is_file() and Path(f"/proc/{pid}/stat").read_text().split()[2] != "Z"

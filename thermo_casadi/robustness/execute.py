@@ -47,14 +47,9 @@ CHUNK_TARGET_S = 1.0
 PILOT_CHIPS = 16
 #: Most chips in a chunk (bounds a chunk's logs in memory: ~1.4 MB per 100 chips of Fig. 10).
 MAX_CHUNK = 2000
-#: BLAS / OpenMP thread pools pinned to one per worker (one worker process per core).
-THREAD_ENV = {
-    "OMP_NUM_THREADS": "1",
-    "OPENBLAS_NUM_THREADS": "1",
-    "MKL_NUM_THREADS": "1",
-    "NUMEXPR_NUM_THREADS": "1",
-    "VECLIB_MAXIMUM_THREADS": "1",
-}
+#: BLAS / OpenMP thread pools pinned to one per worker (one worker process per core). A
+#: ``dask worker``'s nanny sets the same by default (``distributed.nanny.pre-spawn-environ``).
+THREAD_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 
 #: A chunk's chips: draws made on the worker, or ``(index, plant mapping, parameters)`` made already.
 ChunkChips = Draws | tuple[tuple[int, dict[str, Any], dict[str, Any]], ...]
