@@ -13,11 +13,14 @@ Everything in one run on the same machine:
    the per-user cache, plant set-up; then a second call, and the chips'
    set-up timed alone), then the numpy loop: chip-samples per second and the
    ratios to the baseline and between the two;
-3. the whole study (``thermo-casadi robustness`` minus the plot): the same
-   chips x Fig. 10 on a Dask LocalCluster with 1 and with 2 worker processes
-   (cluster start-up included), the wall time and the 1 -> 2 worker scaling.
+3. the whole study (``thermo-casadi robustness`` minus the plot: chips made
+   from their draws on the workers, judged, streamed to ``samples.jsonl``):
+   ``--dask-chips`` chips (20,000) x Fig. 10 with 1 and with 2 workers, on a
+   Dask LocalCluster and on a real cluster (``dask scheduler`` plus ``dask
+   worker`` processes started as from a shell, used through ``--scheduler``),
+   cluster start-up included: the wall times and the 1 -> 2 worker scaling.
 
-    python scripts/bench_robustness.py [--chips 1000] [--skip-dask]
+    python scripts/bench_robustness.py [--chips 1000] [--skip-dask] [--dask-chips 20000] [--only-dask]
 
 Timings on a shared machine are noisy: compare the ratios, which are measured
 in the same run.
@@ -26,6 +29,7 @@ in the same run.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import tempfile
 import time
@@ -36,7 +40,7 @@ from thermo_casadi.robustness.batch import _Board, simulate_batch
 from thermo_casadi.robustness.controller import build_from_recipe, resolve_controller
 from thermo_casadi.robustness.evaluate import Spec
 from thermo_casadi.robustness.execute import Execution
-from thermo_casadi.robustness.spread import batch_from_spread, load_spread
+from thermo_casadi.robustness.spread import batch_from_spread, draws_from_spread, load_spread
 from thermo_casadi.robustness.study import StudySettings, run_study
 from thermo_casadi.session import Session
 
@@ -65,12 +69,17 @@ def main() -> None:
     parser.add_argument("--chips", type=int, default=1000)
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--skip-dask", action="store_true", help="only the single-core comparison")
+    parser.add_argument("--dask-chips", type=int, default=20_000, help="chips of section 3 (20,000)")
+    parser.add_argument("--only-dask", action="store_true", help="only section 3 (the Dask scaling)")
     args = parser.parse_args()
     program = load_program(REPO / "configs" / "pcr" / "paper_fig10.yaml")
     spread = load_spread(REPO / "configs" / "robustness" / "paper_batch.yaml")
     batch = batch_from_spread(spread, args.chips, args.seed)
     out = Path(tempfile.mkdtemp(prefix="bench_robustness_"))
     print(f"machine: {os.cpu_count()} cores (shared: compare the ratios), load {os.getloadavg()[0]:.1f}")
+    if args.only_dask:
+        dask_scaling(resolve_controller("default"), program, spread, args.dask_chips, args.seed, out)
+        return
 
     base = pty_baseline(program, out)
     recipe = resolve_controller("default")
@@ -104,31 +113,48 @@ def main() -> None:
     )
     if args.skip_dask:
         return
-    walls = {}
-    for workers in (1, 2):
-        settings = StudySettings(spec=Spec(), workers=workers, plots=False)
-        execution = Execution("dask", workers=workers)
-        t0 = time.perf_counter()
-        run_study(
-            recipe,
-            program,
-            batch,
-            out / f"study_{workers}",
-            settings,
-            seed=args.seed,
-            log=lambda _msg: None,
-            execution=execution,
-        )
-        walls[workers] = time.perf_counter() - t0
+    dask_scaling(recipe, program, spread, args.dask_chips, args.seed, out)
+
+
+def dask_scaling(recipe, program, spread, chips: int, seed: int, out: Path) -> None:
+    """Section 3: the study on 1 and 2 workers, LocalCluster and shell-started cluster, start-up included."""
+    from thermo_casadi.robustness.shell_cluster import shell_cluster
+
+    draws = draws_from_spread(spread, chips, seed)
+    settings = StudySettings(spec=Spec(), plots=False)
+    walls: dict[tuple[str, int], float] = {}
+    for kind in ("LocalCluster", "dask scheduler + dask worker processes"):
+        for workers in (1, 2):
+            folder = out / f"study_{kind[:5]}_{workers}"
+            t0 = time.perf_counter()
+            with contextlib.ExitStack() as stack:
+                if kind == "LocalCluster":
+                    execution = Execution("dask", workers=workers)
+                else:
+                    address = stack.enter_context(shell_cluster(workers, folder / "cluster"))
+                    execution = Execution("dask", scheduler=address, workers=workers)
+                run_study(
+                    recipe,
+                    program,
+                    draws,
+                    folder,
+                    settings,
+                    seed=seed,
+                    log=lambda _m: None,
+                    execution=execution,
+                )
+            walls[kind, workers] = wall = time.perf_counter() - t0
+            print(
+                f"study on {kind}, {workers} worker(s): {chips} chips x {program.name} in {wall:.1f} s "
+                f"(cluster start and stop included; {execution.chunks} chunks, "
+                f"{1e3 * execution.per_chip_s:.2f} ms a chip on a worker; "
+                f"threads {execution.threads.split(' (')[0]}; "
+                f"loop shipped: {execution.shipped}); load {os.getloadavg()[0]:.1f}"
+            )
         print(
-            f"study on a Dask LocalCluster with {workers} worker(s): {len(batch.chips)} chips x "
-            f"{program.name} in {walls[workers]:.1f} s "
-            "(cluster start-up, library load per worker, metrics included)"
+            f"SCALING 1 -> 2 workers on {kind}: {walls[kind, 1] / walls[kind, 2]:.2f}x "
+            f"({walls[kind, 1]:.1f} s -> {walls[kind, 2]:.1f} s at {chips} chips; target >= 1.8x)"
         )
-    print(
-        f"SCALING 1 -> 2 workers: {walls[1] / walls[2]:.2f}x; 2 workers: {walls[2]:.1f} s "
-        f"for {len(batch.chips)} chips (target < 60 s)"
-    )
 
 
 if __name__ == "__main__":
