@@ -110,13 +110,18 @@ def test_robustness_histograms_count_whole_chips(figures, tmp_path) -> None:
     ]
     payload = {
         "spec": {"max_overshoot_c": 0.8, "max_hold_error_c": 0.1, "hold_after_s": 3.0},
-        "samples": samples,
         "samples_run": 7,
         "in_spec": 7,
         "controller": {"label": "default"},
         "program": {"name": "p"},
     }
-    robustness_report.plot_study(tmp_path / "r.png", payload, traces=None, labels=[])
+    from thermo_casadi.robustness.evaluate import Spec
+    from thermo_casadi.robustness.stream import SampleWriter, tally_samples
+
+    writer = SampleWriter(tmp_path / "samples.jsonl")
+    writer.write(samples)
+    tally = tally_samples(writer.finish(), Spec())
+    robustness_report.plot_study(tmp_path / "r.png", payload, tally, traces=None, labels=[])
     (fig,) = figures
     hist_axes = [ax for ax in fig.axes if ax.get_ylabel() == "chips"]
     assert len(hist_axes) == 4
