@@ -51,6 +51,12 @@ MAX_CHUNK = 2000
 #: ``dask worker``'s nanny sets the same by default (``distributed.nanny.pre-spawn-environ``).
 THREAD_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 
+#: Dask settings of a LocalCluster's workers; a shell ``dask worker`` takes them from the environment
+#: (:data:`WORKER_CONFIG_ENV`, docs/robustness.md).
+WORKER_CONFIG = {"distributed.worker.profile.enabled": False}
+#: :data:`WORKER_CONFIG` as environment variables for ``dask worker``.
+WORKER_CONFIG_ENV = {"DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED": "False"}
+
 #: A chunk's chips: draws made on the worker, or ``(index, plant mapping, parameters)`` made already.
 ChunkChips = Draws | tuple[tuple[int, dict[str, Any], dict[str, Any]], ...]
 
@@ -511,6 +517,7 @@ def open_runner(execution: Execution, recipe: ControllerRecipe) -> Iterator[Runn
 
 @contextmanager
 def _dask_client(execution: Execution, recipe: ControllerRecipe) -> Iterator[tuple[Any, Any]]:
+    import dask
     from dask.distributed import Client, LocalCluster
 
     shipment = pack_library(build_from_recipe(recipe))
@@ -525,14 +532,17 @@ def _dask_client(execution: Execution, recipe: ControllerRecipe) -> Iterator[tup
                 f"({type(exc).__name__}: {first})"
             ) from None
     else:
-        cluster = LocalCluster(
-            n_workers=execution.workers,
-            threads_per_worker=1,
-            processes=True,
-            dashboard_address=None,
-            silence_logs=40,
-            env=THREAD_ENV,  # set by the nanny before the worker process imports numpy
-        )
+        # the workers get this config from their nanny: no statistical profiler, whose history
+        # (a call tree a second, 1,000 kept) grows a worker by ~100 MB over a long study
+        with dask.config.set(WORKER_CONFIG):
+            cluster = LocalCluster(
+                n_workers=execution.workers,
+                threads_per_worker=1,
+                processes=True,
+                dashboard_address=None,
+                silence_logs=40,
+                env=THREAD_ENV,  # set by the nanny before the worker process imports numpy
+            )
         client = Client(cluster)
         execution.scheduler = cluster.scheduler_address
     try:
