@@ -208,6 +208,8 @@ def _cluster_pids(address: str) -> list[int]:
     from dask.distributed import Client
 
     with Client(address, timeout="10s") as client:
+        profiling = client.run(lambda: __import__("dask").config.get("distributed.worker.profile.enabled"))
+        assert not any(profiling.values())  # its history would grow a worker over a long study
         return list(client.run(os.getpid).values())
 
 
