@@ -96,6 +96,10 @@ class Channels:
     safety
         Host interlock thresholds that fit this board (keys of
         ``runtime.safety.SAFETY_KEYS``), used where a program sets none.
+    default_controller
+        The board's shipped default controller, a ``gains.json`` relative to the
+        configs root (the TCLab's ``tune/tclab_gains.json``), run for
+        ``--controller default``; ``None``: the default preset ITSE-tuned on the model.
     """
 
     input: Channel
@@ -106,6 +110,7 @@ class Channels:
     logged: tuple[Channel, ...] = ()
     fan: bool = True
     safety: Mapping[str, float] = field(default_factory=dict)
+    default_controller: str | None = None
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.input_min) and math.isfinite(self.input_max)):

@@ -64,6 +64,11 @@ def config_root() -> Path:
     )
 
 
+def shipped_file(relative: str) -> Path:
+    """A shipped file by its path under the configs root (``tune/tclab_gains.json``)."""
+    return config_root().joinpath(*relative.split("/"))
+
+
 @dataclass(frozen=True)
 class ShippedConfig:
     """One shipped config file.

@@ -38,6 +38,7 @@ from .board.tclab_ports import is_tclab_device
 from .channels import Channels, channels_of
 from .deprecation import renamed_fields
 from .model import HammersteinModel
+from .packaged import shipped_file
 from .pcr.program import Program
 from .pcr.runfolder import RunFolderLock, new_run_folder
 from .pcr.runner import RunResult, RunSettings, run_program
@@ -232,11 +233,22 @@ class Session:
         PreparedController
         """
         workdir = Path(workdir) if workdir else Path(tempfile.mkdtemp(prefix="thermo_casadi_codegen_"))
+        if controller in (None, "default") and law is None:  # the board's own default, if it ships one
+            controller = self.default_controller()
         if model is not None and abs(model.dt_s - self.dt_s) > 1e-12:
             model = model.replace(dt_s=self.dt_s)
         return prepare_controller(
             controller, workdir, law=law, model=model, v_max_v=self.v_max_v, force=force
         )
+
+    def default_controller(self) -> str | Path:
+        """What ``--controller default`` runs here: the board's shipped gains.json if it names one.
+
+        A board whose channels name a ``default_controller`` (a TCLab's tuned
+        gains) gets it; any other gets the ``default`` preset, ITSE-tuned on the model.
+        """
+        shipped = self.channels.default_controller
+        return "default" if shipped is None else shipped_file(shipped)
 
     def run(
         self,

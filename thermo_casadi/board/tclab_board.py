@@ -56,6 +56,10 @@ TCLAB_SAFETY: dict[str, float] = {
 }
 
 
+#: A TCLab's default controller: the default preset with the gains tuned for it (configs root).
+DEFAULT_CONTROLLER = "tune/tclab_gains.json"
+
+
 def tclab_channels(dt_s: float = 1.0) -> Channels:
     """A TCLab's channels: heater 1 in % (0..100 of the P1 limit) in, T1 in C out; heater 2, T2 logged.
 
@@ -78,6 +82,7 @@ def tclab_channels(dt_s: float = 1.0) -> Channels:
         logged=(Channel("heater2", "%"), Channel("T2", "C")),
         fan=False,
         safety=TCLAB_SAFETY,
+        default_controller=DEFAULT_CONTROLLER,
     )
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import os
 from pathlib import Path
+from typing import Any
 
 from ..errors import ThermoCasadiError
 from . import values
@@ -63,13 +64,9 @@ def run(args: argparse.Namespace) -> int:
     from ..gui.app import run_app  # Tk only when a window is wanted
     from ..gui.live import LiveRun
 
-    gains, model = None, load_model(args.model) if args.model else None
-    if args.gains is not None:
-        from ..control.gainsfile import read_gains_json
-        from ..control.law import Gains
-
-        data, its_model = read_gains_json(args.gains)
-        gains, model = Gains(float(data["kc"]), float(data["ti_s"])), model or its_model
+    gains, model, options = start_gains(
+        args.device, args.dt, args.gains, load_model(args.model) if args.model else None
+    )
     live = LiveRun(
         args.device,
         plant=args.plant,
@@ -79,6 +76,7 @@ def run(args: argparse.Namespace) -> int:
         out_root=args.out,
         program=load_program(args.program) if args.program else None,
         gains=gains,
+        law_options=options,
         **tclab_kwargs(args),
     )
     try:
@@ -92,3 +90,40 @@ def run(args: argparse.Namespace) -> int:
         )
     finally:
         live.close()
+
+
+def start_gains(
+    device: str, dt_s: float | None, gains_file: Path | None, model: Any
+) -> tuple[Any, Any, dict[str, Any]]:
+    """``(gains or None, model or None, law options)`` the window starts from.
+
+    A ``--gains`` file's gains, model (unless ``--model``) and the options they are
+    meant with; with neither ``--gains`` nor ``--model``, the board's shipped default
+    controller if its channels name one (a TCLab's), else nothing (tuned on the model).
+
+    Parameters
+    ----------
+    device, dt_s
+        The ``--device`` and a TCLab's ``--dt``.
+    gains_file, model
+        ``--gains`` and the ``--model`` loaded, if given.
+
+    Returns
+    -------
+    tuple
+        Gains (``None``: tune on the model), the model (``None``: paper model 4), options.
+    """
+    from ..board.devices import device_channels
+    from ..packaged import shipped_file
+
+    if gains_file is None and model is None:
+        shipped = device_channels(device, dt_s).default_controller
+        gains_file = None if shipped is None else shipped_file(shipped)
+    if gains_file is None:
+        return None, model, {}
+    from ..control.gainsfile import read_gains_json
+    from ..control.law import Gains
+
+    data, its_model = read_gains_json(gains_file)
+    options = {k: data[k] for k in ("discretisation", "reference_tau_s") if k in data}
+    return Gains(float(data["kc"]), float(data["ti_s"])), model or its_model, options

@@ -131,6 +131,9 @@ class LiveRun:
         A TCLab only: the sample time (1 s) and heater 2, held (0 %).
     gains
         PI gains to start from (a ``gains.json``'s); ``None``: ITSE-tuned on the model.
+    law_options
+        Controller options the gains are meant with (a ``gains.json``'s ``reference_tau_s``,
+        ``discretisation``), applied to every PI preset.
     """
 
     def __init__(
@@ -147,6 +150,7 @@ class LiveRun:
         dt_s: float | None = None,
         heater2_pct: float = 0.0,
         gains: Gains | None = None,
+        law_options: dict[str, Any] | None = None,
     ) -> None:
         self.device = device
         self.plots = plots
@@ -164,6 +168,7 @@ class LiveRun:
         self.sequencer: ProgramSequencer | None = None
         self.tuning = Tuning() if gains is None else Tuning(kc=gains.kc, ti_s=gains.ti_s)
         self._gains: Gains | None = None
+        self._law_options = dict(law_options or {})
         self._compiled: dict[tuple[str, bool], PreparedController] = {}
         self._switch: SwitchableController | None = None
         self._thread: threading.Thread | None = None
@@ -218,7 +223,7 @@ class LiveRun:
                     v_max_v=self.session.v_max_v,
                 )
                 return self._compiled[key]
-            options = preset_options(name)
+            options = preset_options(name, **self._law_options)
             if not anti_windup:
                 options = replace(options, anti_windup="none", name=f"{options.name}_naw")
             # tuned on the model once, unless the user gave both gains; the user's are applied by retune
