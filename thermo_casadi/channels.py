@@ -100,6 +100,12 @@ class Channels:
         The board's shipped default controller, a ``gains.json`` relative to the
         configs root (the TCLab's ``tune/tclab_gains.json``), run for
         ``--controller default``; ``None``: the default preset ITSE-tuned on the model.
+    board_name
+        What messages call the board ("about 3 min on the chip", "on the TCLab").
+    rates_c_per_s
+        The heating and cooling rates (magnitudes) a program's duration is estimated with.
+    error_after_s
+        When after a step the metrics take "the error after a step" (3 s on the chip).
     """
 
     input: Channel
@@ -111,6 +117,9 @@ class Channels:
     fan: bool = True
     safety: Mapping[str, float] = field(default_factory=dict)
     default_controller: str | None = None
+    board_name: str = "chip"
+    rates_c_per_s: tuple[float, float] = (30.0, 20.0)
+    error_after_s: float = 3.0
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.input_min) and math.isfinite(self.input_max)):

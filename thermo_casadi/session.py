@@ -397,6 +397,7 @@ class Session:
             heater_resistance_ohm=self._heater_resistance if self.board.calibration is not None else None,
             limits_model=ctl.model if report_limits else None,
             limits_basis=self._limits_basis(ctl) if report_limits else None,
+            error_after_s=self.channels.error_after_s,
             plots=plots,
         )
         if not self.realtime:

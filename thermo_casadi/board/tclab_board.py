@@ -60,6 +60,13 @@ TCLAB_SAFETY: dict[str, float] = {
 DEFAULT_CONTROLLER = "tune/tclab_gains.json"
 
 
+#: T1's mean heating and cooling rates on tclab_30_50_40 with the default controller (lock-step emulator,
+#: default plant: +0.18 and -0.09 C/s), for a program's estimated duration.
+RATES_C_PER_S = (0.18, 0.09)
+#: "The error after a step" on a TCLab: 2 min (T1's time constants are minutes; tclab_30_50_40's spec).
+ERROR_AFTER_S = 120.0
+
+
 def tclab_channels(dt_s: float = 1.0) -> Channels:
     """A TCLab's channels: heater 1 in % (0..100 of the P1 limit) in, T1 in C out; heater 2, T2 logged.
 
@@ -83,6 +90,9 @@ def tclab_channels(dt_s: float = 1.0) -> Channels:
         fan=False,
         safety=TCLAB_SAFETY,
         default_controller=DEFAULT_CONTROLLER,
+        board_name="TCLab",
+        rates_c_per_s=RATES_C_PER_S,
+        error_after_s=ERROR_AFTER_S,
     )
 
 

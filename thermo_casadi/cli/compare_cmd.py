@@ -79,7 +79,11 @@ def _same_input(loaded: list[tuple[str, dict[str, Any], dict]], folders: list[Pa
 def format_table(rows: list[tuple[str, dict[str, Any]]]) -> str:
     """Plain-text table of the runs' metrics."""
     width = max(8, *(len(name) for name, _ in rows))
-    lines = ["run".ljust(width) + "".join(f"{title:>13}" for _, title, _ in COLUMNS)]
+    # "err>3s" on the chip: the delay the runs' metrics took the error after a step at
+    after = {run.get("error_after_s", 3.0) for _, run in rows}
+    titles = [f"err>{after.pop():g}s C" if k == "worst_error_after_s_c" and len(after) == 1 else t
+              for k, t, _ in COLUMNS]  # fmt: skip
+    lines = ["run".ljust(width) + "".join(f"{title:>13}" for title in titles)]
     for name, run in rows:
         cells = []
         for key, _, fmt in COLUMNS:

@@ -92,6 +92,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the program; exit status as the command's help says (0, 2, 3, 130, 143)."""
+    from ..board.devices import device_channels
     from ..control.checks import check_model_for_control
     from ..model import load_model
     from ..pcr.program import load_program
@@ -112,10 +113,12 @@ def run(args: argparse.Namespace) -> int:
         check_model_for_control(model, str(args.model))
     out: Path = args.out or new_run_folder(args.program.stem)
     spec = args.controller if args.law is None else _with_law(args.controller, args.law)
-    chip = program.estimate_duration_s(start_c=25.0)
+    board = device_channels(args.device, args.dt)  # its name and pace, before it is opened
+    chip = program.estimate_duration_s(*board.rates_c_per_s, start_c=25.0)
     block = program.estimate_duration_s(COMMERCIAL_RATE_C_PER_S, COMMERCIAL_RATE_C_PER_S, start_c=25.0)
     say(
-        f"{program.name}: {len(program.flatten())} steps, about {chip / 60:.1f} min on the chip "
+        f"{program.name}: {len(program.flatten())} steps, "
+        f"about {chip / 60:.1f} min on the {board.board_name} "
         f"({block / 60:.1f} min on a {COMMERCIAL_RATE_C_PER_S:g} C/s block cycler)"
     )
     sessions: list[Session] = []  # the signal handler's way to the session once it is open
@@ -224,13 +227,15 @@ def _resume_on_enter(sequencer: ProgramSequencer) -> None:
 
 
 def _report(result: RunResult, say: Callable[..., None] = print) -> None:
+    from ..pcr.metrics import after_text
+
     m = result.metrics["run"]
     fmt = lambda v, f: "-" if v is None else f.format(v)  # noqa: E731
     say(
         f"{result.status}: {m['samples']} samples, {m['total_time_s']:.1f} s; heating "
         f"{fmt(m['mean_heating_c_per_s'], '{:+.1f}')} C/s, cooling "
         f"{fmt(m['mean_cooling_c_per_s'], '{:+.1f}')} C/s, worst overshoot "
-        f"{fmt(m['worst_overshoot_c'], '{:.2f}')} C, worst error 3 s after a step "
+        f"{fmt(m['worst_overshoot_c'], '{:.2f}')} C, worst error {after_text(m)} after a step "
         f"{fmt(m['worst_error_after_s_c'], '{:.3f}')} C"
     )
     if m.get("worst_time_ratio") is not None:

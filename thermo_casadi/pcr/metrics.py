@@ -18,7 +18,8 @@ Definitions (also in ``docs/pcr.md``):
   (default 3 s) after the transition started; ``time_within_fine_s`` is the
   time spent within ``+-fine_band`` (default 0.1 C).
 * **Energy**: ``sum v^2 / R dt`` when the heater resistance ``R`` is known;
-  ``heater_v2_s = sum v^2 dt`` always.
+  ``heater_v2_s = sum v^2 dt`` always (named after the input's unit: ``heater_pct2_s``
+  in %^2 s on a TCLab).
 * The first segment (from the temperature the run started at, usually
   ambient, to the first target) is the **warm-up**: it is listed with
   ``"warmup": true`` and left out of the run's rates and worst cases, which
@@ -125,6 +126,17 @@ def _stat(values: list[float | None], fn: Any) -> float | None:
     return float(fn(vals)) if vals else None
 
 
+def after_text(run: Mapping[str, Any]) -> str:
+    """When a run's "error after a step" was taken, for messages: ``3 s`` (the chip), ``2 min``."""
+    s = float(run.get("error_after_s", 3.0))
+    return f"{s / 60:g} min" if s >= 60 and s % 60 == 0 else f"{s:g} s"
+
+
+def square_key(column: str) -> str:
+    """The run key of the input's squared integral: ``heater_v2_s`` (V^2 s), ``heater_pct2_s`` (%^2 s)."""
+    return f"heater_{column.rpartition('_')[2]}2_s"
+
+
 def run_metrics(
     log: Mapping[str, np.ndarray],
     *,
@@ -202,7 +214,7 @@ def run_metrics(
         "error_after_s": error_after_s,
         "unsettled_transitions": sum(1 for s in program if s["settle_s"] is None),
         "warmup_s": transitions[0]["settle_s"] if transitions else None,
-        "heater_v2_s": v2_s,
+        square_key(input_column(log)): v2_s,
         "energy_j": energy,
         "band_c": band,
         "fine_band_c": fine_band,

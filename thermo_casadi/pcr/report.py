@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 
 from ..plotting import new_figure, save_figure
+from .metrics import after_text
 from .runlog import input_column, input_label
 
 
@@ -97,7 +98,7 @@ def plot_run(
             ("mean_heating_c_per_s", "{:+.1f}", "C/s heating"),
             ("mean_cooling_c_per_s", "{:+.1f}", "C/s cooling"),
             ("worst_overshoot_c", "{:.2f}", "C max overshoot"),
-            ("worst_error_after_s_c", "{:.2f}", "C max error 3 s after steps"),
+            ("worst_error_after_s_c", "{:.2f}", f"C max error {after_text(run)} after steps"),
         ):
             if run.get(key) is not None:
                 parts.append(f"{fmt.format(run[key])} {unit}")

@@ -74,6 +74,9 @@ class RunSettings:
     limits_basis
         What the minimum times are computed on (:mod:`.limits_basis`): the true
         plant on the simulated board, with the controller's preview.
+    error_after_s
+        When after a step the metrics take "the error after a step" (the board's
+        channels say: 3 s on the chip, 2 min on a TCLab).
     plots
         Draw ``report.png`` (about a second of matplotlib per run); ``False``
         writes the log, events, ``run.yaml`` and ``metrics.json`` only.
@@ -88,6 +91,7 @@ class RunSettings:
     heater_resistance_ohm: float | Callable[[Any], Any] | None = None
     limits_model: HammersteinModel | None = None
     limits_basis: LimitsBasis | None = None
+    error_after_s: float = 3.0
     plots: bool = True
 
 
@@ -253,6 +257,7 @@ def write_run_outputs(
     log = control_samples(read_run_log(out / "log.csv"))
     metrics = run_metrics(
         log,
+        error_after_s=settings.error_after_s,
         heater_resistance_ohm=settings.heater_resistance_ohm,
         loop={
             "jitter_ms": result.timing.get("lateness_ms"),
