@@ -254,7 +254,7 @@ def run_verdict(folder: Path, spec: dict[str, float]) -> dict[str, Any]:
 
 
 def written(out: Path) -> list[str]:
-    """Every file under ``out``, relative to it, sorted."""
+    """Every file under ``out`` (a run moved aside by an earlier demo included), relative to it, sorted."""
     return sorted(p.relative_to(out).as_posix() for p in out.rglob("*") if p.is_file())
 
 
@@ -283,5 +283,5 @@ def format_tclab_summary(summary: dict[str, Any]) -> str:
                 f"  {s['from_c']:5.1f} -> {s['to_c']:4.1f} C: settled after {settle}, overshoot "
                 f"{s['overshoot_c']:.2f} C, hold error {hold}  {'ok' if s['ok'] else 'FAIL'}"
             )
-    lines.append(f"files: {len(summary['files'])} written; wall time {summary['wall_s']:.1f} s")
+    lines.append(f"files: {len(summary['files'])} in the folder; wall time {summary['wall_s']:.1f} s")
     return "\n".join(lines)
