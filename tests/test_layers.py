@@ -43,7 +43,7 @@ LAYERS: list[tuple[str, ...]] = [
     ("runtime",),
     ("pcr",),
     ("session", "robustness"),
-    ("cli", "gui", "demo"),
+    ("cli", "gui", "demo", "demo_tclab"),
 ]
 LAYER_OF = {unit: i for i, units in enumerate(LAYERS) for unit in units}
 

@@ -1,8 +1,8 @@
 """The whole workflow on the TCLab emulator, the way it runs on a real TCLab.
 
 experiment -> identify -> tune -> codegen -> run -> compare -> summary, each
-step the ``thermo-casadi`` command the README shows (run in this process on
-the lock-step emulator, ``tclabsim://``), its printed lines kept in the step's
+step the ``thermo-casadi`` command the README shows (its own process, on the
+lock-step emulator ``tclabsim://``), its printed lines kept in the step's
 folder as ``output.txt``:
 
 1. the shipped ``tclab_step`` and ``tclab_prbs`` experiments (heater 1 in %);
@@ -20,9 +20,9 @@ experiments; the emulator's parameters are never read.
 
 from __future__ import annotations
 
-import contextlib
-import io
 import json
+import subprocess
+import sys
 import time
 import urllib.parse
 from collections.abc import Callable, Sequence
@@ -70,7 +70,28 @@ def device_url(plant: str | Path | None) -> str:
     return DEVICE + "&" + urllib.parse.urlencode({"plant": str(Path(plant).resolve())})
 
 
-def _command(args: Sequence[str], log: Path, starts: str = "") -> str:
+#: Runs ``thermo-casadi ARGS``; returns its exit status and what it printed (stdout, then stderr).
+Command = Callable[[list[str]], tuple[int, str]]
+
+
+def thermo_casadi_process(args: list[str]) -> tuple[int, str]:
+    """``thermo-casadi ARGS`` as its own process (this Python, ``-m thermo_casadi``), as a user types it.
+
+    Parameters
+    ----------
+    args
+        The command line after ``thermo-casadi``.
+
+    Returns
+    -------
+    tuple
+        Exit status, and stdout followed by stderr.
+    """
+    done = subprocess.run([sys.executable, "-m", "thermo_casadi", *args], capture_output=True, text=True)
+    return done.returncode, done.stdout + done.stderr
+
+
+def _command(main: Command, args: Sequence[str], log: Path, starts: str = "") -> str:
     """Run ``thermo-casadi ARGS`` here, its output into ``log``; its last line (starting ``starts``).
 
     Raises
@@ -78,12 +99,7 @@ def _command(args: Sequence[str], log: Path, starts: str = "") -> str:
     ThermoCasadiError
         The command failed: its last printed line, and where the rest is.
     """
-    from .cli import main
-
-    buffer = io.StringIO()
-    with contextlib.redirect_stdout(buffer), contextlib.redirect_stderr(buffer):
-        code = main(list(args))
-    text = buffer.getvalue()
+    code, text = main(list(args))
     write_atomic(log, f"$ thermo-casadi {' '.join(args)}\n{text}")
     lines = [x for x in text.splitlines() if x.strip()]
     last = lines[-1] if lines else ""
@@ -98,6 +114,7 @@ def run_tclab_demo(
     out_dir: str | Path = "out/demo_tclab",
     plant: str | Path | None = None,
     *,
+    command: Command = thermo_casadi_process,
     plots: bool = True,
     say: Callable[[str], None] = print,
 ) -> TCLabDemoResult:
@@ -109,6 +126,8 @@ def run_tclab_demo(
         Output folder: ``01_experiment`` .. ``06_compare``, ``summary.json``, ``summary.txt``.
     plant
         A ``kind: tclab`` plant YAML for the emulator (default: its default plant).
+    command
+        What runs a ``thermo-casadi`` command line (default: its own process, as a user types it).
     plots
         Draw the PNGs; ``False`` writes every other artefact.
     say
@@ -136,6 +155,7 @@ def run_tclab_demo(
     say(f"[1/6] experiments on the TCLab emulator ({device}): tclab_step, tclab_prbs")
     for role in ("step", "prbs"):
         line = _command(
+            command,
             ["experiment", str(path[role]), "--device", device, "--out", str(exp), "--quiet"],
             inside(exp, f"{role}_output.txt"),
         )
@@ -143,6 +163,7 @@ def run_tclab_demo(
 
     say(f"[2/6] identify: {STRUCTURE} (input heater1 %), PRBS for estimation, the step for validation")
     _command(
+        command,
         ["identify", "--data", str(exp / "tclab_prbs.csv"), "--validation", str(exp / "tclab_step.csv"),
          "--structure", STRUCTURE, "--out", str(ident), *no_plots],
         inside(ident, "output.txt"),
@@ -155,6 +176,7 @@ def run_tclab_demo(
 
     say(f"[3/6] tune: {path['tune'].name} on the identified model")
     _command(
+        command,
         ["tune", str(path["tune"]), "--model", str(model_path), "--out", str(tune)],
         inside(tune, "output.txt"),
     )
@@ -163,6 +185,7 @@ def run_tclab_demo(
 
     say("[4/6] codegen: the default preset with those gains, heater 1 0..100 %, compiled")
     _command(
+        command,
         ["codegen", "--gains", str(tune / "gains.json"), "--v-max", "100", "--name", "thermo_tclab",
          "--out", str(code)],
         inside(code, "output.txt"),
@@ -171,6 +194,7 @@ def run_tclab_demo(
     program = load_program(path["program"])
     say(f"[5/6] run {program.name} with the generated controller")
     line = _command(
+        command,
         ["run", str(path["program"]), "--device", device, "--controller", str(code),
          "--out", str(generated), "--force", *no_plots],
         inside(out, "05_output.txt"),
@@ -180,10 +204,12 @@ def run_tclab_demo(
 
     say("[6/6] the same program with the board's shipped default controller, and compare")
     _command(
+        command,
         ["run", str(path["program"]), "--device", device, "--out", str(default), "--force", *no_plots],
         inside(out, "06_compare", "default_output.txt"),
     )  # fmt: skip
     _command(
+        command,
         ["compare", str(generated), str(default), "--names", "generated", "shipped default",
          "--out", str(inside(out, "06_compare")), "--title", f"{program.name}: generated vs shipped default"],
         inside(out, "06_compare", "output.txt"),
