@@ -44,7 +44,9 @@ def test_demo_board_tclab_runs_the_workflow_and_checks_the_spec(
         assert f in files, f
     assert "generated: completed, IN SPEC" in printed and "shipped_default: completed, IN SPEC" in printed
     assert "30.0 -> 50.0 C: settled after" in printed
-    assert printed.strip().splitlines()[-1].endswith(f"({', '.join(['summary.json', 'summary.txt', *STEPS])})")
+    assert (
+        printed.strip().splitlines()[-1].endswith(f"({', '.join(['summary.json', 'summary.txt', *STEPS])})")
+    )
 
 
 def test_demo_board_tclab_stops_at_a_failing_step_in_one_line(

@@ -12,6 +12,7 @@ import pytest
 
 from thermo_casadi.board.tclab_board import open_tclab
 from thermo_casadi.control.gainsfile import read_gains_json
+from thermo_casadi.control.law import feedforward_horizon
 from thermo_casadi.control.presets import law_from_gains
 from thermo_casadi.errors import ConfigError
 from thermo_casadi.model import load_model
@@ -50,6 +51,25 @@ def test_default_controller_holds_each_set_point_on_the_emulator():
     heater = run.log["heater_pct"]
     assert heater.min() >= 0.0 and heater.max() <= 100.0
     assert np.mean(heater[-300:]) == pytest.approx((40.0 - 23.0) / load_model(MODEL).dc_gain(), rel=0.15)
+
+
+def test_the_default_does_not_ring_on_the_tclabs_sampling_zero():
+    """The TCLab model's sampling zero (-0.98) is not cancelled: heater 1 does not flap 0 % / 100 %.
+
+    A one-sample inversion cancelled it, and heater 1 alternated between its limits every second
+    for about two minutes after each step while T1 looked smooth.
+    """
+    assert feedforward_horizon(load_model(MODEL)) == 2
+    for name in ("model1", "model2", "model3", "model4", "model5"):  # the chip keeps its law
+        assert feedforward_horizon(load_model(REPO / "configs" / "models" / f"paper_table1_{name}.yaml")) == 1
+    with open_tclab("tclabsim://?boot_s=0", boot_wait_s=0.0) as lab:
+        run = run_program(lab, tclab_law(), load_program(PROGRAM))
+    swing = np.diff(run.log["heater_pct"])
+    # a flap: a swing of more than 20 % followed by one of more than 20 % the other way
+    flaps = np.count_nonzero(
+        (np.abs(swing[1:]) > 20.0) & (np.abs(swing[:-1]) > 20.0) & (swing[1:] * swing[:-1] < 0)
+    )
+    assert flaps <= 2, f"{flaps} flaps of heater 1 (the one-sample inversion made 45)"
 
 
 def test_the_chip_reference_filter_overshoots_a_tclab():
@@ -122,3 +142,17 @@ def test_the_tclab_program_is_a_valid_program():
         (40.0, 600.0),
     ]
     assert program.safety.max_temperature_c == 70.0
+
+
+def test_compare_draws_the_programs_spec_not_the_chips(tmp_path: Path) -> None:
+    """compare.png's error panel: the TCLab program's +-0.5 C / 1 C, the chip's 0.1 C / 0.8 C otherwise."""
+    from thermo_casadi.cli.compare_cmd import SPEC_LINES, program_spec
+    from thermo_casadi.pcr.program import program_to_dict
+
+    lab, chip = tmp_path / "lab", tmp_path / "chip"
+    for folder, program in ((lab, PROGRAM), (chip, REPO / "configs" / "pcr" / "paper_fig10.yaml")):
+        folder.mkdir()
+        (folder / "run.yaml").write_text(json.dumps({"program": program_to_dict(load_program(program))}))
+    spec = program_spec(lab)
+    assert {arg: spec[key] for arg, key in SPEC_LINES} == {"overshoot_c": 1.0, "hold_c": 0.5}
+    assert program_spec(chip) == {} and program_spec(tmp_path / "nowhere") == {}

@@ -93,6 +93,22 @@ def format_table(rows: list[tuple[str, dict[str, Any]]]) -> str:
     return "\n".join(lines)
 
 
+#: ``plot_comparison`` argument of each program ``spec`` key drawn in the error panel.
+SPEC_LINES = (("overshoot_c", "max_overshoot_c"), ("hold_c", "max_hold_error_c"))
+
+
+def program_spec(folder: Path) -> dict[str, float]:
+    """The ``spec`` of the program a run folder ran (its ``run.yaml``), ``{}`` if it has none."""
+    from ..config import load_yaml
+
+    try:
+        program = load_yaml(folder / "run.yaml").get("program") or {}
+    except (ConfigError, OSError, AttributeError):  # an older or partial folder: the chip's defaults
+        return {}
+    spec = program.get("spec") if isinstance(program, dict) else None
+    return {k: float(v) for k, v in spec.items()} if isinstance(spec, dict) else {}
+
+
 def _compare(args: argparse.Namespace) -> int:
     from ..pcr.report import plot_comparison
     from ..serialize import write_json
@@ -110,7 +126,9 @@ def _compare(args: argparse.Namespace) -> int:
         "runs": [{"name": n, "folder": str(f), "run": r} for (n, r), f in zip(rows, args.runs, strict=True)]
     }
     write_json(out / "compare.json", summary)
-    plot_comparison([(name, log) for name, _, log in loaded], out / "compare.png", args.title)
+    spec = program_spec(args.runs[0])  # the error panel's lines: the program's spec, if it states one
+    lines = {arg: spec[key] for arg, key in SPEC_LINES if key in spec}
+    plot_comparison([(name, log) for name, _, log in loaded], out / "compare.png", args.title, **lines)
     say(f"wrote {out / 'compare.json'}, {out / 'compare.png'}")
     if args.json:
         print_json(summary)

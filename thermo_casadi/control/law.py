@@ -355,6 +355,36 @@ def _reference_step(tau, dt: float, ref, target):
     return ca.vertcat(pos_next, rate_next)
 
 
+#: A sampled model zero below this makes a one-sample inversion ring (:func:`feedforward_horizon`).
+RINGING_ZERO = -0.5
+
+
+def feedforward_horizon(model: HammersteinModel) -> int:
+    """Samples over which ``model_following``'s feedforward holds its input to reach the reference.
+
+    One sample inverts the sampled model exactly, and so cancels its zeros. A
+    model without a continuous zero (relative degree 2, the TCLab's heater and
+    sensor) sampled much faster than its time constants has a sampling zero
+    near -1 (-0.98 on the TCLab at 1 s): cancelling it makes the input ring
+    at half the sample rate, 0 % / 100 % for minutes while the output looks
+    smooth. Holding the input over 2 samples does not cancel it. The paper's
+    models (a zero near +1, or a zero-less model 1 whose sampling zero is at
+    -0.11) keep the one-sample inversion.
+
+    Returns
+    -------
+    int
+        2 when the sampled model's zero lies below :data:`RINGING_ZERO`, else 1.
+    """
+    Ad, Bd = (np.asarray(a, dtype=float) for a in model.discretise())
+    n = model.structure.n
+    c = np.eye(1, n, n - 1)
+    # SISO: C (zI - A)^-1 B = (det(zI - A + B C) - det(zI - A)) / det(zI - A)
+    numerator = np.trim_zeros(np.poly(Ad - Bd.reshape(n, 1) @ c) - np.poly(Ad), "f")
+    zeros = np.roots(numerator) if numerator.size > 1 else np.zeros(0)
+    return 2 if np.any(zeros.real < RINGING_ZERO) else 1
+
+
 def _model_copy(model: HammersteinModel, delay: int, z, r, ambient, tau, q_max) -> tuple:
     """Reference filter and model copy of ``model_following`` (a Smith predictor when ``delay > 0``).
 
@@ -377,8 +407,13 @@ def _model_copy(model: HammersteinModel, delay: int, z, r, ambient, tau, q_max) 
     for q_old in pending:  # the copy when the new input starts to act, and the reference then
         x_start = ca.mtimes(Ad, x_start) + Bd * q_old
         aim = _reference_step(tau, model.dt_s, aim, r - ambient)
-    free = ca.mtimes(Ad, x_start)  # where the copy goes with q = 0
-    q_ff = (aim[0] - free[n - 1]) / float(Bd[n - 1])  # C Bd = b1 dt + ... > 0 for a zero
+    # the input held over `horizon` samples puts the copy on the reference at the last of them
+    horizon = feedforward_horizon(model)
+    free, gain = ca.mtimes(Ad, x_start), Bd  # where the copy goes with q = 0, and per unit of q
+    for _ in range(horizon - 1):
+        free, gain = ca.mtimes(Ad, free), ca.mtimes(Ad, gain) + Bd
+        aim = _reference_step(tau, model.dt_s, aim, r - ambient)
+    q_ff = (aim[0] - free[n - 1]) / float(gain[n - 1])  # C Bd = b1 dt + ... > 0 for a zero
     q_ff = ca.fmin(ca.fmax(q_ff, 0), q_max)
     if delay:  # the copy steps with the oldest command in flight; q_ff joins the queue
         x_next = ca.mtimes(Ad, xm) + Bd * pending[0]

@@ -127,7 +127,12 @@ def tracking_error(log: Mapping[str, np.ndarray]) -> np.ndarray:
 
 
 def plot_comparison(
-    runs: Sequence[tuple[str, Mapping[str, np.ndarray]]], path: str | Path, title: str = "runs compared"
+    runs: Sequence[tuple[str, Mapping[str, np.ndarray]]],
+    path: str | Path,
+    title: str = "runs compared",
+    *,
+    overshoot_c: float = SPEC_OVERSHOOT_C,
+    hold_c: float = SPEC_HOLD_C,
 ) -> Path:
     """Several runs of the same program: one temperature panel per run, their errors to target, voltages.
 
@@ -135,6 +140,24 @@ def plot_comparison(
     hold band drawn: at the scale of a 30-100 C panel a 1 C overshoot is a
     line's width, here it is half the height. Errors beyond the span (the
     transitions themselves) run off the panel, which says so.
+
+    Parameters
+    ----------
+    runs
+        ``(name, log columns)`` per run.
+    path
+        The PNG to write.
+    title
+        The figure's title.
+    overshoot_c, hold_c
+        The overshoot limit and the hold band drawn in the error panel: the
+        program's ``spec`` where it states one, else the chip's
+        (:data:`SPEC_OVERSHOOT_C`, :data:`SPEC_HOLD_C`).
+
+    Returns
+    -------
+    Path
+        ``path``.
     """
     n = len(runs)
     fig, axes = new_figure(n + 2, 1, width=11, height=2.6 * (n + 2))
@@ -142,9 +165,9 @@ def plot_comparison(
     err_ax = axes[n]
     col = input_column(runs[0][1]) if runs else "voltage_v"
     legend, ylabel = _input_axis(col)
-    for level, style in ((SPEC_OVERSHOOT_C, ":"), (-SPEC_OVERSHOOT_C, ":")):
-        err_ax.axhline(level, color="tab:red", lw=0.8, ls=style)
-    err_ax.axhspan(-SPEC_HOLD_C, SPEC_HOLD_C, color="tab:green", alpha=0.15, lw=0)
+    for level in (overshoot_c, -overshoot_c):
+        err_ax.axhline(level, color="tab:red", lw=0.8, ls=":")
+    err_ax.axhspan(-hold_c, hold_c, color="tab:green", alpha=0.15, lw=0)
     err_ax.axhline(0.0, color="0.4", lw=0.6)
     for i, (name, log) in enumerate(runs):
         err_ax.plot(log["t_s"], tracking_error(log), color=colors[i % len(colors)], lw=0.9, label=name)
@@ -165,8 +188,8 @@ def plot_comparison(
     err_ax.set_ylim(-ERROR_SPAN_C, ERROR_SPAN_C)
     err_ax.set_ylabel("error (°C)")
     err_ax.set_title(
-        f"temperature - target (clipped at ±{ERROR_SPAN_C:g} °C; red: ±{SPEC_OVERSHOOT_C:g} °C overshoot "
-        f"spec, green: ±{SPEC_HOLD_C:g} °C hold band)"
+        f"temperature - target (clipped at ±{ERROR_SPAN_C:g} °C; red: ±{overshoot_c:g} °C overshoot "
+        f"spec, green: ±{hold_c:g} °C hold band)"
     )
     err_ax.legend(loc="lower right", ncol=min(n, 6), fontsize=7)  # one row: the errors stay visible
     axes[-1].set_ylabel(ylabel)
