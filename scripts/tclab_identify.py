@@ -76,6 +76,7 @@ def main(argv: list[str] | None = None) -> None:
     model = replace(
         result.model,
         name="tclab_heater1",
+        input_channel={"column": "heater1_pct", "unit": "%"},  # fitted from arrays: say the input it is
         source=(
             f"identified by scripts/tclab_identify.py (n={args.n}) from 1 h of random heater-1 steps on the "
             f"lock-step TCLab emulator, default plant; validation RMSE {val_rmse:.3f} C on another hour"

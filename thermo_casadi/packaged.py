@@ -171,7 +171,9 @@ def find_config(name: str, kinds: str | tuple[str, ...] | None = None) -> Shippe
 def resolve_config(path: str | Path, kinds: str | tuple[str, ...] | None = None) -> Path:
     """``path`` if it exists, else the shipped config it names, else ``path`` unchanged.
 
-    A bare name that is neither a file here nor a shipped config is an error
+    A shipped config is named by its name (``tclab``), its ``kind/name``
+    (``tune/tclab``) or its path's last folders (``tune/tclab.yaml``). A bare
+    name that is neither a file here nor a shipped config is an error
     naming the closest shipped one.
 
     Parameters
@@ -204,6 +206,11 @@ def resolve_config(path: str | Path, kinds: str | tuple[str, ...] | None = None)
         ]
         if len(match) == 1:
             return match[0].path
+    if len(parts) >= 2 and p.suffix not in SUFFIXES and not p.is_absolute():
+        try:  # <kind>/<name>, as find_config and 'configs show' take it; else the loader's "not found"
+            return find_config("/".join(parts)).path
+        except ConfigError:
+            pass
     return p
 
 

@@ -15,3 +15,6 @@ params:
   b2: 0.00022420856949307346
 ambient_c: 23.308286531443226
 dt_s: 1.0
+input_channel:
+  column: heater1_pct
+  unit: '%'

@@ -49,7 +49,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--model", type=Path, help="model YAML (default: the model in gains.json, else paper model 4)"
     )
-    p.add_argument("--v-max", type=values.positive_volts, help=f"heater limit in V (default {DEFAULT_V_MAX})")
+    p.add_argument(
+        "--v-max",
+        type=values.positive_volts,
+        help=f"heater limit in the model's input unit: V (default {DEFAULT_V_MAX}); %% on a TCLab (100)",
+    )
     p.add_argument(
         "--controller",
         choices=PI_PRESETS,
@@ -130,7 +134,8 @@ def run(args: argparse.Namespace) -> int:
     print(
         f"controller {controller.name} (preset {preset_name}): {fields['kind']}, anti-windup "
         f"{fields['anti_windup']}, loop delay {fields['delay_samples']} sample(s), integral "
-        f"{fields['discretisation']}, v_max_v {v_max_v:g} V, kc {g.kc:.4g}, ti {g.ti_s:.4g} s, parameters "
+        f"{fields['discretisation']}, v_max_v {v_max_v:g} {model.input_unit}, kc {g.kc:.4g}, "
+        f"ti {g.ti_s:.4g} s, parameters "
         f"{fields['parameters']} ({controller.params.size} values), model {model.name}, dt {model.dt_s:g} s"
     )
     files = [out / manifest["c_file"], out / manifest["h_file"]]

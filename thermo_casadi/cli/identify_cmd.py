@@ -226,6 +226,21 @@ def _initial_state(args: argparse.Namespace, records) -> str:
     return "steady" if all(starts_at_rest(d.temperature_c) for d in records) else "estimate"
 
 
+def _not_steady(records) -> str:
+    """Why ``auto`` estimates: the first record not in the steady state of its first input, and that input.
+
+    "At rest" here is the fit's ``steady``: the state the first input would hold. A
+    TCLab's PRBS starts at the room's temperature with heater 1 off, but its first
+    row is already 70 %, so T1 climbs from the first sample: not that steady state.
+    """
+    from ..identify.records import starts_at_rest, units_of
+
+    d = next(d for d in records if not starts_at_rest(d.temperature_c))
+    name = d.path.name if d.path else str(d.meta.get("name", "the record"))
+    u0 = float(d.voltage_v[0])
+    return f"{name} does not start in the steady state of its first input, {u0:g} {units_of(d)['input']}"
+
+
 def _job_from_args(args: argparse.Namespace) -> Job:
     from ..identify.fit import FitOptions
     from ..identify.job import Job, Selection
@@ -237,7 +252,7 @@ def _job_from_args(args: argparse.Namespace) -> Job:
     estimation, validation = _prepared(args)
     mode = _initial_state(args, estimation)
     if mode == "estimate" and not args.initial_state:
-        print("initial state: auto -> estimate (the record does not start at rest)")
+        print(f"initial state: auto -> estimate ({_not_steady(estimation)})")
     return Job(
         name=args.data[0].stem,
         estimation=tuple(estimation),
