@@ -30,7 +30,7 @@ def test_a_tclab_run_says_its_board_its_delay_and_its_input_unit(tmp_path: Path)
                 "--no-plots", "--out", str(out))  # fmt: skip
         assert r.returncode == 0, r.stderr
         runs.append(out)
-    first, *_, summary = [x for x in r.stdout.splitlines() if x.strip()][:3]
+    first = next(x for x in r.stdout.splitlines() if x.strip())
     assert "on the TCLab" in first and "on the chip" not in first
     assert "worst error 2 min after a step" in r.stdout and "3 s after" not in r.stdout
     run = json.loads((runs[0] / "metrics.json").read_text())["run"]
