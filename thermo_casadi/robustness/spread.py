@@ -83,6 +83,23 @@ class Spread:
             d = rng.normal(0.0, self.size, n)
         return 1.0 + d if self.relative else d
 
+    def apply(self, nominal: float, deviation: float) -> float:
+        """The value one deviation of :meth:`draw` makes of ``nominal``.
+
+        Parameters
+        ----------
+        nominal
+            The base value.
+        deviation
+            A factor (relative) or an offset, as :meth:`draw` gives it.
+
+        Returns
+        -------
+        float
+            ``nominal * deviation`` if relative, else ``nominal + deviation``.
+        """
+        return nominal * deviation if self.relative else nominal + deviation
+
 
 @dataclass(frozen=True)
 class SpreadSpec:
@@ -197,8 +214,7 @@ def _apply(base: SimConfig, draws: Mapping[str, float], spreads: Mapping[str, Sp
     """One chip: ``base`` with the drawn factors / offsets applied."""
 
     def value(name: str, nominal: float) -> float:
-        d = draws[name]
-        return nominal * d if spreads[name].relative else nominal + d
+        return spreads[name].apply(nominal, draws[name])
 
     changes: dict[str, Any] = {}
     for name in ("noise_std_c", "v_max_v", "supply_quadratic_per_v"):

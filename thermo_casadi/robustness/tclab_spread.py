@@ -135,8 +135,7 @@ def draw_units(spread: TCLabSpread, n: int, seed: int) -> tuple[list[TCLabParams
     for i in range(n):
         values = spread.base.to_dict()
         for s in spread.spreads:
-            d = float(draws[s.name][i])
-            values[s.name] = values[s.name] * d if s.relative else values[s.name] + d
+            values[s.name] = s.apply(values[s.name], float(draws[s.name][i]))
         values["seed"] = chip_seed(seed, i)
         values["name"] = f"unit{i}"
         try:
