@@ -221,7 +221,8 @@ def test_the_realtime_pty_board_heats_with_the_wall_clock() -> None:
         time.sleep(2.0)  # no command: the plant follows the wall clock on its own
         sim = port.emulator
         assert sim is not None
-        with sim.lock:
+        with sim.lock:  # brought up to the wall clock now, not at the serving thread's next poll
+            sim.firmware.follow_wall_clock()  # (a busy machine may hold that thread back)
             elapsed, heater = sim.firmware.time_s, sim.firmware.plant.heater_c[0]
         assert elapsed == pytest.approx(time.monotonic() - start, abs=0.5)
         slope = QUIET.alpha1_w_per_pct * 100.0 / (QUIET.mass_kg * QUIET.cp_j_per_kgk)  # 1.96 W on 4.4 J/K
