@@ -242,3 +242,68 @@ def test_a_batch_keeps_only_the_columns_asked_for():
         np.testing.assert_array_equal(some.log(3)[name], full.log(3)[name], err_msg=name)
     with pytest.raises(ConfigError, match="columns: 'tmp_c' is not a batch column"):
         simulate_batch(law, chips, SHORT, columns=("tmp_c",))
+
+
+def _lanes_off(monkeypatch, law, chips, program, **kwargs):
+    monkeypatch.setattr(compiled, "LANE_PATH", False)
+    try:
+        return simulate_batch(law, chips, program, engine="compiled", **kwargs)
+    finally:
+        monkeypatch.setattr(compiled, "LANE_PATH", True)
+
+
+@pytest.mark.parametrize("name", ["default", "paper", "linear_pi"])
+def test_lane_path_is_the_chip_by_chip_loop_bit_for_bit(name, monkeypatch):
+    """Chips stepped 8 at a time in vectors give every column of the chip-by-chip loop, to the last bit.
+
+    19 chips: two groups of 8 on the lane path and 3 left over chip by chip. Some chips trip (the
+    host's limit), one starts below 0 C (the film's Callendar-Van Dusen term sends its group through
+    the chip-by-chip code while it is there), one has a board latch low enough to trip it.
+    """
+    law = build_from_recipe(resolve_controller(name))
+    chips = _chips(19, seed=7)
+    chips[4] = chips[4].replace(model=chips[4].model.replace(ambient_c=-3.0))
+    chips[9] = chips[9].replace(overtemp_c=88.0)
+    limits = SafetyLimits(max_temperature_c=90.3)
+    kwargs = {"final_hold_s": 1.0, "fan_policy": "cooling", "safety": limits}
+    lanes = simulate_batch(law, chips, SHORT, engine="compiled", **kwargs)
+    single = _lanes_off(monkeypatch, law, chips, SHORT, **kwargs)
+    assert lanes.rows.tolist() == single.rows.tolist()
+    assert lanes.status == single.status and lanes.trip_detail == single.trip_detail
+    for col in lanes.columns:
+        np.testing.assert_array_equal(lanes.columns[col], single.columns[col], err_msg=col)
+    assert single.lane_rows.sum() == 0
+    assert lanes.lane_rows[16:].sum() == 0  # the 3 left over ran chip by chip
+    assert lanes.lane_rows[:16].sum() > 0.8 * lanes.rows[:16].sum()
+    assert lanes.lane_rows[4] < lanes.rows[4]  # below 0 C: those samples chip by chip
+    assert "board_overtemp" in lanes.trip_reason or "over_temperature" in lanes.trip_reason
+    _assert_same(lanes, simulate_batch(law, chips, SHORT, engine="numpy", **kwargs))
+
+
+def test_a_law_the_lanes_cannot_run_exactly_runs_chip_by_chip():
+    """``exp`` of the parameters is computed once per chip; ``exp`` of the measurement has no lane path."""
+    import casadi as ca
+
+    from thermo_casadi.robustness.lanes import lane_law_source
+
+    sp, temp, z, p = ca.SX.sym("sp"), ca.SX.sym("t"), ca.SX.sym("z", 2), ca.SX.sym("p", 2)
+    diag = ca.vertcat(*([0] * 6))
+    per_chip = ca.Function("law", [sp, temp, z, p], [ca.exp(-p[0] / p[1]) * (sp - temp), z, diag])
+    source = lane_law_source(per_chip)
+    assert source is not None
+    lanes_loop = source[source.index("tcb_law_lanes") :]
+    assert "exp(" in source and "exp(" not in lanes_loop  # computed before the lane loop
+    measured = ca.Function("law", [sp, temp, z, p], [ca.exp(temp) * p[0], z, diag])
+    assert lane_law_source(measured) is None
+
+
+def test_a_loop_built_without_lanes_runs_every_chip_alone(tmp_path, monkeypatch):
+    """A law with no lane path: the library has none, and its chips give the numpy batch's logs."""
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    monkeypatch.setattr(compiled, "lane_law_source", lambda _law: None)
+    law = build_from_recipe(resolve_controller("default"))
+    assert "TCB_LANES" not in compiled.loop_source(law).split("#include <float.h>")[0]
+    chips = _chips(8, seed=3)
+    alone = simulate_batch(law, chips, SHORT, engine="compiled")
+    assert alone.lane_rows.sum() == 0
+    _assert_same(alone, simulate_batch(law, chips, SHORT, engine="numpy"))

@@ -166,6 +166,9 @@ class BatchResult:
         ``completed`` or ``tripped`` per chip.
     trip_reason, trip_detail
         Interlock reason and text per chip (``None`` if it completed).
+    lane_rows
+        Samples per chip that the compiled loop ran on its vectorised lane path (``None``: the numpy
+        loop ran).
     """
 
     columns: Mapping[str, np.ndarray]
@@ -173,6 +176,7 @@ class BatchResult:
     status: list[str]
     trip_reason: list[str | None]
     trip_detail: list[str | None] = field(default_factory=list)
+    lane_rows: np.ndarray | None = None
 
     @property
     def n(self) -> int:
@@ -618,7 +622,7 @@ def _run_compiled(
     from .compiled import BatchBuildError, run_compiled  # compiled imports this module's helpers
 
     try:
-        kept, rows, codes, values, over = run_compiled(
+        kept, rows, codes, values, over, laned = run_compiled(
             controller, board, seq, params, fan_policy, safety, limits[0], kept_columns(names), limits[1]
         )
     except BatchBuildError as exc:
@@ -638,4 +642,4 @@ def _run_compiled(
     details: list[str | None] = [None] * rows.size
     for i in np.flatnonzero(codes):
         reasons[i], details[i] = trip_reason(int(codes[i]), float(values[i]), int(over[i]), safety)
-    return BatchResult(columns, rows, status, reasons, details)
+    return BatchResult(columns, rows, status, reasons, details, laned)

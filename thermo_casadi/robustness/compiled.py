@@ -42,6 +42,7 @@ from ..plant.network import MAX_SUBSTEP_S
 from ..plant.platinum import IEC_C
 from ..runtime.safety import SafetyLimits
 from .columns import BATCH_COLUMNS
+from .lanes import lane_law_source
 from .plants import HammersteinBatch, NetworkBatch
 
 if TYPE_CHECKING:
@@ -50,13 +51,30 @@ if TYPE_CHECKING:
 
 #: gcc flags: no FMA contraction, so each C statement rounds as the numpy operation it mirrors;
 #: no semantic interposition, so the law's generated C is inlined into the loop (values unchanged).
-CFLAGS = ("-shared", "-fPIC", "-O2", "-ffp-contract=off", "-fno-fast-math", "-fno-semantic-interposition")
+#: ``-fopenmp-simd -fno-math-errno -fno-trapping-math``: the lane path's ``#pragma omp simd`` loops vectorise
+#: (``sqrt`` inline, selects if-converted); they change errno and the FP exception flags, not values.
+#: No OpenMP runtime is linked.
+CFLAGS = (
+    "-shared",
+    "-fPIC",
+    "-O2",
+    "-ffp-contract=off",
+    "-fno-fast-math",
+    "-fno-semantic-interposition",
+    "-fopenmp-simd",
+    "-fno-math-errno",
+    "-fno-trapping-math",
+)
+#: Chips stepped side by side in the C loop: the lanes of its vectorised path.
+LANES = 8
+#: Whether the loop may step chips on its lane path (off: chip by chip only; the tests compare the two).
+LANE_PATH = True
 #: Samples per C call (the noise block of :mod:`thermo_casadi.board.noise`).
 SEGMENT = 256
 #: Layout of the C side's per-chip state (``batch_loop.c``: ``D_*`` doubles, ``I_*`` ints).
-_D_N, _I_N = 5, 9
+_D_N, _I_N = 5, 10
 _D_LAST_T, _D_SETPOINT, _D_HOLD_START = 1, 2, 3
-_I_RUNNING, _I_OVER, _I_ROWS, _I_TRIP = 0, 2, 6, 7
+_I_RUNNING, _I_OVER, _I_ROWS, _I_TRIP, _I_LANED = 0, 2, 6, 7, 9
 #: Words of one chip's Mersenne Twister state in the C loop (``c/mt19937.c``: 624 and the index).
 _MT_WORDS = 625
 #: Fan policy -> the C loop's code (``batch_loop.c``, step 5).
@@ -103,9 +121,13 @@ def loop_source(controller: ControlLaw) -> str:
     c_dir = resources.files(__package__).joinpath("c")
     driver = c_dir.joinpath("batch_loop.c").read_text(encoding="utf-8")
     twister = c_dir.joinpath("mt19937.c").read_text(encoding="utf-8")
+    lanes = lane_law_source(law)
+    macros["TCB_GROUP"] = LANES
+    if lanes is not None:
+        macros["TCB_LANES"] = 1
     defines = "".join(f"#define {k} {v}\n" for k, v in macros.items())
     law_c = gen.dump().replace("#include <math.h>\n", "#include <math.h>\n" + _EXP_MEMO, 1)
-    return law_c + "\n" + defines + driver + "\n" + twister
+    return law_c + "\n" + defines + (lanes or "") + driver + "\n" + twister
 
 
 def batch_library(controller: ControlLaw) -> Path:
@@ -259,7 +281,7 @@ def run_compiled(
     limit: int,
     kept: Sequence[str] = BATCH_COLUMNS,
     expected: int | None = None,
-) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Run the compiled loop over a batch's board and sequencer (built by ``batch.py``).
 
     Parameters
@@ -286,8 +308,9 @@ def run_compiled(
     Returns
     -------
     tuple
-        ``(columns {name: (K', N)}, rows (N,), trip code (N,), trip value (N,), over count (N,))``;
-        each column is valid up to each chip's row count (``K' >= max rows``).
+        ``(columns {name: (K', N)}, rows (N,), trip code (N,), trip value (N,), over count (N,), lane
+        rows (N,))``; each column is valid up to each chip's row count (``K' >= max rows``); lane rows:
+        the samples each chip ran on the vectorised lane path.
 
     Raises
     ------
@@ -334,6 +357,7 @@ def run_compiled(
             board.dt,
             float(max(1, math.ceil(board.dt / MAX_SUBSTEP_S - 1e-9))),  # network_rk4's sub-steps
             float(chipp.shape[1]),
+            _flag(LANE_PATH),
         ]
     )
     zs = np.zeros((n, controller.function.size1_in(2)))
@@ -361,7 +385,14 @@ def run_compiled(
             break
     rows = istate[:, _I_ROWS].astype(np.int64)
     kept = {name: col.T for name, col in columns.kept.items()}  # (samples, chips) views
-    return kept, rows, istate[:, _I_TRIP].copy(), trip_val[:, 0].copy(), trip_val[:, 1].astype(int)
+    return (
+        kept,
+        rows,
+        istate[:, _I_TRIP].copy(),
+        trip_val[:, 0].copy(),
+        trip_val[:, 1].astype(int),
+        istate[:, _I_LANED].astype(np.int64),
+    )
 
 
 class _Columns:

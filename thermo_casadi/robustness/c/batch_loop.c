@@ -10,6 +10,7 @@
  * floating-point operations; build with -ffp-contract=off so no FMA merges
  * them), so ADC and DAC codes equal the numpy batch's and the board's.
  */
+#include <float.h>
 #include <math.h>
 #include <stddef.h>
 
@@ -17,7 +18,7 @@
 enum {
   C_DT, C_AMP_GAIN, C_SENSE_I, C_AMP_OFFSET, C_ADC_VREF, C_ADC_MAX, C_VPC, C_DAC_LIMIT,
   C_MAX_T, C_DEBOUNCE, C_MAX_RATE, C_BAND, C_FAN_POLICY, C_Q_DOMAIN, C_LAW_V2, C_PLANT_V2,
-  C_N_STEPS, C_NX, C_NPQ, C_NLQ, C_LIMIT, C_KIND, C_PLANT_DT, C_NSUB, C_ROW, C_N
+  C_N_STEPS, C_NX, C_NPQ, C_NLQ, C_LIMIT, C_KIND, C_PLANT_DT, C_NSUB, C_ROW, C_LANES, C_N
 };
 /* C_KIND: the plant */
 enum { K_HAMMERSTEIN, K_NETWORK };
@@ -26,7 +27,7 @@ enum { N_C1, N_C2, N_G12, N_G1A, N_G2A, N_R0, N_A, N_B, N_FAN_FACTOR, N_N };
 /* per-chip double state */
 enum { D_V, D_LAST_T, D_SETPOINT, D_HOLD_START, D_LAST_TS, D_N };
 /* per-chip int state */
-enum { I_RUNNING, I_LATCHED, I_OVER, I_INDEX, I_ENTERED, I_FINISHED, I_ROWS, I_TRIP, I_FAN, I_N };
+enum { I_RUNNING, I_LATCHED, I_OVER, I_INDEX, I_ENTERED, I_FINISHED, I_ROWS, I_TRIP, I_FAN, I_LANED, I_N };
 /* trip codes */
 enum { T_NONE, T_BOARD, T_NONFINITE, T_OVER, T_RATE };
 /* log columns (batch.BATCH_COLUMNS) */
@@ -113,6 +114,15 @@ static void network_rk4(const double* np_, double ta, double* t, double v, doubl
  * (npq); network: N_N parameters), then: */
 enum { P_AMBIENT, P_R0, P_A, P_B, P_VMAX, P_QUAD, P_OTC, P_TAIL };
 
+/* An AVX2 build of a function next to the baseline one, chosen when the library is loaded (the lanes'
+ * 4-wide vectors, inline rounding; the same IEEE operations and no FMA: the results do not depend on
+ * which one runs). */
+#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
+#define TCB_CLONES __attribute__((target_clones("avx2", "default")))
+#else
+#define TCB_CLONES
+#endif
+
 /* Chips stepped side by side, one sample each in turn (their chains are independent). Measured on
  * the 2-core AMD VM: no faster than 1 chip at a time for 1 to 16 (the loop is bound by its ~815
  * instructions a chip-sample, not by one chain's latency); kept as the order a SIMD version needs. */
@@ -131,52 +141,16 @@ typedef struct {
   double dt;
 } run_t;
 
-/* One sample of chip i (the numpy loop's steps 1-5). Returns 1 if it runs on, 0 if it stopped, -1 if
- * the law's generated C failed. */
-__attribute__((flatten)) static inline int chip_sample(const run_t* r, int i, int k) {
+/* Steps 2-3 of chip i at sample k (time t_s): the host's calibration result `temp` through the
+ * interlocks, then the sequencer. Returns 1 with the set point and step in *sp / *step, or 0 if the chip
+ * stopped (a trip, recorded, or the program's end). */
+static inline int host_and_sequencer(const run_t* r, int i, int k, double temp, int latched, double* sp,
+                                     int* step) {
   const double* cfg = r->cfg;
-  const int nx = r->nx;
   int* is = r->istate + (size_t)i * I_N;
   double* ds = r->dstate + (size_t)i * D_N;
-  const double* row = r->chipp + (size_t)i * r->row_len;
-  const double *Ad = row, *Bd = row + nx * nx, *pq = row + nx * nx + nx, *tail = row + r->row_len - P_TAIL;
-  const double* law_p = r->law_p + (size_t)i * r->p_stride;
-  double* xi = r->x + (size_t)i * nx;
-  double* zi = r->zs + (size_t)i * LAW_NS;
-  const double* l_arg[LAW_SZ_ARG > INIT_SZ_ARG ? LAW_SZ_ARG : INIT_SZ_ARG];
-  double* l_res[LAW_SZ_RES > INIT_SZ_RES ? LAW_SZ_RES : INIT_SZ_RES];
-  casadi_int iw[(LAW_SZ_IW > INIT_SZ_IW ? LAW_SZ_IW : INIT_SZ_IW) + 1];
-  double w[(LAW_SZ_W > INIT_SZ_W ? LAW_SZ_W : INIT_SZ_W) + 1];
-  double xn[64], znew[LAW_NS], diag[LAW_ND];
   const double t_s = k * r->dt;
-  /* 1. the exchange: DAC of the previous command, the board's latch, ADC with noise, plant step */
-  double dac = volts_to_dac(cfg, ds[D_V]);
-  double t_true = r->network ? xi[0] : xi[nx - 1] + tail[P_AMBIENT];
-  if (is[I_LATCHED]) dac = 0.0;
-  if (c_to_code(cfg, t_true, tail[P_R0], tail[P_A], tail[P_B]) >= tail[P_OTC]) is[I_LATCHED] = 1;
-  if (is[I_LATCHED]) dac = 0.0;
-  const int latched = is[I_LATCHED];
-  const double adc =
-      c_to_code(cfg, t_true + r->noise[(size_t)i * r->stride + (k - r->k0)], tail[P_R0], tail[P_A], tail[P_B]);
-  const double applied = dac;
-  double v = applied * cfg[C_VPC];
-  v = v + tail[P_QUAD] * v * v;
-  v = v > 0.0 ? v : 0.0;
-  v = v < tail[P_VMAX] ? v : tail[P_VMAX];
-  if (r->network) {
-    network_rk4(row, tail[P_AMBIENT], xi, v, cfg[C_PLANT_DT], r->nsub, is[I_FAN]);
-  } else {
-    double u = cfg[C_PLANT_V2] != 0.0 ? v * v : v;
-    double q = horner_q(u, pq, r->npq);
-    for (int a = 0; a < nx; ++a) {
-      double acc = Ad[a * nx] * xi[0];
-      for (int c = 1; c < nx; ++c) acc = acc + Ad[a * nx + c] * xi[c];
-      xn[a] = acc;
-    }
-    for (int a = 0; a < nx; ++a) xi[a] = xn[a] + Bd[a] * q;
-  }
   /* 2. the host: calibration and interlocks */
-  const double temp = code_to_c(cfg, adc, tail[P_R0], tail[P_A], tail[P_B]);
   const int bad = !isfinite(temp);
   is[I_OVER] = temp > cfg[C_MAX_T] ? is[I_OVER] + 1 : 0;
   const int hot = is[I_OVER] >= cfg[C_DEBOUNCE];
@@ -225,7 +199,94 @@ __attribute__((flatten)) static inline int chip_sample(const run_t* r, int i, in
     const double max_move = ramp * dts, delta = target - ds[D_SETPOINT];
     ds[D_SETPOINT] = fabs(delta) <= max_move ? target : ds[D_SETPOINT] + max_move * (delta > 0 ? 1.0 : -1.0);
   }
-  double sp = ds[D_SETPOINT];
+  *sp = ds[D_SETPOINT];
+  *step = j;
+  return 1;
+}
+
+/* Step 5 of chip i at sample k: the fan policy, and the log row (the columns asked for). `diag` is the
+ * law's diagnostics output, read at stride `dstride` (1 for one chip, the lane count for lanes). */
+static inline void fan_and_log(const run_t* r, int i, int k, double sp, int j, double temp, double applied,
+                               double adc, double v_cmd, const double* diag, int dstride) {
+  const double* cfg = r->cfg;
+  int* is = r->istate + (size_t)i * I_N;
+  const double fan = r->policy == 0 ? 1.0 : r->policy == 1 ? 0.0 : (sp < temp - 0.5 ? 1.0 : 0.0);
+  is[I_FAN] = fan != 0.0; /* the board's fan during the next plant step */
+  double* const* cols = r->cols;
+  const size_t at = (size_t)i * r->col_stride + k; /* chip-major: a chip's samples are adjacent */
+  if (cols[L_Q]) {
+    double q;
+    if (cfg[C_Q_DOMAIN] != 0.0) {
+      q = diag[2 * dstride];
+    } else {
+      double u = cfg[C_LAW_V2] != 0.0 ? v_cmd * v_cmd : v_cmd;
+      q = horner_q(u, r->lq, r->nlq);
+    }
+    cols[L_Q][at] = q;
+  }
+  if (cols[L_T]) cols[L_T][at] = k * r->dt;
+  if (cols[L_SP]) cols[L_SP][at] = sp;
+  if (cols[L_TARGET]) cols[L_TARGET][at] = r->steps[4 * j];
+  if (cols[L_TEMP]) cols[L_TEMP][at] = temp;
+  if (cols[L_VOLT]) cols[L_VOLT][at] = applied * cfg[C_VPC];
+  if (cols[L_CMD]) cols[L_CMD][at] = v_cmd;
+  if (cols[L_INTEGRAL]) cols[L_INTEGRAL][at] = diag[5 * dstride];
+  if (cols[L_SAT]) cols[L_SAT][at] = diag[4 * dstride];
+  if (cols[L_ADC]) cols[L_ADC][at] = adc;
+  if (cols[L_DAC]) cols[L_DAC][at] = applied;
+  if (cols[L_FAN]) cols[L_FAN][at] = fan;
+  if (cols[L_STEP]) cols[L_STEP][at] = j;
+  is[I_ROWS] += 1;
+}
+
+/* One sample of chip i (the numpy loop's steps 1-5). Returns 1 if it runs on, 0 if it stopped, -1 if
+ * the law's generated C failed. */
+__attribute__((flatten)) static inline int chip_sample(const run_t* r, int i, int k) {
+  const double* cfg = r->cfg;
+  const int nx = r->nx;
+  int* is = r->istate + (size_t)i * I_N;
+  double* ds = r->dstate + (size_t)i * D_N;
+  const double* row = r->chipp + (size_t)i * r->row_len;
+  const double *Ad = row, *Bd = row + nx * nx, *pq = row + nx * nx + nx, *tail = row + r->row_len - P_TAIL;
+  const double* law_p = r->law_p + (size_t)i * r->p_stride;
+  double* xi = r->x + (size_t)i * nx;
+  double* zi = r->zs + (size_t)i * LAW_NS;
+  const double* l_arg[LAW_SZ_ARG > INIT_SZ_ARG ? LAW_SZ_ARG : INIT_SZ_ARG];
+  double* l_res[LAW_SZ_RES > INIT_SZ_RES ? LAW_SZ_RES : INIT_SZ_RES];
+  casadi_int iw[(LAW_SZ_IW > INIT_SZ_IW ? LAW_SZ_IW : INIT_SZ_IW) + 1];
+  double w[(LAW_SZ_W > INIT_SZ_W ? LAW_SZ_W : INIT_SZ_W) + 1];
+  double xn[64], znew[LAW_NS], diag[LAW_ND];
+  /* 1. the exchange: DAC of the previous command, the board's latch, ADC with noise, plant step */
+  double dac = volts_to_dac(cfg, ds[D_V]);
+  double t_true = r->network ? xi[0] : xi[nx - 1] + tail[P_AMBIENT];
+  if (is[I_LATCHED]) dac = 0.0;
+  if (c_to_code(cfg, t_true, tail[P_R0], tail[P_A], tail[P_B]) >= tail[P_OTC]) is[I_LATCHED] = 1;
+  if (is[I_LATCHED]) dac = 0.0;
+  const int latched = is[I_LATCHED];
+  const double adc =
+      c_to_code(cfg, t_true + r->noise[(size_t)i * r->stride + (k - r->k0)], tail[P_R0], tail[P_A], tail[P_B]);
+  const double applied = dac;
+  double v = applied * cfg[C_VPC];
+  v = v + tail[P_QUAD] * v * v;
+  v = v > 0.0 ? v : 0.0;
+  v = v < tail[P_VMAX] ? v : tail[P_VMAX];
+  if (r->network) {
+    network_rk4(row, tail[P_AMBIENT], xi, v, cfg[C_PLANT_DT], r->nsub, is[I_FAN]);
+  } else {
+    double u = cfg[C_PLANT_V2] != 0.0 ? v * v : v;
+    double q = horner_q(u, pq, r->npq);
+    for (int a = 0; a < nx; ++a) {
+      double acc = Ad[a * nx] * xi[0];
+      for (int c = 1; c < nx; ++c) acc = acc + Ad[a * nx + c] * xi[c];
+      xn[a] = acc;
+    }
+    for (int a = 0; a < nx; ++a) xi[a] = xn[a] + Bd[a] * q;
+  }
+  /* 2-3. the host and the sequencer */
+  const double temp = code_to_c(cfg, adc, tail[P_R0], tail[P_A], tail[P_B]);
+  double sp;
+  int j;
+  if (!host_and_sequencer(r, i, k, temp, latched, &sp, &j)) return 0;
   /* 4. the law (CasADi-generated C) */
   if (k == 0) {
     l_arg[0] = &sp;
@@ -245,43 +306,165 @@ __attribute__((flatten)) static inline int chip_sample(const run_t* r, int i, in
   if (LAW(l_arg, l_res, iw, w, 0)) return -1;
   for (int s = 0; s < LAW_NS; ++s) zi[s] = znew[s];
   ds[D_V] = v_cmd;
-  /* 5. the fan policy, and the log row (the columns asked for) */
-  const double fan = r->policy == 0 ? 1.0 : r->policy == 1 ? 0.0 : (sp < temp - 0.5 ? 1.0 : 0.0);
-  is[I_FAN] = fan != 0.0; /* the board's fan during the next plant step */
-  double* const* cols = r->cols;
-  const size_t at = (size_t)i * r->col_stride + k; /* chip-major: a chip's samples are adjacent */
-  if (cols[L_Q]) {
-    double q;
-    if (cfg[C_Q_DOMAIN] != 0.0) {
-      q = diag[2];
-    } else {
-      double u = cfg[C_LAW_V2] != 0.0 ? v_cmd * v_cmd : v_cmd;
-      q = horner_q(u, r->lq, r->nlq);
-    }
-    cols[L_Q][at] = q;
-  }
-  if (cols[L_T]) cols[L_T][at] = t_s;
-  if (cols[L_SP]) cols[L_SP][at] = sp;
-  if (cols[L_TARGET]) cols[L_TARGET][at] = target;
-  if (cols[L_TEMP]) cols[L_TEMP][at] = temp;
-  if (cols[L_VOLT]) cols[L_VOLT][at] = applied * cfg[C_VPC];
-  if (cols[L_CMD]) cols[L_CMD][at] = v_cmd;
-  if (cols[L_INTEGRAL]) cols[L_INTEGRAL][at] = diag[5];
-  if (cols[L_SAT]) cols[L_SAT][at] = diag[4];
-  if (cols[L_ADC]) cols[L_ADC][at] = adc;
-  if (cols[L_DAC]) cols[L_DAC][at] = applied;
-  if (cols[L_FAN]) cols[L_FAN][at] = fan;
-  if (cols[L_STEP]) cols[L_STEP][at] = j;
-  is[I_ROWS] += 1;
+  /* 5. the fan policy, and the log row */
+  fan_and_log(r, i, k, sp, j, temp, applied, adc, v_cmd, diag, 1);
   return 1;
 }
+
+#ifdef TCB_LANES
+/* The lane path: TCB_GROUP chips of a Hammerstein batch stepped as one, each stage a loop over the
+ * lanes that the compiler vectorises (c_to_code, the plant, code_to_c and the law, lanes.py), the
+ * interlocks and the sequencer chip by chip; a chip that stopped keeps its lane, masked. A sample where any lane leaves the common path (below
+ * 0 C, the board's latch, an ADC code at a rail, no real root of the film's quadratic) changes nothing
+ * and is run by chip_sample instead, so every lane computes what chip_sample computes. */
+#define LANE_NX 8
+#define LANE_NPQ 8
+#define LN TCB_GROUP
+typedef struct {
+  int loaded;
+  double x[LANE_NX][LN], z[LAW_NS][LN], v[LN];
+  double ad[LANE_NX * LANE_NX][LN], bd[LANE_NX][LN], pq[LANE_NPQ][LN];
+  double amb[LN], r0[LN], a[LN], b[LN], vmax[LN], quad[LN], otc[LN];
+  double pre[LAW_NH][LN];
+} __attribute__((aligned(64))) lanes_t; /* whole vectors: no peeled, scalar lanes */
+#define ALIGNED __attribute__((aligned(64)))
+
+/* Chips g0 .. g0+LN-1's state and constants into the lanes. */
+static void lanes_load(const run_t* r, lanes_t* L, int g0) {
+  const int nx = r->nx, npq = r->npq;
+  double p[LAW_NP][LN];
+  for (int l = 0; l < LN; ++l) {
+    const int i = g0 + l;
+    const double* row = r->chipp + (size_t)i * r->row_len;
+    const double* tail = row + r->row_len - P_TAIL;
+    for (int a = 0; a < nx; ++a) L->x[a][l] = r->x[(size_t)i * nx + a];
+    for (int s = 0; s < LAW_NS; ++s) L->z[s][l] = r->zs[(size_t)i * LAW_NS + s];
+    L->v[l] = r->dstate[(size_t)i * D_N + D_V];
+    for (int a = 0; a < nx * nx; ++a) L->ad[a][l] = row[a];
+    for (int a = 0; a < nx; ++a) L->bd[a][l] = row[nx * nx + a];
+    for (int c = 0; c < npq; ++c) L->pq[c][l] = row[nx * nx + nx + c];
+    L->amb[l] = tail[P_AMBIENT];
+    L->r0[l] = tail[P_R0];
+    L->a[l] = tail[P_A];
+    L->b[l] = tail[P_B];
+    L->vmax[l] = tail[P_VMAX];
+    L->quad[l] = tail[P_QUAD];
+    L->otc[l] = tail[P_OTC];
+    for (int c = 0; c < LAW_NP; ++c) p[c][l] = r->law_p[(size_t)i * r->p_stride + c];
+  }
+  tcb_law_pre(p, L->pre);
+  L->loaded = 1;
+}
+
+/* The lanes' state back to the chips. */
+static void lanes_flush(const run_t* r, lanes_t* L, int g0) {
+  const int nx = r->nx;
+  for (int l = 0; l < LN; ++l) {
+    const int i = g0 + l;
+    for (int a = 0; a < nx; ++a) r->x[(size_t)i * nx + a] = L->x[a][l];
+    for (int s = 0; s < LAW_NS; ++s) r->zs[(size_t)i * LAW_NS + s] = L->z[s][l];
+    r->dstate[(size_t)i * D_N + D_V] = L->v[l];
+  }
+  L->loaded = 0;
+}
+
+/* c_to_code for t >= 0 (the caller sends t < 0 to chip_sample). */
+static inline double lane_code(const double* cfg, double t, double r0, double a, double b) {
+  const double res = r0 * (1.0 + a * t + b * t * t);
+  double code = nearbyint(cfg[C_AMP_GAIN] * (res * cfg[C_SENSE_I] - cfg[C_AMP_OFFSET]) / cfg[C_ADC_VREF] *
+                          cfg[C_ADC_MAX]);
+  code = code < 0.0 ? 0.0 : code;
+  return code > cfg[C_ADC_MAX] ? cfg[C_ADC_MAX] : code;
+}
+
+/* Sample k of the LN chips from g0 (k > 0; a stopped chip's lane is computed and dropped). Returns 1 if
+ * done, 0 if nothing was changed because a running chip's lane needs chip_sample. */
+TCB_CLONES __attribute__((noinline, flatten)) static int lanes_sample(const run_t* r, lanes_t* L, int g0, int k) {
+  const double* cfg = r->cfg;
+  const int nx = r->nx, npq = r->npq;
+  const double vpc = cfg[C_VPC], dac_limit = cfg[C_DAC_LIMIT], adc_max = cfg[C_ADC_MAX];
+  const double plant_v2 = cfg[C_PLANT_V2];
+  const double* noise = r->noise + (size_t)g0 * r->stride + (k - r->k0);
+  const size_t stride = (size_t)r->stride;
+  double xn[LANE_NX][LN] ALIGNED, applied[LN] ALIGNED, adc[LN] ALIGNED, temp[LN] ALIGNED, off[LN] ALIGNED,
+      u[LN] ALIGNED, acc[LN] ALIGNED;
+  int run[LN];
+  for (int l = 0; l < LN; ++l) run[l] = r->istate[(size_t)(g0 + l) * I_N + I_RUNNING];
+  /* 1. the exchange (DAC, ADC with noise) and 2. the host's calibration */
+#pragma omp simd
+  for (int l = 0; l < LN; ++l) {
+    const double vprev = L->v[l];
+    const double dac_code = nearbyint(vprev / vpc); /* volts_to_dac */
+    const double dac = (fabs(vprev) <= DBL_MAX) & (vprev > 0.0) ? (dac_code < dac_limit ? dac_code : dac_limit) : 0.0;
+    const double t_true = L->x[nx - 1][l] + L->amb[l];
+    const double tn = t_true + noise[l * stride];
+    const double code = lane_code(cfg, tn, L->r0[l], L->a[l], L->b[l]);
+    double v = dac * vpc;
+    v = v + L->quad[l] * v * v;
+    v = v > 0.0 ? v : 0.0;
+    v = v < L->vmax[l] ? v : L->vmax[l];
+    u[l] = plant_v2 != 0.0 ? v * v : v;
+    acc[l] = 0.0;
+    const double volts = code * cfg[C_ADC_VREF] / adc_max; /* code_to_c */
+    const double ratio = (volts / cfg[C_AMP_GAIN] + cfg[C_AMP_OFFSET]) / cfg[C_SENSE_I] / L->r0[l];
+    const double a = L->a[l], b = L->b[l];
+    const double disc = a * a - 4.0 * b * (1.0 - ratio);
+    const double t = b == 0.0 ? (ratio - 1.0) / a : (-a + sqrt(disc)) / (2.0 * b);
+    const int leaves = (t_true < 0.0) | (tn < 0.0) | (lane_code(cfg, t_true, L->r0[l], a, b) >= L->otc[l]) |
+                       (code <= 0.0) | (code >= adc_max) | ((b != 0.0) & (disc < 0.0)) | (t < 0.0);
+    off[l] = leaves ? 1.0 : 0.0;
+    applied[l] = dac;
+    adc[l] = code;
+    temp[l] = t;
+  }
+  /* the plant step: q(u) by Horner, then x <- Ad x + Bd q */
+  for (int c = npq - 1; c >= 0; --c) {
+#pragma omp simd
+    for (int l = 0; l < LN; ++l) acc[l] = (acc[l] + L->pq[c][l]) * u[l];
+  }
+#pragma omp simd
+  for (int l = 0; l < LN; ++l) u[l] = u[l] * (1.0 + acc[l]); /* now q */
+  for (int a = 0; a < nx; ++a) {
+#pragma omp simd
+    for (int l = 0; l < LN; ++l) xn[a][l] = L->ad[a * nx][l] * L->x[0][l];
+    for (int c = 1; c < nx; ++c) {
+#pragma omp simd
+      for (int l = 0; l < LN; ++l) xn[a][l] = xn[a][l] + L->ad[a * nx + c][l] * L->x[c][l];
+    }
+#pragma omp simd
+    for (int l = 0; l < LN; ++l) xn[a][l] = xn[a][l] + L->bd[a][l] * u[l];
+  }
+  for (int l = 0; l < LN; ++l)
+    if (run[l] && off[l] != 0.0) return 0;
+  for (int a = 0; a < nx; ++a)
+    for (int l = 0; l < LN; ++l) L->x[a][l] = run[l] ? xn[a][l] : L->x[a][l];
+  /* 2-3. the interlocks and the sequencer, chip by chip */
+  double sp[LN] ALIGNED, vcmd[LN] ALIGNED, znew[LAW_NS][LN] ALIGNED, diag[LAW_ND][LN] ALIGNED;
+  int step[LN], on[LN];
+  for (int l = 0; l < LN; ++l) {
+    sp[l] = 0.0;
+    step[l] = 0;
+    on[l] = run[l] && host_and_sequencer(r, g0 + l, k, temp[l], 0, &sp[l], &step[l]);
+  }
+  /* 4. the law, every lane; 5. the running chips keep its result and log their row */
+  tcb_law_lanes(sp, temp, (const double(*)[LN])L->z, (const double(*)[LN])L->pre, vcmd, znew, diag);
+  for (int l = 0; l < LN; ++l) {
+    if (!on[l]) continue;
+    for (int s = 0; s < LAW_NS; ++s) L->z[s][l] = znew[s][l];
+    L->v[l] = vcmd[l];
+    fan_and_log(r, g0 + l, k, sp[l], step[l], temp[l], applied[l], adc[l], vcmd[l], &diag[0][l], LN);
+    r->istate[(size_t)(g0 + l) * I_N + I_LANED] += 1;
+  }
+  return 1;
+}
+#endif
 
 /* Run samples k0 .. k0+nk-1 (at most C_LIMIT) for every running chip.
  * noise[i*stride + (k-k0)] is chip i's noise at sample k; law_p + i*p_stride its law's parameters
  * (p_stride 0: one vector for all); cols[L_*] (NULL: not kept) an (n, col_stride) column, written
  * at [i*col_stride + k]. Returns the number of chips still running, -1 if the law failed, -2 on a cfg[] of
  * another layout. */
-int tcb_run(int n, int k0, int nk, int stride, int ncfg, const double* cfg, const double* chipp,
+TCB_CLONES __attribute__((flatten)) int tcb_run(int n, int k0, int nk, int stride, int ncfg, const double* cfg, const double* chipp,
             const double* steps, const double* law_p, int p_stride, const double* lq, double* x, double* zs,
             double* dstate, int* istate, const double* noise, double* const* cols, int col_stride,
             double* trip_val) {
@@ -292,9 +475,24 @@ int tcb_run(int n, int k0, int nk, int stride, int ncfg, const double* cfg, cons
                    (int)cfg[C_FAN_POLICY], (int)cfg[C_NSUB], cfg[C_DT]};
   const int limit = (int)cfg[C_LIMIT];
   int alive = 0;
+#ifdef TCB_LANES
+  lanes_t lanes;
+  lanes.loaded = 0;
+  const int lanes_fit = cfg[C_LANES] != 0.0 && !r.network && r.nx <= LANE_NX && r.npq <= LANE_NPQ;
+#endif
   for (int g0 = 0; g0 < n; g0 += TCB_GROUP) {
     const int g1 = g0 + TCB_GROUP < n ? g0 + TCB_GROUP : n;
     for (int k = k0; k < k0 + nk && k < limit; ++k) {
+#ifdef TCB_LANES
+      if (lanes_fit && k > 0 && g1 - g0 == LN) {
+        int some = 0;
+        for (int i = g0; i < g1; ++i) some |= istate[(size_t)i * I_N + I_RUNNING] != 0;
+        if (!some) break;
+        if (!lanes.loaded) lanes_load(&r, &lanes, g0);
+        if (lanes_sample(&r, &lanes, g0, k)) continue;
+      }
+      if (lanes.loaded) lanes_flush(&r, &lanes, g0); /* chip by chip from here */
+#endif
       int any = 0;
       for (int i = g0; i < g1; ++i) {
         if (!istate[(size_t)i * I_N + I_RUNNING]) continue;
@@ -303,6 +501,9 @@ int tcb_run(int n, int k0, int nk, int stride, int ncfg, const double* cfg, cons
       }
       if (!any) break;
     }
+#ifdef TCB_LANES
+    if (lanes.loaded) lanes_flush(&r, &lanes, g0);
+#endif
     for (int i = g0; i < g1; ++i) {
       const int* is = istate + (size_t)i * I_N;
       if (is[I_RUNNING] && is[I_ROWS] < limit) alive += 1;
