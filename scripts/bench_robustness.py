@@ -29,6 +29,7 @@ Timings on a shared machine are noisy: compare the ratios, which are measured
 in the same run.
 """
 
+# ruff: noqa: E402 (the thread pools are pinned before the imports that load numpy)
 from __future__ import annotations
 
 import argparse
@@ -38,6 +39,10 @@ import statistics
 import tempfile
 import time
 from pathlib import Path
+
+# "1 core" means one: BLAS / OpenMP thread pools pinned before numpy is imported (as on the workers)
+for _pool in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_pool, "1")
 
 from thermo_casadi.pcr.program import load_program
 from thermo_casadi.robustness.batch import FIGURE_COLUMNS, _Board, simulate_batch
@@ -65,13 +70,18 @@ def pty_baseline(program, out: Path, runs: int = 2) -> float:
 
 
 def timed_batch(law, chips, program, engine: str, columns=None, calls: int = 1) -> tuple[float, int]:
-    """Wall time (the median of ``calls``) and chip-samples of a :func:`simulate_batch` call on ``engine``."""
+    """Wall time (the median of ``calls``) and chip-samples of a :func:`simulate_batch` call on ``engine``.
+
+    For the compiled loop, also prints the share of chip-samples its vectorised lane path ran.
+    """
     walls, result = [], None
     for _ in range(calls):
         result = None  # one batch's logs alive at a time
         t0 = time.perf_counter()
         result = simulate_batch(law, chips, program, engine=engine, columns=columns)
         walls.append(time.perf_counter() - t0)
+    if result.lane_rows is not None:
+        print(f"  (lane path: {result.lane_rows.sum() / max(1, result.rows.sum()):.1%} of the chip-samples)")
     return statistics.median(walls), int(result.rows.sum())
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -190,7 +191,11 @@ def test_worst_chip_replays_with_run_plant(tmp_path, capsys):
     data = _study_files(out)
     replay_dir = tmp_path / "replay"
     worst = next(s for s in data["samples"] if s["index"] == data["worst"]["index"])
-    assert "in spec:" in (out / "summary.txt").read_text(encoding="utf-8")
+    summary = (out / "summary.txt").read_text(encoding="utf-8")
+    assert "in spec:" in summary
+    # the worst chip's figures to 0.01 C, as every other figure of the summary
+    figure = r"(-?\d+\.\d\d C|none)"
+    assert re.search(rf"worst chip: \d+ \(overshoot {figure}, hold error {figure},", summary)
     assert (
         main(
             [

@@ -254,16 +254,17 @@ def _lanes_off(monkeypatch, law, chips, program, **kwargs):
 
 @pytest.mark.parametrize("name", ["default", "paper", "linear_pi"])
 def test_lane_path_is_the_chip_by_chip_loop_bit_for_bit(name, monkeypatch):
-    """Chips stepped 8 at a time in vectors give every column of the chip-by-chip loop, to the last bit.
+    """Chips stepped a group at a time in vectors give every column of the chip-by-chip loop, to the last bit.
 
-    19 chips: two groups of 8 on the lane path and 3 left over chip by chip. Some chips trip (the
-    host's limit), one starts below 0 C (the film's Callendar-Van Dusen term sends its group through
-    the chip-by-chip code while it is there), one has a board latch low enough to trip it.
+    Two groups of :data:`compiled.LANES` chips on the lane path and 3 left over chip by chip. Some
+    chips trip (the host's limit), one starts below 0 C (the film's Callendar-Van Dusen term sends its
+    group through the chip-by-chip code while it is there), one has a board latch low enough to trip it.
     """
     law = build_from_recipe(resolve_controller(name))
-    chips = _chips(19, seed=7)
+    lanes_n = compiled.LANES
+    chips = _chips(2 * lanes_n + 3, seed=7)
     chips[4] = chips[4].replace(model=chips[4].model.replace(ambient_c=-3.0))
-    chips[9] = chips[9].replace(overtemp_c=88.0)
+    chips[lanes_n + 1] = chips[lanes_n + 1].replace(overtemp_c=88.0)
     limits = SafetyLimits(max_temperature_c=90.3)
     kwargs = {"final_hold_s": 1.0, "fan_policy": "cooling", "safety": limits}
     lanes = simulate_batch(law, chips, SHORT, engine="compiled", **kwargs)
@@ -273,10 +274,12 @@ def test_lane_path_is_the_chip_by_chip_loop_bit_for_bit(name, monkeypatch):
     for col in lanes.columns:
         np.testing.assert_array_equal(lanes.columns[col], single.columns[col], err_msg=col)
     assert single.lane_rows.sum() == 0
-    assert lanes.lane_rows[16:].sum() == 0  # the 3 left over ran chip by chip
-    assert lanes.lane_rows[:16].sum() > 0.8 * lanes.rows[:16].sum()
-    assert lanes.lane_rows[4] < lanes.rows[4]  # below 0 C: those samples chip by chip
-    assert "board_overtemp" in lanes.trip_reason or "over_temperature" in lanes.trip_reason
+    grouped = 2 * lanes_n
+    assert lanes.lane_rows[grouped:].sum() == 0  # the 3 left over ran chip by chip
+    assert lanes.lane_rows[:grouped].sum() > 0.8 * lanes.rows[:grouped].sum()
+    alone = lanes.rows - lanes.lane_rows  # samples run chip by chip: sample 0 (the law's start), and
+    assert alone[:lanes_n].min() >= 2  # ... the first group's while its chip 4 was below 0 C
+    assert lanes.trip_reason[lanes_n + 1] == "board_fault" and "over_temperature" in lanes.trip_reason
     _assert_same(lanes, simulate_batch(law, chips, SHORT, engine="numpy", **kwargs))
 
 

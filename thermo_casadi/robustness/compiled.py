@@ -10,6 +10,16 @@ the parameters going in, the noise (drawn by :mod:`thermo_casadi.board.noise`
 exactly as the board draws it, one block of 256 samples per chip between
 C calls) and the logs coming out.
 
+Chips run side by side, :data:`LANES` at a time, on a vectorised **lane
+path** (AVX2 where the CPU has it, chosen when the library is loaded): the
+exchange, the plant step and the calibration as loops over the lanes, the
+law as its CasADi instructions written per lane (:mod:`.lanes`), the
+interlocks and the sequencer chip by chip. A sample where a running chip
+leaves the common path (below 0 C, the board's latch, an ADC code at a rail)
+runs chip by chip instead, and so do thermal-network chips and laws with no
+lane form; both paths do the same IEEE operations, so they agree to the bit
+(``tests/test_robustness_compiled.py``).
+
 The library is built once per controller structure (the law's generated C;
 its gains and the program, the plant parameters and the chip count are
 run-time data, so ``--tune`` reuses it) and kept in the per-user cache
@@ -66,7 +76,7 @@ CFLAGS = (
     "-fno-trapping-math",
 )
 #: Chips stepped side by side in the C loop: the lanes of its vectorised path.
-LANES = 8
+LANES = 16
 #: Whether the loop may step chips on its lane path (off: chip by chip only; the tests compare the two).
 LANE_PATH = True
 #: Samples per C call (the noise block of :mod:`thermo_casadi.board.noise`).

@@ -37,12 +37,18 @@ JSON_NAME = "robustness.json"
 WORST_PLANT_NAME = "worst_plant.yaml"
 
 
+def _celsius(value: Any) -> str:
+    """A figure for a line of text: ``1.03 C`` (``none`` when the chip has none)."""
+    return f"{value:.2f} C" if isinstance(value, (int, float)) and value == value else "none"
+
+
 def write_worst_plant(out: Path, chip: SimConfig, record: dict[str, Any]) -> Path:
     """The worst chip as a plant file (with what it scored), replayable with ``run --plant``."""
     data = plant_file_dict(chip)
     data["description"] = (
         f"worst chip of a robustness batch (chip {record['index']}): overshoot "
-        f"{record['overshoot_c']} C, hold error {record['hold_error_c']} C, in spec: {record['in_spec']}"
+        f"{_celsius(record['overshoot_c'])}, hold error {_celsius(record['hold_error_c'])}, "
+        f"in spec: {record['in_spec']}"
     )
     return write_yaml(out / WORST_PLANT_NAME, data)
 
@@ -114,8 +120,8 @@ def summary_text(payload: dict[str, Any], tally: Tally) -> str:
     if worst:
         lines += [
             "",
-            f"worst chip: {worst['index']} (overshoot {worst['overshoot_c']} C, hold error "
-            f"{worst['hold_error_c']} C, in spec {worst['in_spec']}) -> {worst['plant_file']}",
+            f"worst chip: {worst['index']} (overshoot {_celsius(worst['overshoot_c'])}, hold error "
+            f"{_celsius(worst['hold_error_c'])}, in spec {worst['in_spec']}) -> {worst['plant_file']}",
         ]
     ex = payload["execution"]
     lines.append(

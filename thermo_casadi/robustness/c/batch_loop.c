@@ -4,7 +4,9 @@
  * initial state (INIT). Python defines the macros before this file:
  * LAW, INIT, LAW_SZ_ARG, LAW_SZ_RES, LAW_SZ_IW, LAW_SZ_W, INIT_SZ_ARG,
  * INIT_SZ_RES, INIT_SZ_IW, INIT_SZ_W, LAW_NS (law states), LAW_ND (diagnostics),
- * IEC_C (the platinum C coefficient).
+ * IEC_C (the platinum C coefficient), TCB_GROUP (chips side by side); and, when the law has a lane
+ * form (robustness/lanes.py: tcb_law_pre, tcb_law_lanes, LAW_NP, LAW_NH, put before this file),
+ * TCB_LANES, which turns on the vectorised lane path.
  *
  * Every line mirrors a numpy operation of robustness/batch.py (same order of
  * floating-point operations; build with -ffp-contract=off so no FMA merges
@@ -123,9 +125,9 @@ enum { P_AMBIENT, P_R0, P_A, P_B, P_VMAX, P_QUAD, P_OTC, P_TAIL };
 #define TCB_CLONES
 #endif
 
-/* Chips stepped side by side, one sample each in turn (their chains are independent). Measured on
- * the 2-core AMD VM: no faster than 1 chip at a time for 1 to 16 (the loop is bound by its ~815
- * instructions a chip-sample, not by one chain's latency); kept as the order a SIMD version needs. */
+/* Chips stepped side by side, one sample each in turn (their chains are independent): with TCB_LANES,
+ * the lane path's vectors (compiled.LANES, defined by Python; 16 measured ~10 % faster than 8 on the
+ * 2-core AMD VM: more independent division chains in flight); without it, chip by chip in that order. */
 #ifndef TCB_GROUP
 #define TCB_GROUP 8
 #endif
