@@ -305,7 +305,7 @@ def test_a_loop_built_without_lanes_runs_every_chip_alone(tmp_path, monkeypatch)
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
     monkeypatch.setattr(compiled, "lane_law_source", lambda _law: None)
     law = build_from_recipe(resolve_controller("default"))
-    assert "TCB_LANES" not in compiled.loop_source(law).split("#include <float.h>")[0]
+    assert "#define TCB_LANES" not in compiled.loop_source(law)
     chips = _chips(8, seed=3)
     alone = simulate_batch(law, chips, SHORT, engine="compiled")
     assert alone.lane_rows.sum() == 0
