@@ -12,10 +12,12 @@ instruction and writes two C functions for ``c/batch_loop.c``'s lane path:
 
 Each statement is the C operation CasADi's code generator writes for that
 instruction (``fmin`` / ``fmax`` as glibc's ``minsd`` / ``maxsd`` with the C99
-NaN rule, comparisons as 0/1), so with no FMA contraction every lane computes
-what the generated C computes for that chip. A law with an instruction not in
-:data:`_BINARY` / :data:`_UNARY` (or a transcendental that depends on the
-measurement) gets no lane path: the loop then runs it chip by chip.
+NaN rule, comparisons as 0/1, ``and`` / ``or`` / ``not`` as exact arithmetic
+on 0 and 1), so with no FMA contraction every lane computes what the
+generated C computes for that chip. A law with an instruction not in
+:data:`_BINARY` / :data:`_LOGIC` / :data:`_UNARY` (or a transcendental that
+depends on the measurement) gets no lane path: the loop then runs it chip by
+chip.
 """
 
 from __future__ import annotations
