@@ -252,7 +252,7 @@ def plot_study(path: Path, payload: dict[str, Any], tally: Tally, traces: Any, l
     n = payload["samples_run"]
     frac = f"{100.0 * payload['in_spec'] / n:.1f} %" if n else "-"
     fig.suptitle(
-        f"{payload['controller']['label']} on {payload['program']['name']}: {n} chips, {frac} in spec; "
+        f"{payload['controller']['label']} on {payload['program']['name']}: {n:,} chips, {frac} in spec; "
         f"the {len(labels) - labels.count('nominal')} worst runs"
     )
     return save_figure(fig, path)
