@@ -85,6 +85,56 @@ def timed_batch(law, chips, program, engine: str, columns=None, calls: int = 1) 
     return statistics.median(walls), int(result.rows.sum())
 
 
+def time_split(law, chips, program) -> None:
+    """Print where a compiled batch's CPU time goes: the noise's parts, the C loop, the rest.
+
+    The library's calls and the noise transform are wrapped in ``time.process_time`` for one call
+    (the median of 3 by total CPU time), then put back.
+    """
+    from thermo_casadi.robustness import compiled
+
+    lib = compiled.load_library(compiled.batch_library(law))
+    spent: dict[str, float] = {}
+
+    def timed(name, fn):
+        def call(*args, **kwargs):
+            t0 = time.process_time()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                spent[name] = spent.get(name, 0.0) + time.process_time() - t0
+
+        return call
+
+    parts = {
+        "the noise generators' seeding (C)": (compiled, "mt_states"),
+        "their uniforms (C)": (compiled, "mt_uniforms"),
+        "the Box-Muller transform (board/noise.py's numpy calls)": (compiled, "gauss_blocks"),
+        "the C loop": (lib, "tcb_run"),
+    }
+    saved = {name: getattr(obj, attr) for name, (obj, attr) in parts.items()}
+    runs = []
+    try:
+        for name, (obj, attr) in parts.items():
+            setattr(obj, attr, timed(name, saved[name]))
+        for _ in range(3):
+            spent.clear()
+            t0 = time.process_time()
+            result = simulate_batch(law, chips, program, engine="compiled", columns=FIGURE_COLUMNS)
+            runs.append((time.process_time() - t0, dict(spent)))
+    finally:
+        for name, (obj, attr) in parts.items():
+            setattr(obj, attr, saved[name])
+    total, split = sorted(runs, key=lambda r: r[0])[1]
+    n = int(result.rows.sum())
+    print(f"  where the CPU time goes ({n / total:,.0f} chip-samples per CPU-second, the median of 3 calls):")
+    for name, seconds in [
+        *split.items(),
+        ("the rest (Python set-up, the logs' allocation)", total - sum(split.values())),
+    ]:
+        print(f"    {name}: {100 * seconds / total:.0f} %, {1e9 * seconds / n:.0f} ns a chip-sample")
+
+
 def report_rate(label: str, chips: int, samples: int, wall: float) -> float:
     """Print one path's figure; its chip-samples per second."""
     rate = samples / wall
@@ -131,6 +181,7 @@ def main() -> None:
         f"the rest (seeding and noise, the C loop, the logs): {samples / max(wall - setup, 1e-9):,.0f} "
         "chip-samples/s"
     )
+    time_split(law, chips, program)
     some = chips[: min(len(chips), 2000)]  # every column of 20,000 chips would be 2 GB of logs
     wall, samples = timed_batch(law, some, program, "compiled", None, calls=3)
     full = report_rate(
