@@ -49,40 +49,61 @@ void tcb_mt_seed(int n, const uint32_t* keys, const int64_t* key_start, uint32_t
   }
 }
 
-/* CPython's genrand_uint32 */
-static inline uint32_t mt_next(uint32_t* mt) {
+/* CPython's genrand_uint32's refill of the 624 words */
+static void mt_twist(uint32_t* mt) {
   static const uint32_t mag01[2] = {0x0U, 0x9908b0dfU};
   uint32_t y;
-  if (mt[MT_N] >= MT_N) {
-    int kk;
-    for (kk = 0; kk < MT_N - MT_M; ++kk) {
-      y = (mt[kk] & 0x80000000U) | (mt[kk + 1] & 0x7fffffffU);
-      mt[kk] = mt[kk + MT_M] ^ (y >> 1) ^ mag01[y & 0x1U];
-    }
-    for (; kk < MT_N - 1; ++kk) {
-      y = (mt[kk] & 0x80000000U) | (mt[kk + 1] & 0x7fffffffU);
-      mt[kk] = mt[kk + (MT_M - MT_N)] ^ (y >> 1) ^ mag01[y & 0x1U];
-    }
-    y = (mt[MT_N - 1] & 0x80000000U) | (mt[0] & 0x7fffffffU);
-    mt[MT_N - 1] = mt[MT_M - 1] ^ (y >> 1) ^ mag01[y & 0x1U];
-    mt[MT_N] = 0;
+  int kk;
+  for (kk = 0; kk < MT_N - MT_M; ++kk) {
+    y = (mt[kk] & 0x80000000U) | (mt[kk + 1] & 0x7fffffffU);
+    mt[kk] = mt[kk + MT_M] ^ (y >> 1) ^ mag01[y & 0x1U];
   }
-  y = mt[mt[MT_N]++];
-  y ^= (y >> 11);
-  y ^= (y << 7) & 0x9d2c5680U;
-  y ^= (y << 15) & 0xefc60000U;
-  y ^= (y >> 18);
-  return y;
+  for (; kk < MT_N - 1; ++kk) {
+    y = (mt[kk] & 0x80000000U) | (mt[kk + 1] & 0x7fffffffU);
+    mt[kk] = mt[kk + (MT_M - MT_N)] ^ (y >> 1) ^ mag01[y & 0x1U];
+  }
+  y = (mt[MT_N - 1] & 0x80000000U) | (mt[0] & 0x7fffffffU);
+  mt[MT_N - 1] = mt[MT_M - 1] ^ (y >> 1) ^ mag01[y & 0x1U];
+  mt[MT_N] = 0;
 }
+
+/* The next n words of genrand_uint32: the tempering runs over whole runs of the state, not word by
+ * word with a refill test each time (a loop the compiler vectorises). */
+static void mt_words(uint32_t* mt, uint32_t* out, int n) {
+  int done = 0;
+  while (done < n) {
+    if (mt[MT_N] >= MT_N) mt_twist(mt);
+    const int at = (int)mt[MT_N];
+    const int take = n - done < MT_N - at ? n - done : MT_N - at;
+    for (int j = 0; j < take; ++j) {
+      uint32_t y = mt[at + j];
+      y ^= (y >> 11);
+      y ^= (y << 7) & 0x9d2c5680U;
+      y ^= (y << 15) & 0xefc60000U;
+      y ^= (y >> 18);
+      out[done + j] = y;
+    }
+    mt[MT_N] += (uint32_t)take;
+    done += take;
+  }
+}
+
+/* Uniforms drawn per call of mt_words (its words on the stack: 4 KB). */
+#define MT_BLOCK 512
 
 /* The next `count` random() of each chip in `which` (m chips): out[r*count + c] for which[r]. */
 void tcb_mt_uniforms(int m, const int64_t* which, uint32_t* states, int count, double* out) {
+  uint32_t words[2 * MT_BLOCK];
   for (int r = 0; r < m; ++r) {
     uint32_t* mt = states + (size_t)which[r] * (MT_N + 1);
     double* o = out + (size_t)r * count;
-    for (int c = 0; c < count; ++c) {
-      const uint32_t a = mt_next(mt) >> 5, b = mt_next(mt) >> 6;
-      o[c] = (a * 67108864.0 + b) * (1.0 / 9007199254740992.0); /* exact: a 53-bit integer / 2^53 */
+    for (int c0 = 0; c0 < count; c0 += MT_BLOCK) {
+      const int nc = count - c0 < MT_BLOCK ? count - c0 : MT_BLOCK;
+      mt_words(mt, words, 2 * nc);
+      for (int c = 0; c < nc; ++c) {
+        const uint32_t a = words[2 * c] >> 5, b = words[2 * c + 1] >> 6;
+        o[c0 + c] = (a * 67108864.0 + b) * (1.0 / 9007199254740992.0); /* exact: a 53-bit integer / 2^53 */
+      }
     }
   }
 }
