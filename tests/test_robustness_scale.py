@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import subprocess
 import sys
 import tracemalloc
 from pathlib import Path
@@ -86,6 +87,17 @@ def test_a_shipped_library_is_checked_and_installed_where_no_compiler_is(tmp_pat
     assert path.parent == tmp_path / "worker" / "thermo_casadi" / "batch"
     assert (path.parent.stat().st_mode & 0o777) == 0o700
     assert compiled.batch_library(law) == path  # found: the worker compiles nothing
+
+
+def test_the_chunk_code_imports_without_matplotlib():
+    """A Dask worker imports the study's modules (a LocalCluster's also re-imports the main script): no plots.
+
+    Matplotlib was ~0.4 s of each worker's start and of a ``dask scheduler``'s first task.
+    """
+    code = "import sys, thermo_casadi.robustness.study; print([m for m in sys.modules if 'matplotlib' in m])"
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True)
+    assert out.stdout.strip() == "[]"
 
 
 def _fake_chunks(monkeypatch):

@@ -2,19 +2,23 @@
 
 Figures are built with :class:`matplotlib.figure.Figure` and an Agg canvas,
 never through ``pyplot``, so writing a report works on a machine without a
-display and never touches the GUI's backend.
+display and never touches the GUI's backend. Matplotlib is imported when a
+figure is made, not with this module: a process that only computes (a Dask
+worker running robustness chunks imports the report modules through the
+study's) does not pay its ~0.4 s import.
 """
 
 from __future__ import annotations
 
 import io
 from pathlib import Path
-
-from matplotlib.axes import Axes
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
+from typing import TYPE_CHECKING
 
 from .safepath import write_atomic
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
 
 
 def new_figure(
@@ -36,6 +40,9 @@ def new_figure(
     tuple
         ``(figure, axes)`` with the axes as a flat list.
     """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
     fig = Figure(figsize=(width, height), layout="constrained")
     FigureCanvasAgg(fig)
     axes = fig.subplots(rows, cols, sharex=sharex, squeeze=False).ravel().tolist()

@@ -12,7 +12,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from matplotlib.ticker import MaxNLocator
 
 from ..board.simconfig import SimConfig, plant_file_dict
 from ..pcr.program import Program
@@ -207,6 +206,8 @@ def plot_study(path: Path, payload: dict[str, Any], tally: Tally, traces: Any, l
     -------
     Path
     """
+    from matplotlib.ticker import MaxNLocator  # here: the study imports this module on the workers too
+
     fig, axes = new_figure(3, 2, width=11.0, height=10.0, sharex=False)
     spec = payload["spec"]
     limits = {"overshoot_c": spec["max_overshoot_c"], "hold_error_c": spec["max_hold_error_c"]}
