@@ -67,6 +67,24 @@ def test_the_last_chunks_are_shared_between_the_workers():
     assert planner.next() == (0, 150)
 
 
+def test_the_pilot_chunks_cost_is_dropped_once_a_sized_chunk_is_back():
+    planner = ChunkPlanner(10_000, workers=2, target_s=1.0, pilot=16)
+    planner.observe(16, 16 * 0.008)  # a worker's first chunk: the library load doubles 16 chips' cost
+    assert planner.next() == (0, 125)
+    planner.observe(125, 125 * 0.004)
+    assert planner.per_chip_s == pytest.approx(0.004)
+    assert planner.next() == (125, 375)
+
+
+def test_the_tail_is_not_cut_into_chunks_smaller_than_a_pilot():
+    planner = ChunkPlanner(1_000, workers=2, target_s=1.0, pilot=16)
+    planner.observe(500, 0.5)  # 1 ms a chip: 1,000 a chunk, more than is left
+    sizes = []
+    while (span := planner.next()) is not None:
+        sizes.append(span[1] - span[0])
+    assert sum(sizes) == 1_000 and min(sizes[:-1]) >= 16, sizes
+
+
 def test_a_shipped_library_is_checked_and_installed_where_no_compiler_is(tmp_path, monkeypatch):
     recipe = resolve_controller("default")
     law = build_from_recipe(recipe)
@@ -111,7 +129,7 @@ def _fake_chunks(monkeypatch):
             {},
             chunk_size=1,
         )[0]
-    ).records[0]
+    ).records()[0]
 
     def fake(task, shipment=None):
         start = task.chips.start
@@ -119,7 +137,7 @@ def _fake_chunks(monkeypatch):
             {**real, "index": start + k, "overshoot_c": 0.0, "hold_error_c": 0.001 * ((start + k) % 97)}
             for k in range(task.chips.size)
         ]
-        return ChunkResult(records, [], 0.0005 * task.chips.size, task.chips.size)
+        return ChunkResult.of(records, [], 0.0005 * task.chips.size, task.chips.size)
 
     monkeypatch.setattr(execute, "run_chunk", fake)
 
@@ -222,6 +240,11 @@ def _cluster_pids(address: str) -> list[int]:
     with Client(address, timeout="10s") as client:
         profiling = client.run(lambda: __import__("dask").config.get("distributed.worker.profile.enabled"))
         assert not any(profiling.values())  # its history would grow a worker over a long study
+        # the chunks passed through the scheduler unread: it imported no more of thermo_casadi than this
+        on_scheduler = client.run_on_scheduler(
+            lambda: sorted(m for m in __import__("sys").modules if m.startswith("thermo_casadi"))
+        )
+        assert on_scheduler == [f"thermo_casadi{m}" for m in ("", ".robustness", ".robustness.remote")]
         return list(client.run(os.getpid).values())
 
 

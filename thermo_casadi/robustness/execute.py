@@ -21,8 +21,10 @@ says so.
 
 from __future__ import annotations
 
+import json
 import math
 import os
+import pickle
 import time
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
@@ -36,8 +38,10 @@ from ..pcr.program import Program, program_from_dict, program_to_dict
 from .batch import FIGURE_COLUMNS, simulate_batch
 from .controller import ControllerRecipe, build_from_recipe
 from .evaluate import Spec, chip_figures
+from .remote import submit_args
 from .ship import LibraryShipment, install_library, pack_library
 from .spread import Draws, chip_parameters
+from .stream import encode_records
 
 #: Environment variable naming a Dask scheduler (as ``--scheduler``).
 SCHEDULER_ENV = "DASK_SCHEDULER_ADDRESS"
@@ -96,26 +100,49 @@ class ChunkTask:
     band_c: float = 0.5
 
 
-@dataclass(frozen=True)
+@dataclass
 class ChunkResult:
-    """What a chunk sends back.
+    """What a chunk sends back: its chips' ``samples.jsonl`` lines, encoded where the chunk ran.
+
+    The client only appends ``lines`` to the file and adds up the counts, so
+    its work per chip (unpickling a record, encoding it) is done on the
+    workers, in parallel.
 
     Attributes
     ----------
-    records
-        ``{index, **figures, trip, parameters}`` per chip that ran, in index order.
+    lines
+        ``{index, **figures, trip, parameters}`` per chip that ran, as JSON lines in index order
+        (:func:`~thermo_casadi.robustness.stream.encode_records`).
+    chips
+        Chips in ``lines``.
+    in_spec
+        Of them, chips in spec.
     rejected
         The chunk's draws that were not run, ``{index, reason, parameters}``.
     compute_s
-        Wall time of the chunk on its worker (making, simulating, judging the chips).
+        Wall time of the chunk on its worker (making, simulating, judging the chips, encoding the lines).
     draws
         Draws the chunk covered (chips run + rejected).
     """
 
-    records: list[dict[str, Any]]
+    lines: str
+    chips: int
+    in_spec: int
     rejected: list[dict[str, Any]]
     compute_s: float
     draws: int
+
+    @classmethod
+    def of(
+        cls, records: list[dict[str, Any]], rejected: list[dict[str, Any]], compute_s: float, draws: int
+    ) -> ChunkResult:
+        """The result of a chunk whose chips gave ``records`` (encoded here)."""
+        in_spec = sum(1 for r in records if r["in_spec"])
+        return cls(encode_records(records), len(records), in_spec, rejected, compute_s, draws)
+
+    def records(self) -> list[dict[str, Any]]:
+        """The chips' records decoded again (tests, small chunks)."""
+        return [json.loads(line) for line in self.lines.splitlines()]
 
 
 def run_chunk(task: ChunkTask, shipment: LibraryShipment | None = None) -> ChunkResult:
@@ -160,7 +187,9 @@ def run_chunk(task: ChunkTask, shipment: LibraryShipment | None = None) -> Chunk
             figures = chip_figures(result.log(j), result.status[j], task.spec, min_times, task.band_c)
             figures["trip"] = result.trip_reason[j]
             records.append({"index": index, **figures, "parameters": params[j]})
-    return ChunkResult(records, rejected, time.perf_counter() - t0, len(configs) + len(rejected))
+    result = ChunkResult.of(records, rejected, 0.0, len(configs) + len(rejected))
+    result.compute_s = time.perf_counter() - t0
+    return result
 
 
 def make_tasks(
@@ -276,8 +305,12 @@ class ChunkPlanner:
 
     Until a chunk has come back, chunks have ``pilot`` chips; then
     ``target_s / cost per chip`` (at most :data:`MAX_CHUNK`, and at most an
-    even share of what is left per worker, so the last chunks end together).
-    A ``fixed`` size overrides all of it (``--chunk-size``).
+    even share of what is left per worker, so the last chunks end together,
+    but not below ``pilot`` chips while that many are left: a tail of 1-chip
+    chunks is a round trip each). The cost is the mean over the chunks larger
+    than a pilot once one is back: a worker's first chunk also loads the
+    compiled loop, which on 16 chips doubles their cost and would halve the
+    next chunks. A ``fixed`` size overrides all of it (``--chunk-size``).
 
     Parameters
     ----------
@@ -306,8 +339,8 @@ class ChunkPlanner:
         self.total, self.workers, self.fixed = total, max(1, workers), fixed
         self.target_s, self.pilot = target_s, pilot
         self.position = 0
-        self._chips = 0
-        self._seconds = 0.0
+        self._chips = [0, 0]  # chunks of at most `pilot` chips, larger chunks
+        self._seconds = [0.0, 0.0]
 
     def restart(self, total: int) -> None:
         """Cut a new range of ``total`` draws, keeping the measured cost."""
@@ -315,13 +348,15 @@ class ChunkPlanner:
 
     @property
     def per_chip_s(self) -> float | None:
-        """Mean measured seconds per draw, ``None`` before the first chunk."""
-        return self._seconds / self._chips if self._chips else None
+        """Mean measured seconds per draw (of the chunks larger than a pilot, if any), ``None`` before any."""
+        k = 1 if self._chips[1] else 0
+        return self._seconds[k] / self._chips[k] if self._chips[k] else None
 
     def observe(self, draws: int, seconds: float) -> None:
         """A chunk of ``draws`` took ``seconds`` on its worker."""
-        self._chips += draws
-        self._seconds += seconds
+        k = 1 if draws > self.pilot else 0
+        self._chips[k] += draws
+        self._seconds[k] += seconds
 
     def next(self) -> tuple[int, int] | None:
         """The next chunk ``(start, end)``, or ``None`` when every draw is in a chunk."""
@@ -333,7 +368,8 @@ class ChunkPlanner:
         else:
             cost = self.per_chip_s
             size = self.pilot if cost is None else round(self.target_s / max(cost, 1e-9))
-            size = max(1, min(size, MAX_CHUNK, math.ceil(remaining / self.workers)))
+            size = max(1, min(size, MAX_CHUNK))
+            size = max(min(size, math.ceil(remaining / self.workers)), min(size, self.pilot))
         start = self.position
         self.position = min(self.total, start + size)
         return start, self.position
@@ -458,7 +494,8 @@ class Runner:
             return
         from dask.distributed import as_completed
 
-        window = 3 * max(1, ex.workers)  # chunks in flight or waiting for their turn: bounds memory
+        workers = max(1, ex.workers)
+        window = 3 * workers  # chunks in flight or waiting for their turn: bounds memory
         order: dict[Any, int] = {}
         ready: dict[int, ChunkResult] = {}
         stream = as_completed()
@@ -466,15 +503,18 @@ class Runner:
 
         def fill() -> None:
             nonlocal submitted
-            while len(order) + len(ready) < window and (span := planner.next()) is not None:
-                future = self.client.submit(run_chunk, make_task(*span), self.shipment, pure=False)
+            # one pilot chunk per worker until a cost is known, then the window of sized chunks
+            known = planner.fixed is not None or planner.per_chip_s is not None
+            while len(order) + len(ready) < (window if known else workers) and (span := planner.next()):
+                function, task = submit_args(make_task(*span))
+                future = self.client.submit(function, task, self.shipment, pure=False)
                 order[future] = submitted
                 submitted += 1
                 stream.add(future)
 
         fill()
         for future in stream:
-            result = future.result()
+            result = pickle.loads(future.result())
             ready[order.pop(future)] = result
             self._done(planner, result)
             while delivered in ready:

@@ -1,8 +1,9 @@
 """Per-chip records streamed to ``samples.jsonl`` as chunks arrive, and read back a line at a time.
 
-A study never holds its chips' records: each chunk's records are written as
-JSON lines (one chip a line, in chip order) to a staged file that is renamed
-to ``samples.jsonl`` when the study ends, interrupted or not
+A study never holds its chips' records: each chunk's records are encoded as
+JSON lines (one chip a line, in chip order; :func:`encode_records`, on the
+worker that ran the chunk) and the client appends that text to a staged file
+that is renamed to ``samples.jsonl`` when the study ends, interrupted or not
 (:class:`~thermo_casadi.safepath.StagedFile`). The report is built from that
 file in one pass (:func:`tally_samples`): the figures' values as float
 arrays (8 bytes per chip and figure) and the worst few chips, so memory
@@ -32,6 +33,11 @@ SAMPLES_NAME = "samples.jsonl"
 TALLIED = ("overshoot_c", "hold_error_c", "hold_error_min_time_c", "settling_ratio", "cycle_time_s")
 
 
+def encode_records(records: list[dict[str, Any]]) -> str:
+    """``records`` as ``samples.jsonl`` lines: one compact JSON object a line, each ending in a newline."""
+    return "".join(json.dumps(to_plain(r), separators=(",", ":")) + "\n" for r in records)
+
+
 class SampleWriter:
     """``samples.jsonl`` written a chunk at a time (staged; renamed into place by :meth:`finish`).
 
@@ -48,10 +54,22 @@ class SampleWriter:
 
     def write(self, records: list[dict[str, Any]]) -> None:
         """Append one chunk's records (one JSON line each) and flush them."""
-        self._file.write("".join(json.dumps(to_plain(r), separators=(",", ":")) + "\n" for r in records))
+        self.write_lines(encode_records(records), len(records), sum(1 for r in records if r["in_spec"]))
+
+    def write_lines(self, lines: str, count: int, in_spec: int) -> None:
+        """Append one chunk's records already encoded (:func:`encode_records`) and flush them.
+
+        Parameters
+        ----------
+        lines
+            The chunk's lines.
+        count, in_spec
+            Chips in ``lines``, and how many of them are in spec.
+        """
+        self._file.write(lines)
         self._file.flush()
-        self.count += len(records)
-        self.in_spec += sum(1 for r in records if r["in_spec"])
+        self.count += count
+        self.in_spec += in_spec
 
     def finish(self) -> Path:
         """Rename the staged file to its name; returns the path."""

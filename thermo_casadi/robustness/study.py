@@ -245,7 +245,7 @@ def run_study(
     progress: Progress | None = None
 
     def on_chunk(result: ChunkResult) -> None:
-        writer.write(result.records)
+        writer.write_lines(result.lines, result.chips, result.in_spec)
         chips.rejected.extend(result.rejected)
         save(False)
         if progress is not None and writer.count:
