@@ -461,12 +461,21 @@ def plan_execution(scheduler: str | None, workers: int | None) -> Execution:
 
 
 class Runner:
-    """Runs chunks where an :class:`Execution` says; made by :func:`open_runner`."""
+    """Runs chunks where an :class:`Execution` says; made by :func:`open_runner`.
 
-    def __init__(self, execution: Execution, client: Any = None, shipment: Any = None) -> None:
+    Attributes
+    ----------
+    prepared
+        What :func:`open_runner`'s ``prepare`` returned (``None`` without one).
+    """
+
+    def __init__(
+        self, execution: Execution, client: Any = None, shipment: Any = None, prepared: Any = None
+    ) -> None:
         self.execution = execution
         self.client = client
         self.shipment = shipment
+        self.prepared = prepared
 
     def run(
         self,
@@ -530,13 +539,17 @@ class Runner:
 
 
 @contextmanager
-def open_runner(execution: Execution, recipe: ControllerRecipe) -> Iterator[Runner]:
+def open_runner(
+    execution: Execution, recipe: ControllerRecipe, prepare: Callable[[], Any] | None = None
+) -> Iterator[Runner]:
     """A :class:`Runner` for ``execution``; on Dask, the cluster (started or joined) is closed on exit.
 
     On Dask the compiled loop is built here once and sent to every worker as
     bytes (:mod:`.ship`); the workers' thread settings are read back into
-    :attr:`Execution.threads`. A ``KeyboardInterrupt`` propagates after the
-    cluster is shut down.
+    :attr:`Execution.threads`. ``prepare`` (the caller's own set-up) and the
+    loop's build run in one thread while the cluster starts or is joined,
+    which is mostly waiting for processes. A ``KeyboardInterrupt`` propagates
+    after the cluster is shut down.
 
     Parameters
     ----------
@@ -544,24 +557,50 @@ def open_runner(execution: Execution, recipe: ControllerRecipe) -> Iterator[Runn
         Where to run (updated: scheduler address, workers, wall time).
     recipe
         The controller (whose loop is built and shipped).
+    prepare
+        Called once before the first chunk; its result is :attr:`Runner.prepared`.
     """
     start = time.perf_counter()
     try:
         if execution.mode == "single-process":
-            yield Runner(execution)
+            yield Runner(execution, prepared=prepare() if prepare is not None else None)
             return
-        with _dask_client(execution, recipe) as (client, shipment):
-            yield Runner(execution, client, shipment)
+        with _dask_client(execution, recipe, prepare) as (client, shipment, prepared):
+            yield Runner(execution, client, shipment, prepared)
     finally:
         execution.wall_s = time.perf_counter() - start
 
 
 @contextmanager
-def _dask_client(execution: Execution, recipe: ControllerRecipe) -> Iterator[tuple[Any, Any]]:
+def _dask_client(
+    execution: Execution, recipe: ControllerRecipe, prepare: Callable[[], Any] | None
+) -> Iterator[tuple[Any, Any, Any]]:
+    from concurrent.futures import ThreadPoolExecutor
+
+    def set_up() -> tuple[Any, LibraryShipment | None]:
+        # one thread for all the CasADi work (CasADi is not used from two threads at once)
+        return (prepare() if prepare is not None else None), pack_library(build_from_recipe(recipe))
+
+    with ThreadPoolExecutor(1, thread_name_prefix="thermo_casadi_set_up") as pool:
+        pending = pool.submit(set_up)
+        with _connect(execution) as client:
+            if not execution.workers:
+                execution.workers = len(client.scheduler_info().get("workers", {}))
+            execution.threads = _thread_settings(client.run(_worker_threads))
+            prepared, shipment = pending.result()
+            future = None
+            if shipment is not None:
+                future = client.scatter(shipment, broadcast=True)
+                execution.shipped = True
+            yield client, future, prepared
+
+
+@contextmanager
+def _connect(execution: Execution) -> Iterator[Any]:
+    """A client of the scheduler ``execution`` names, or of a LocalCluster started here; closed on exit."""
     import dask
     from dask.distributed import Client, LocalCluster
 
-    shipment = pack_library(build_from_recipe(recipe))
     cluster = None
     if execution.scheduler:
         try:
@@ -587,14 +626,7 @@ def _dask_client(execution: Execution, recipe: ControllerRecipe) -> Iterator[tup
         client = Client(cluster)
         execution.scheduler = cluster.scheduler_address
     try:
-        if not execution.workers:
-            execution.workers = len(client.scheduler_info().get("workers", {}))
-        execution.threads = _thread_settings(client.run(_worker_threads))
-        future = None
-        if shipment is not None:
-            future = client.scatter(shipment, broadcast=True)
-            execution.shipped = True
-        yield client, future
+        yield client
     finally:
         client.close()
         if cluster is not None:

@@ -216,14 +216,20 @@ def run_study(
     model = load_law_model(recipe)
     targets = [s.temperature_c for s in program.flatten() if s.pause is None]
     pairs = [p for p in program_pairs(targets) if abs(p[1] - p[0]) > settings.band_c]
-    min_times = minimum_times(model, pairs, v_max_v=recipe.v_max_v, band_c=settings.band_c, dt_s=model.dt_s)
+    min_times: dict[tuple[float, float], float] = {}
+
+    def find_min_times() -> dict[tuple[float, float], float]:
+        # CasADi work of the client: overlaps the cluster's start (open_runner's prepare)
+        times = minimum_times(model, pairs, v_max_v=recipe.v_max_v, band_c=settings.band_c, dt_s=model.dt_s)
+        min_times.update(times)
+        return times
+
     execution = execution or plan_execution(settings.scheduler, settings.workers)
     if execution.note:
         log(f"robustness: running in a single process ({execution.note})")
     path = out / JSON_NAME
     writer = SampleWriter(out / SAMPLES_NAME)
     program_dict = program_to_dict(program)
-    times = tuple((a, b, t) for (a, b), t in sorted(min_times.items()))
 
     def save(complete: bool) -> dict[str, Any]:
         payload = study_payload(
@@ -262,7 +268,8 @@ def run_study(
     )
     progress = Progress("robustness", requested, "chips")
     try:
-        with open_runner(execution, recipe) as runner:
+        with open_runner(execution, recipe, find_min_times) as runner:
+            times = tuple((a, b, t) for (a, b), t in sorted(runner.prepared.items()))
             planner = ChunkPlanner(0, max(1, execution.workers), settings.chunk_size)
             round_ = 0
             while True:
