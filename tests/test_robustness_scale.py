@@ -238,13 +238,19 @@ def _cluster_pids(address: str) -> list[int]:
     from dask.distributed import Client
 
     with Client(address, timeout="10s") as client:
-        profiling = client.run(lambda: __import__("dask").config.get("distributed.worker.profile.enabled"))
-        assert not any(profiling.values())  # its history would grow a worker over a long study
         # the chunks passed through the scheduler unread: it imported no more of thermo_casadi than this
         on_scheduler = client.run_on_scheduler(
             lambda: sorted(m for m in __import__("sys").modules if m.startswith("thermo_casadi"))
         )
         assert on_scheduler == [f"thermo_casadi{m}" for m in ("", ".robustness", ".robustness.remote")]
+        # the docs' settings: no profiler (its history grows a worker), slower idle monitors (CPU)
+        wanted = dict(execute.CLUSTER_CONFIG)
+
+        def settings() -> dict:
+            return {k: __import__("dask").config.get(k) for k in wanted}
+
+        assert list(client.run(settings).values()) == [wanted] * 2
+        assert client.run_on_scheduler(settings) == wanted
         return list(client.run(os.getpid).values())
 
 

@@ -55,11 +55,28 @@ MAX_CHUNK = 2000
 #: ``dask worker``'s nanny sets the same by default (``distributed.nanny.pre-spawn-environ``).
 THREAD_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 
-#: Dask settings of a LocalCluster's workers; a shell ``dask worker`` takes them from the environment
-#: (:data:`WORKER_CONFIG_ENV`, docs/robustness.md).
-WORKER_CONFIG = {"distributed.worker.profile.enabled": False}
-#: :data:`WORKER_CONFIG` as environment variables for ``dask worker``.
-WORKER_CONFIG_ENV = {"DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED": "False"}
+#: Dask settings of the cluster's processes (a LocalCluster's scheduler, nannies and workers; a shell
+#: ``dask scheduler`` / ``dask worker`` takes them from the environment, :data:`CLUSTER_CONFIG_ENV`,
+#: docs/robustness.md). No statistical profiler: its history (a call tree a second, 1,000 kept) grows a
+#: worker by ~100 MB over a long study. The event-loop watchdog, the resource sampler (for a dashboard
+#: we do not run) and the memory monitor at 1 s, 5 s and 1 s instead of 20 ms, 500 ms and 100 ms:
+#: measured idle, they cost each worker ~12 ms of CPU a second and the client (a LocalCluster's
+#: scheduler and nannies) ~23 ms, which on a machine whose cores all run workers come out of the chunks.
+CLUSTER_CONFIG = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "1s",
+    "distributed.admin.system-monitor.interval": "5s",
+    "distributed.worker.memory.monitor-interval": "1s",
+}
+
+
+def config_env(config: dict[str, Any]) -> dict[str, str]:
+    """Dask settings as the environment variables Dask reads them from (``DASK_A__B__C=value``)."""
+    return {"DASK_" + k.upper().replace(".", "__").replace("-", "_"): str(v) for k, v in config.items()}
+
+
+#: :data:`CLUSTER_CONFIG` as environment variables for ``dask scheduler`` and ``dask worker``.
+CLUSTER_CONFIG_ENV = config_env(CLUSTER_CONFIG)
 
 #: A chunk's chips: draws made on the worker, or ``(index, plant mapping, parameters)`` made already.
 ChunkChips = Draws | tuple[tuple[int, dict[str, Any], dict[str, Any]], ...]
@@ -612,9 +629,8 @@ def _connect(execution: Execution) -> Iterator[Any]:
                 f"({type(exc).__name__}: {first})"
             ) from None
     else:
-        # the workers get this config from their nanny: no statistical profiler, whose history
-        # (a call tree a second, 1,000 kept) grows a worker by ~100 MB over a long study
-        with dask.config.set(WORKER_CONFIG):
+        # read by the scheduler and the nannies as they start; the workers get it from their nanny
+        with dask.config.set(CLUSTER_CONFIG):
             cluster = LocalCluster(
                 n_workers=execution.workers,
                 threads_per_worker=1,

@@ -23,7 +23,7 @@ from pathlib import Path
 
 from ..errors import ThermoCasadiError
 from ..safepath import open_new_for_writing
-from .execute import WORKER_CONFIG_ENV
+from .execute import CLUSTER_CONFIG_ENV
 
 #: Seconds to wait for the scheduler to listen and the workers to register.
 START_TIMEOUT_S = 90.0
@@ -56,8 +56,8 @@ def shell_cluster(
     folder
         Where the processes keep their logs and scratch space.
     worker_env
-        Environment of the workers (default: this process's); the workers' profiler is switched
-        off in it as the docs do (:data:`~thermo_casadi.robustness.execute.WORKER_CONFIG_ENV`).
+        Environment of the workers (default: this process's); the scheduler and the workers get
+        the docs' Dask settings on top (:data:`~thermo_casadi.robustness.execute.CLUSTER_CONFIG_ENV`).
     timeout_s
         How long the cluster may take to come up.
 
@@ -89,7 +89,7 @@ def shell_cluster(
         start(
             ["scheduler", "--host", "127.0.0.1", "--port", address.rsplit(":", 1)[1], "--no-dashboard"],
             "scheduler",
-            None,
+            {**os.environ, **CLUSTER_CONFIG_ENV},
         )
         _wait_listening(address, timeout_s, procs)
         for i in range(workers):
@@ -106,7 +106,7 @@ def shell_cluster(
                     str(folder / f"worker{i}"),
                 ],
                 f"worker{i}",
-                {**(os.environ if worker_env is None else worker_env), **WORKER_CONFIG_ENV},
+                {**(os.environ if worker_env is None else worker_env), **CLUSTER_CONFIG_ENV},
             )
         with Client(address, timeout=f"{timeout_s}s") as client:
             try:
