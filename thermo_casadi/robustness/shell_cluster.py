@@ -91,7 +91,7 @@ def shell_cluster(
             "scheduler",
             {**os.environ, **CLUSTER_CONFIG_ENV},
         )
-        _wait_listening(address, timeout_s, procs)
+        # the workers start beside the scheduler (they retry until it listens), as a user's would
         for i in range(workers):
             start(
                 [
@@ -108,6 +108,7 @@ def shell_cluster(
                 f"worker{i}",
                 {**(os.environ if worker_env is None else worker_env), **CLUSTER_CONFIG_ENV},
             )
+        _wait_listening(address, timeout_s, procs)
         with Client(address, timeout=f"{timeout_s}s") as client:
             try:
                 client.wait_for_workers(workers, timeout=timeout_s)
@@ -115,8 +116,7 @@ def shell_cluster(
                 raise ClusterStartError(f"{workers} dask workers did not register: {_tails(procs)}") from None
         yield address
     finally:
-        for proc, _ in reversed(procs):  # workers first, then the scheduler
-            _kill(proc)
+        _kill([proc for proc, _ in procs])
 
 
 def _wait_listening(address: str, timeout_s: float, procs: list) -> None:
@@ -129,7 +129,7 @@ def _wait_listening(address: str, timeout_s: float, procs: list) -> None:
         except OSError:
             if procs[0][0].poll() is not None:
                 break
-            time.sleep(0.2)
+            time.sleep(0.05)
     raise ClusterStartError(f"dask scheduler at {address} did not start: {_tails(procs)}")
 
 
@@ -141,13 +141,20 @@ def _tails(procs: list) -> str:
     return "; ".join(parts)
 
 
-def _kill(proc: subprocess.Popen) -> None:
-    """Stop ``proc``'s process group: SIGTERM, up to 10 s to finish, then SIGKILL to whatever is left."""
-    try:
-        os.killpg(proc.pid, signal.SIGTERM)
+def _kill(procs: list[subprocess.Popen]) -> None:
+    """Stop every process group: SIGTERM to all at once, up to 10 s to finish, then SIGKILL to what is left.
+
+    All at once, not one after the other: a worker takes ~0.2 s to close, and the
+    scheduler then only sees its workers leave.
+    """
+    for proc in procs:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGTERM)
+    end = time.monotonic() + 10.0
+    for proc in procs:
+        with contextlib.suppress(subprocess.TimeoutExpired):
+            proc.wait(timeout=max(0.0, end - time.monotonic()))
+    for proc in procs:
+        with contextlib.suppress(ProcessLookupError):  # a nanny's worker process may outlive it
+            os.killpg(proc.pid, signal.SIGKILL)
         proc.wait(timeout=10)
-    except (ProcessLookupError, subprocess.TimeoutExpired):
-        pass
-    with contextlib.suppress(ProcessLookupError):  # a nanny's worker process may outlive it
-        os.killpg(proc.pid, signal.SIGKILL)
-    proc.wait(timeout=10)
