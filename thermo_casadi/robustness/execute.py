@@ -2,17 +2,19 @@
 
 The chips are cut into chunks; each chunk is one :func:`run_chunk` call
 (make the chunk's chips from their draws, simulate them together, compute
-each chip's figures). Chunk sizes are chosen so a chunk takes about
-:data:`CHUNK_TARGET_S` (:class:`ChunkPlanner`: a small pilot chunk first, then
-sizes from the per-chip cost measured on the chunks that came back). With
-Dask the chunks go to the workers, a bounded number in flight, and their
-results are handed to ``on_chunk`` in chunk order (so the streamed file is
-the same wherever the chips ran, and memory is bounded by the window, not
-the batch). The compiled loop is built once on the client and shipped to the
-workers as bytes (:mod:`.ship`); the workers run with BLAS / OpenMP pinned
-to one thread (:data:`THREAD_ENV`, set by the nanny before the worker
-process imports numpy). Results do not depend on where or in which chunk a
-chip ran: every chip carries its own parameters and noise seed.
+each chip's figures, encode their ``samples.jsonl`` lines). Chunk sizes are
+chosen so a chunk takes about :data:`CHUNK_TARGET_S` (:class:`ChunkPlanner`:
+a small pilot chunk per worker first, then sizes from the per-chip cost
+measured on the chunks that came back). With Dask the chunks go to the
+workers pickled as bytes (:mod:`.remote`: the scheduler passes them on
+unread), a bounded number in flight, and their results are handed to
+``on_chunk`` in chunk order (so the streamed file is the same wherever the
+chips ran, and memory is bounded by the window, not the batch). The
+compiled loop is built once on the client and shipped to the workers as
+bytes (:mod:`.ship`); the workers run with BLAS / OpenMP pinned to one
+thread (:data:`THREAD_ENV`, set by the nanny before the worker process
+imports numpy). Results do not depend on where or in which chunk a chip
+ran: every chip carries its own parameters and noise seed.
 
 Dask is optional (the ``robustness`` extra). Without it, or with
 ``workers=1`` and no scheduler, everything runs here, and :attr:`Execution.mode`
@@ -28,7 +30,7 @@ import pickle
 import time
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 from ..board.simconfig import plant_file_dict, sim_config_from_reader
@@ -117,7 +119,7 @@ class ChunkTask:
     band_c: float = 0.5
 
 
-@dataclass
+@dataclass(frozen=True)
 class ChunkResult:
     """What a chunk sends back: its chips' ``samples.jsonl`` lines, encoded where the chunk ran.
 
@@ -205,8 +207,7 @@ def run_chunk(task: ChunkTask, shipment: LibraryShipment | None = None) -> Chunk
             figures["trip"] = result.trip_reason[j]
             records.append({"index": index, **figures, "parameters": params[j]})
     result = ChunkResult.of(records, rejected, 0.0, len(configs) + len(rejected))
-    result.compute_s = time.perf_counter() - t0
-    return result
+    return replace(result, compute_s=time.perf_counter() - t0)  # the encoding included
 
 
 def make_tasks(
