@@ -2,7 +2,7 @@
 
 ``dask.distributed``'s scheduler unpickles every task it is sent (to read its
 dependencies), and with it everything the task's arguments refer to: a
-:class:`~thermo_casadi.robustness.execute.ChunkTask` would make a ``dask
+:class:`~thermo_casadi.robustness.chunk.ChunkTask` would make a ``dask
 scheduler`` import thermo_casadi, numpy and CasADi at the first chunk (0.4-0.9 s
 on the critical path, measured) and need them installed. A task made by
 :func:`submit_args` holds only this module's function and bytes, and this
@@ -21,7 +21,7 @@ def submit_args(task: Any) -> tuple[Any, bytes]:
 
 
 def run_pickled(task: bytes, shipment: Any = None) -> bytes:
-    """Unpickle a chunk, run it (:func:`~thermo_casadi.robustness.execute.run_chunk`), pickle its result.
+    """Unpickle a chunk, run it (:func:`~thermo_casadi.robustness.chunk.run_chunk`), pickle its result.
 
     The result goes back pickled too, so whatever passes it on needs nothing of thermo_casadi.
 
@@ -37,6 +37,6 @@ def run_pickled(task: bytes, shipment: Any = None) -> bytes:
     bytes
         The pickled ``ChunkResult``.
     """
-    from .execute import run_chunk
+    from .chunk import run_chunk  # here, on the worker: the scheduler only unpickles this module
 
     return pickle.dumps(run_chunk(pickle.loads(task), shipment), protocol=pickle.HIGHEST_PROTOCOL)
