@@ -3,8 +3,9 @@
 ``dask.distributed``'s scheduler unpickles every task it is sent (to read its
 dependencies), and with it everything the task's arguments refer to: a
 :class:`~thermo_casadi.robustness.chunk.ChunkTask` would make a ``dask
-scheduler`` import thermo_casadi, numpy and CasADi at the first chunk (0.4-0.9 s
-on the critical path, measured) and need them installed. A task made by
+scheduler`` import thermo_casadi, numpy and CasADi at the first chunk (the
+first chunk came back 0.7 s later than on a LocalCluster, measured at 20,000
+chips) and need them installed. A task made by
 :func:`submit_args` holds only this module's function and bytes, and this
 module imports nothing heavy, so the scheduler passes chunks on unread.
 """
