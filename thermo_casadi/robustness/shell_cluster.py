@@ -52,7 +52,7 @@ def shell_cluster(
     Parameters
     ----------
     workers
-        Worker processes (``--nthreads 1`` each).
+        Worker processes (one ``dask worker --nworkers N --nthreads 1`` command).
     folder
         Where the processes keep their logs and scratch space.
     worker_env
@@ -91,23 +91,23 @@ def shell_cluster(
             "scheduler",
             {**os.environ, **CLUSTER_CONFIG_ENV},
         )
-        # the workers start beside the scheduler (they retry until it listens), as a user's would
-        for i in range(workers):
-            start(
-                [
-                    "worker",
-                    address,
-                    "--nthreads",
-                    "1",
-                    "--nworkers",
-                    "1",
-                    "--no-dashboard",
-                    "--local-directory",
-                    str(folder / f"worker{i}"),
-                ],
-                f"worker{i}",
-                {**(os.environ if worker_env is None else worker_env), **CLUSTER_CONFIG_ENV},
-            )
+        # the workers start beside the scheduler (they retry until it listens), as one `dask worker`
+        # command the way the docs start them: one process whose nannies each spawn a worker
+        start(
+            [
+                "worker",
+                address,
+                "--nworkers",
+                str(workers),
+                "--nthreads",
+                "1",
+                "--no-dashboard",
+                "--local-directory",
+                str(folder / "workers"),
+            ],
+            "workers",
+            {**(os.environ if worker_env is None else worker_env), **CLUSTER_CONFIG_ENV},
+        )
         _wait_listening(address, timeout_s, procs)
         with Client(address, timeout=f"{timeout_s}s") as client:
             try:
