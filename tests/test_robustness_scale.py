@@ -107,15 +107,17 @@ def test_a_shipped_library_is_checked_and_installed_where_no_compiler_is(tmp_pat
     assert compiled.batch_library(law) == path  # found: the worker compiles nothing
 
 
-def test_the_chunk_code_imports_without_matplotlib():
-    """A Dask worker imports the study's modules (a LocalCluster's also re-imports the main script): no plots.
+def test_the_chunk_code_imports_without_matplotlib_or_the_identification_package():
+    """A Dask worker imports the study's modules (a LocalCluster's also re-imports the main script).
 
-    Matplotlib was ~0.4 s of each worker's start and of a ``dask scheduler``'s first task.
+    Matplotlib was ~0.4 s of each worker's start and of a ``dask scheduler``'s first task, the
+    identify package (for one dict of compiler options) ~0.09 s more.
     """
     code = "import sys, thermo_casadi.robustness.study; print([m for m in sys.modules if 'matplotlib' in m])"
+    code += "; print([m for m in sys.modules if m.startswith('thermo_casadi.identify')])"
     env = {**os.environ, "PYTHONPATH": str(REPO)}
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True)
-    assert out.stdout.strip() == "[]"
+    assert out.stdout.split() == ["[]", "[]"]
 
 
 def _fake_chunks(monkeypatch):

@@ -48,7 +48,6 @@ from ..board.simconfig import SimConfig
 from ..cache import private_tempdir
 from ..control.law import ControlLaw
 from ..errors import ConfigError
-from ..identify.functions import JIT_OPTIONS
 from ..pcr.program import Program
 from ..runtime.loop import FAN_POLICIES, fan_wanted
 from ..runtime.safety import SafetyLimits
@@ -198,6 +197,9 @@ def compiled_law(controller: ControlLaw, n: int) -> ca.Function:
     cached = controller._cache.get(key)
     if cached is not None:
         return cached
+    # imported here: the identify package is ~0.09 s of a Dask worker's start, and only this fallback uses it
+    from ..identify.functions import JIT_OPTIONS
+
     f = controller.function
     ins = [ca.MX.sym(f.name_in(i), f.size1_in(i), n) for i in range(f.n_in())]
     directory = private_tempdir("thermo_casadi_batch_") + "/"  # per-user, removed at exit
