@@ -1,18 +1,20 @@
 """Running a batch in chunks: in this process, or on ``dask.distributed`` (a LocalCluster or a scheduler).
 
-The chips are cut into chunks; each chunk is one :func:`run_chunk` call
+The chips are cut into chunks; each chunk is one :func:`~.chunk.run_chunk` call
 (make the chunk's chips from their draws, simulate them together, compute
-each chip's figures). Chunk sizes are chosen so a chunk takes about
-:data:`CHUNK_TARGET_S` (:class:`ChunkPlanner`: a small pilot chunk first, then
-sizes from the per-chip cost measured on the chunks that came back). With
-Dask the chunks go to the workers, a bounded number in flight, and their
-results are handed to ``on_chunk`` in chunk order (so the streamed file is
-the same wherever the chips ran, and memory is bounded by the window, not
-the batch). The compiled loop is built once on the client and shipped to the
-workers as bytes (:mod:`.ship`); the workers run with BLAS / OpenMP pinned
-to one thread (:data:`THREAD_ENV`, set by the nanny before the worker
-process imports numpy). Results do not depend on where or in which chunk a
-chip ran: every chip carries its own parameters and noise seed.
+each chip's figures, encode their ``samples.jsonl`` lines). Chunk sizes are
+chosen so a chunk takes about :data:`CHUNK_TARGET_S` (:class:`ChunkPlanner`:
+a small pilot chunk per worker first, then sizes from the per-chip cost
+measured on the chunks that came back). With Dask the chunks go to the
+workers pickled as bytes (:mod:`.remote`: the scheduler passes them on
+unread), a bounded number in flight, and their results are handed to
+``on_chunk`` in chunk order (so the streamed file is the same wherever the
+chips ran, and memory is bounded by the window, not the batch). The
+compiled loop is built once on the client and shipped to the workers as
+bytes (:mod:`.ship`); the workers run with BLAS / OpenMP pinned to one
+thread (:data:`THREAD_ENV`, set by the nanny before the worker process
+imports numpy). Results do not depend on where or in which chunk a chip
+ran: every chip carries its own parameters and noise seed.
 
 Dask is optional (the ``robustness`` extra). Without it, or with
 ``workers=1`` and no scheduler, everything runs here, and :attr:`Execution.mode`
@@ -23,21 +25,22 @@ from __future__ import annotations
 
 import math
 import os
+import pickle
 import time
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Any
 
-from ..board.simconfig import plant_file_dict, sim_config_from_reader
-from ..config import ConfigReader
+from ..board.simconfig import plant_file_dict
 from ..errors import ConfigError
-from ..pcr.program import Program, program_from_dict, program_to_dict
-from .batch import FIGURE_COLUMNS, simulate_batch
+from ..pcr.program import Program, program_to_dict
+from .chunk import ChunkResult, ChunkTask, run_chunk
 from .controller import ControllerRecipe, build_from_recipe
-from .evaluate import Spec, chip_figures
-from .ship import LibraryShipment, install_library, pack_library
-from .spread import Draws, chip_parameters
+from .evaluate import Spec
+from .remote import submit_args
+from .ship import LibraryShipment, pack_library
+from .spread import chip_parameters
 
 #: Environment variable naming a Dask scheduler (as ``--scheduler``).
 SCHEDULER_ENV = "DASK_SCHEDULER_ADDRESS"
@@ -51,116 +54,28 @@ MAX_CHUNK = 2000
 #: ``dask worker``'s nanny sets the same by default (``distributed.nanny.pre-spawn-environ``).
 THREAD_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 
-#: Dask settings of a LocalCluster's workers; a shell ``dask worker`` takes them from the environment
-#: (:data:`WORKER_CONFIG_ENV`, docs/robustness.md).
-WORKER_CONFIG = {"distributed.worker.profile.enabled": False}
-#: :data:`WORKER_CONFIG` as environment variables for ``dask worker``.
-WORKER_CONFIG_ENV = {"DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED": "False"}
-
-#: A chunk's chips: draws made on the worker, or ``(index, plant mapping, parameters)`` made already.
-ChunkChips = Draws | tuple[tuple[int, dict[str, Any], dict[str, Any]], ...]
-
-
-@dataclass(frozen=True)
-class ChunkTask:
-    """One chunk: a few chips, and everything needed to run them anywhere (picklable).
-
-    Attributes
-    ----------
-    recipe
-        The controller.
-    program
-        The program as its mapping.
-    chips
-        The chunk's draws (:class:`~thermo_casadi.robustness.spread.Draws`, made into chips on the
-        worker), or ``(index, plant file mapping, parameters)`` per chip.
-    spec
-        The spec chips are judged against.
-    min_times
-        ``[(from_c, to_c, seconds)]``: the minimum times on the controller's model.
-    final_hold_s
-        Length of a final ``hold_s: 0`` step.
-    fan_policy
-        The loop's fan policy.
-    band_c
-        Settling band in C.
-    """
-
-    recipe: ControllerRecipe
-    program: dict[str, Any]
-    chips: ChunkChips
-    spec: Spec
-    min_times: tuple[tuple[float, float, float], ...]
-    final_hold_s: float = 10.0
-    fan_policy: str = "always_on"
-    band_c: float = 0.5
+#: Dask settings of the cluster's processes (a LocalCluster's scheduler, nannies and workers; a shell
+#: ``dask scheduler`` / ``dask worker`` takes them from the environment, :data:`CLUSTER_CONFIG_ENV`,
+#: docs/robustness.md). No statistical profiler: its history (a call tree a second, 1,000 kept) grows a
+#: worker by ~100 MB over a long study. The event-loop watchdog, the resource sampler (for a dashboard
+#: we do not run) and the memory monitor at 1 s, 5 s and 1 s instead of 20 ms, 500 ms and 100 ms:
+#: measured idle, they cost each worker ~12 ms of CPU a second and the client (a LocalCluster's
+#: scheduler and nannies) ~23 ms, which on a machine whose cores all run workers come out of the chunks.
+CLUSTER_CONFIG = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "1s",
+    "distributed.admin.system-monitor.interval": "5s",
+    "distributed.worker.memory.monitor-interval": "1s",
+}
 
 
-@dataclass(frozen=True)
-class ChunkResult:
-    """What a chunk sends back.
-
-    Attributes
-    ----------
-    records
-        ``{index, **figures, trip, parameters}`` per chip that ran, in index order.
-    rejected
-        The chunk's draws that were not run, ``{index, reason, parameters}``.
-    compute_s
-        Wall time of the chunk on its worker (making, simulating, judging the chips).
-    draws
-        Draws the chunk covered (chips run + rejected).
-    """
-
-    records: list[dict[str, Any]]
-    rejected: list[dict[str, Any]]
-    compute_s: float
-    draws: int
+def config_env(config: dict[str, Any]) -> dict[str, str]:
+    """Dask settings as the environment variables Dask reads them from (``DASK_A__B__C=value``)."""
+    return {"DASK_" + k.upper().replace(".", "__").replace("-", "_"): str(v) for k, v in config.items()}
 
 
-def run_chunk(task: ChunkTask, shipment: LibraryShipment | None = None) -> ChunkResult:
-    """Make one chunk's chips, simulate them together, judge each one.
-
-    Parameters
-    ----------
-    task
-        The chunk.
-    shipment
-        The compiled loop sent by the client, installed in this worker's cache once
-        (``None``: found in, or built into, the local cache).
-
-    Returns
-    -------
-    ChunkResult
-    """
-    t0 = time.perf_counter()
-    install_library(shipment)
-    if isinstance(task.chips, Draws):
-        configs, params, rejected = task.chips.make()
-        indices = [p["index"] for p in params]
-        params = [{k: v for k, v in p.items() if k != "index"} for p in params]
-    else:
-        indices = [i for i, _, _ in task.chips]
-        configs = [sim_config_from_reader(ConfigReader(c, prefix=f"chip {i}")) for i, c, _ in task.chips]
-        params, rejected = [p for _, _, p in task.chips], []
-    records = []
-    if configs:
-        recipe = task.recipe
-        result = simulate_batch(
-            build_from_recipe(recipe),
-            configs,
-            program_from_dict(task.program),
-            params=recipe.params,
-            final_hold_s=task.final_hold_s,
-            fan_policy=task.fan_policy,
-            columns=FIGURE_COLUMNS,  # the figures' columns only: the loop writes a third of the log
-        )
-        min_times = {(a, b): t for a, b, t in task.min_times}
-        for j, index in enumerate(indices):
-            figures = chip_figures(result.log(j), result.status[j], task.spec, min_times, task.band_c)
-            figures["trip"] = result.trip_reason[j]
-            records.append({"index": index, **figures, "parameters": params[j]})
-    return ChunkResult(records, rejected, time.perf_counter() - t0, len(configs) + len(rejected))
+#: :data:`CLUSTER_CONFIG` as environment variables for ``dask scheduler`` and ``dask worker``.
+CLUSTER_CONFIG_ENV = config_env(CLUSTER_CONFIG)
 
 
 def make_tasks(
@@ -276,8 +191,12 @@ class ChunkPlanner:
 
     Until a chunk has come back, chunks have ``pilot`` chips; then
     ``target_s / cost per chip`` (at most :data:`MAX_CHUNK`, and at most an
-    even share of what is left per worker, so the last chunks end together).
-    A ``fixed`` size overrides all of it (``--chunk-size``).
+    even share of what is left per worker, so the last chunks end together,
+    but not below ``pilot`` chips while that many are left: a tail of 1-chip
+    chunks is a round trip each). The cost is the mean over the chunks larger
+    than a pilot once one is back: a worker's first chunk also loads the
+    compiled loop, which on 16 chips doubles their cost and would halve the
+    next chunks. A ``fixed`` size overrides all of it (``--chunk-size``).
 
     Parameters
     ----------
@@ -306,8 +225,8 @@ class ChunkPlanner:
         self.total, self.workers, self.fixed = total, max(1, workers), fixed
         self.target_s, self.pilot = target_s, pilot
         self.position = 0
-        self._chips = 0
-        self._seconds = 0.0
+        self._chips = [0, 0]  # chunks of at most `pilot` chips, larger chunks
+        self._seconds = [0.0, 0.0]
 
     def restart(self, total: int) -> None:
         """Cut a new range of ``total`` draws, keeping the measured cost."""
@@ -315,13 +234,15 @@ class ChunkPlanner:
 
     @property
     def per_chip_s(self) -> float | None:
-        """Mean measured seconds per draw, ``None`` before the first chunk."""
-        return self._seconds / self._chips if self._chips else None
+        """Mean measured seconds per draw (of the chunks larger than a pilot, if any), ``None`` before any."""
+        k = 1 if self._chips[1] else 0
+        return self._seconds[k] / self._chips[k] if self._chips[k] else None
 
     def observe(self, draws: int, seconds: float) -> None:
         """A chunk of ``draws`` took ``seconds`` on its worker."""
-        self._chips += draws
-        self._seconds += seconds
+        k = 1 if draws > self.pilot else 0
+        self._chips[k] += draws
+        self._seconds[k] += seconds
 
     def next(self) -> tuple[int, int] | None:
         """The next chunk ``(start, end)``, or ``None`` when every draw is in a chunk."""
@@ -333,7 +254,8 @@ class ChunkPlanner:
         else:
             cost = self.per_chip_s
             size = self.pilot if cost is None else round(self.target_s / max(cost, 1e-9))
-            size = max(1, min(size, MAX_CHUNK, math.ceil(remaining / self.workers)))
+            size = max(1, min(size, MAX_CHUNK))
+            size = max(min(size, math.ceil(remaining / self.workers)), min(size, self.pilot))
         start = self.position
         self.position = min(self.total, start + size)
         return start, self.position
@@ -425,12 +347,21 @@ def plan_execution(scheduler: str | None, workers: int | None) -> Execution:
 
 
 class Runner:
-    """Runs chunks where an :class:`Execution` says; made by :func:`open_runner`."""
+    """Runs chunks where an :class:`Execution` says; made by :func:`open_runner`.
 
-    def __init__(self, execution: Execution, client: Any = None, shipment: Any = None) -> None:
+    Attributes
+    ----------
+    prepared
+        What :func:`open_runner`'s ``prepare`` returned (``None`` without one).
+    """
+
+    def __init__(
+        self, execution: Execution, client: Any = None, shipment: Any = None, prepared: Any = None
+    ) -> None:
         self.execution = execution
         self.client = client
         self.shipment = shipment
+        self.prepared = prepared
 
     def run(
         self,
@@ -458,7 +389,8 @@ class Runner:
             return
         from dask.distributed import as_completed
 
-        window = 3 * max(1, ex.workers)  # chunks in flight or waiting for their turn: bounds memory
+        workers = max(1, ex.workers)
+        window = 3 * workers  # chunks in flight or waiting for their turn: bounds memory
         order: dict[Any, int] = {}
         ready: dict[int, ChunkResult] = {}
         stream = as_completed()
@@ -466,15 +398,18 @@ class Runner:
 
         def fill() -> None:
             nonlocal submitted
-            while len(order) + len(ready) < window and (span := planner.next()) is not None:
-                future = self.client.submit(run_chunk, make_task(*span), self.shipment, pure=False)
+            # one pilot chunk per worker until a cost is known, then the window of sized chunks
+            known = planner.fixed is not None or planner.per_chip_s is not None
+            while len(order) + len(ready) < (window if known else workers) and (span := planner.next()):
+                function, task = submit_args(make_task(*span))
+                future = self.client.submit(function, task, self.shipment, pure=False)
                 order[future] = submitted
                 submitted += 1
                 stream.add(future)
 
         fill()
         for future in stream:
-            result = future.result()
+            result = pickle.loads(future.result())
             ready[order.pop(future)] = result
             self._done(planner, result)
             while delivered in ready:
@@ -490,13 +425,17 @@ class Runner:
 
 
 @contextmanager
-def open_runner(execution: Execution, recipe: ControllerRecipe) -> Iterator[Runner]:
+def open_runner(
+    execution: Execution, recipe: ControllerRecipe, prepare: Callable[[], Any] | None = None
+) -> Iterator[Runner]:
     """A :class:`Runner` for ``execution``; on Dask, the cluster (started or joined) is closed on exit.
 
     On Dask the compiled loop is built here once and sent to every worker as
     bytes (:mod:`.ship`); the workers' thread settings are read back into
-    :attr:`Execution.threads`. A ``KeyboardInterrupt`` propagates after the
-    cluster is shut down.
+    :attr:`Execution.threads`. ``prepare`` (the caller's own set-up) and the
+    loop's build run in one thread while the cluster starts or is joined,
+    which is mostly waiting for processes. A ``KeyboardInterrupt`` propagates
+    after the cluster is shut down.
 
     Parameters
     ----------
@@ -504,24 +443,50 @@ def open_runner(execution: Execution, recipe: ControllerRecipe) -> Iterator[Runn
         Where to run (updated: scheduler address, workers, wall time).
     recipe
         The controller (whose loop is built and shipped).
+    prepare
+        Called once before the first chunk; its result is :attr:`Runner.prepared`.
     """
     start = time.perf_counter()
     try:
         if execution.mode == "single-process":
-            yield Runner(execution)
+            yield Runner(execution, prepared=prepare() if prepare is not None else None)
             return
-        with _dask_client(execution, recipe) as (client, shipment):
-            yield Runner(execution, client, shipment)
+        with _dask_client(execution, recipe, prepare) as (client, shipment, prepared):
+            yield Runner(execution, client, shipment, prepared)
     finally:
         execution.wall_s = time.perf_counter() - start
 
 
 @contextmanager
-def _dask_client(execution: Execution, recipe: ControllerRecipe) -> Iterator[tuple[Any, Any]]:
+def _dask_client(
+    execution: Execution, recipe: ControllerRecipe, prepare: Callable[[], Any] | None
+) -> Iterator[tuple[Any, Any, Any]]:
+    from concurrent.futures import ThreadPoolExecutor
+
+    def set_up() -> tuple[Any, LibraryShipment | None]:
+        # one thread for all the CasADi work (CasADi is not used from two threads at once)
+        return (prepare() if prepare is not None else None), pack_library(build_from_recipe(recipe))
+
+    with ThreadPoolExecutor(1, thread_name_prefix="thermo_casadi_set_up") as pool:
+        pending = pool.submit(set_up)
+        with _connect(execution) as client:
+            if not execution.workers:
+                execution.workers = len(client.scheduler_info().get("workers", {}))
+            execution.threads = _thread_settings(client.run(_worker_threads))
+            prepared, shipment = pending.result()
+            future = None
+            if shipment is not None:
+                future = client.scatter(shipment, broadcast=True)
+                execution.shipped = True
+            yield client, future, prepared
+
+
+@contextmanager
+def _connect(execution: Execution) -> Iterator[Any]:
+    """A client of the scheduler ``execution`` names, or of a LocalCluster started here; closed on exit."""
     import dask
     from dask.distributed import Client, LocalCluster
 
-    shipment = pack_library(build_from_recipe(recipe))
     cluster = None
     if execution.scheduler:
         try:
@@ -533,9 +498,8 @@ def _dask_client(execution: Execution, recipe: ControllerRecipe) -> Iterator[tup
                 f"({type(exc).__name__}: {first})"
             ) from None
     else:
-        # the workers get this config from their nanny: no statistical profiler, whose history
-        # (a call tree a second, 1,000 kept) grows a worker by ~100 MB over a long study
-        with dask.config.set(WORKER_CONFIG):
+        # read by the scheduler and the nannies as they start; the workers get it from their nanny
+        with dask.config.set(CLUSTER_CONFIG):
             cluster = LocalCluster(
                 n_workers=execution.workers,
                 threads_per_worker=1,
@@ -547,14 +511,7 @@ def _dask_client(execution: Execution, recipe: ControllerRecipe) -> Iterator[tup
         client = Client(cluster)
         execution.scheduler = cluster.scheduler_address
     try:
-        if not execution.workers:
-            execution.workers = len(client.scheduler_info().get("workers", {}))
-        execution.threads = _thread_settings(client.run(_worker_threads))
-        future = None
-        if shipment is not None:
-            future = client.scatter(shipment, broadcast=True)
-            execution.shipped = True
-        yield client, future
+        yield client
     finally:
         client.close()
         if cluster is not None:

@@ -23,7 +23,7 @@ from pathlib import Path
 
 from ..errors import ThermoCasadiError
 from ..safepath import open_new_for_writing
-from .execute import WORKER_CONFIG_ENV
+from .execute import CLUSTER_CONFIG_ENV
 
 #: Seconds to wait for the scheduler to listen and the workers to register.
 START_TIMEOUT_S = 90.0
@@ -52,12 +52,12 @@ def shell_cluster(
     Parameters
     ----------
     workers
-        Worker processes (``--nthreads 1`` each).
+        Worker processes (one ``dask worker --nworkers N --nthreads 1`` command).
     folder
         Where the processes keep their logs and scratch space.
     worker_env
-        Environment of the workers (default: this process's); the workers' profiler is switched
-        off in it as the docs do (:data:`~thermo_casadi.robustness.execute.WORKER_CONFIG_ENV`).
+        Environment of the workers (default: this process's); the scheduler and the workers get
+        the docs' Dask settings on top (:data:`~thermo_casadi.robustness.execute.CLUSTER_CONFIG_ENV`).
     timeout_s
         How long the cluster may take to come up.
 
@@ -89,25 +89,26 @@ def shell_cluster(
         start(
             ["scheduler", "--host", "127.0.0.1", "--port", address.rsplit(":", 1)[1], "--no-dashboard"],
             "scheduler",
-            None,
+            {**os.environ, **CLUSTER_CONFIG_ENV},
+        )
+        # the workers start beside the scheduler (they retry until it listens), as one `dask worker`
+        # command the way the docs start them: one process whose nannies each spawn a worker
+        start(
+            [
+                "worker",
+                address,
+                "--nworkers",
+                str(workers),
+                "--nthreads",
+                "1",
+                "--no-dashboard",
+                "--local-directory",
+                str(folder / "workers"),
+            ],
+            "workers",
+            {**(os.environ if worker_env is None else worker_env), **CLUSTER_CONFIG_ENV},
         )
         _wait_listening(address, timeout_s, procs)
-        for i in range(workers):
-            start(
-                [
-                    "worker",
-                    address,
-                    "--nthreads",
-                    "1",
-                    "--nworkers",
-                    "1",
-                    "--no-dashboard",
-                    "--local-directory",
-                    str(folder / f"worker{i}"),
-                ],
-                f"worker{i}",
-                {**(os.environ if worker_env is None else worker_env), **WORKER_CONFIG_ENV},
-            )
         with Client(address, timeout=f"{timeout_s}s") as client:
             try:
                 client.wait_for_workers(workers, timeout=timeout_s)
@@ -115,8 +116,7 @@ def shell_cluster(
                 raise ClusterStartError(f"{workers} dask workers did not register: {_tails(procs)}") from None
         yield address
     finally:
-        for proc, _ in reversed(procs):  # workers first, then the scheduler
-            _kill(proc)
+        _kill([proc for proc, _ in procs])
 
 
 def _wait_listening(address: str, timeout_s: float, procs: list) -> None:
@@ -129,7 +129,7 @@ def _wait_listening(address: str, timeout_s: float, procs: list) -> None:
         except OSError:
             if procs[0][0].poll() is not None:
                 break
-            time.sleep(0.2)
+            time.sleep(0.05)
     raise ClusterStartError(f"dask scheduler at {address} did not start: {_tails(procs)}")
 
 
@@ -141,13 +141,20 @@ def _tails(procs: list) -> str:
     return "; ".join(parts)
 
 
-def _kill(proc: subprocess.Popen) -> None:
-    """Stop ``proc``'s process group: SIGTERM, up to 10 s to finish, then SIGKILL to whatever is left."""
-    try:
-        os.killpg(proc.pid, signal.SIGTERM)
+def _kill(procs: list[subprocess.Popen]) -> None:
+    """Stop every process group: SIGTERM to all at once, up to 10 s to finish, then SIGKILL to what is left.
+
+    All at once, not one after the other: a worker takes ~0.2 s to close, and the
+    scheduler then only sees its workers leave.
+    """
+    for proc in procs:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGTERM)
+    end = time.monotonic() + 10.0
+    for proc in procs:
+        with contextlib.suppress(subprocess.TimeoutExpired):
+            proc.wait(timeout=max(0.0, end - time.monotonic()))
+    for proc in procs:
+        with contextlib.suppress(ProcessLookupError):  # a nanny's worker process may outlive it
+            os.killpg(proc.pid, signal.SIGKILL)
         proc.wait(timeout=10)
-    except (ProcessLookupError, subprocess.TimeoutExpired):
-        pass
-    with contextlib.suppress(ProcessLookupError):  # a nanny's worker process may outlive it
-        os.killpg(proc.pid, signal.SIGKILL)
-    proc.wait(timeout=10)
