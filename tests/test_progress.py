@@ -96,9 +96,22 @@ def test_robustness_prints_its_summary_as_json(tmp_path: Path, capsys: pytest.Ca
     assert "robustness: 3/3 chips (100 %)" in captured.err
 
 
+#: A two-step program short enough for a test that reads only what compare prints (the shipped
+#: two_step's 35 cycles are 1,030 s of simulated time, ~9 s a run here).
+SHORT_TWO_STEP = """name: short two-step
+stages:
+  - cycles: 2
+    steps:
+      - {name: denature, temperature_c: 95, hold_s: 1}
+      - {name: anneal/extend, temperature_c: 60, hold_s: 2}
+"""
+
+
 def test_compare_prints_its_summary_as_json(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    program = tmp_path / "short_two_step.yaml"
+    program.write_text(SHORT_TWO_STEP, encoding="utf-8")
     for name in ("a", "b"):
-        assert main(["run", "two_step", "--no-plots", "--out", str(tmp_path / name)]) == 0
+        assert main(["run", str(program), "--no-plots", "--out", str(tmp_path / name)]) == 0
     capsys.readouterr()
     runs = [str(tmp_path / "a"), str(tmp_path / "b")]
     assert main(["compare", *runs, "--out", str(tmp_path / "c"), "--json"]) == 0
