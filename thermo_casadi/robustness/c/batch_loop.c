@@ -316,9 +316,10 @@ __attribute__((flatten)) static inline int chip_sample(const run_t* r, int i, in
 #ifdef TCB_LANES
 /* The lane path: TCB_GROUP chips of a Hammerstein batch stepped as one, each stage a loop over the
  * lanes that the compiler vectorises (c_to_code, the plant, code_to_c and the law, lanes.py), the
- * interlocks and the sequencer chip by chip; a chip that stopped keeps its lane, masked. A sample where any lane leaves the common path (below
- * 0 C, the board's latch, an ADC code at a rail, no real root of the film's quadratic) changes nothing
- * and is run by chip_sample instead, so every lane computes what chip_sample computes. */
+ * interlocks and the sequencer chip by chip; a chip that stopped keeps its lane, masked. A sample
+ * where a running chip leaves the common path (below 0 C, the board's latch, an ADC code at a rail,
+ * no real root of the film's quadratic) changes nothing and is run by chip_sample instead, so every
+ * lane computes what chip_sample computes. */
 #define LANE_NX 8
 #define LANE_NPQ 8
 #define LN TCB_GROUP
@@ -381,7 +382,8 @@ static inline double lane_code(const double* cfg, double t, double r0, double a,
 
 /* Sample k of the LN chips from g0 (k > 0; a stopped chip's lane is computed and dropped). Returns 1 if
  * done, 0 if nothing was changed because a running chip's lane needs chip_sample. */
-TCB_CLONES __attribute__((noinline, flatten)) static int lanes_sample(const run_t* r, lanes_t* L, int g0, int k) {
+TCB_CLONES __attribute__((noinline, flatten)) static int lanes_sample(const run_t* r, lanes_t* L, int g0,
+                                                                      int k) {
   const double* cfg = r->cfg;
   const int nx = r->nx, npq = r->npq;
   const double vpc = cfg[C_VPC], dac_limit = cfg[C_DAC_LIMIT], adc_max = cfg[C_ADC_MAX];
@@ -397,7 +399,8 @@ TCB_CLONES __attribute__((noinline, flatten)) static int lanes_sample(const run_
   for (int l = 0; l < LN; ++l) {
     const double vprev = L->v[l];
     const double dac_code = nearbyint(vprev / vpc); /* volts_to_dac */
-    const double dac = (fabs(vprev) <= DBL_MAX) & (vprev > 0.0) ? (dac_code < dac_limit ? dac_code : dac_limit) : 0.0;
+    const double dac_c = dac_code < dac_limit ? dac_code : dac_limit;
+    const double dac = (fabs(vprev) <= DBL_MAX) & (vprev > 0.0) ? dac_c : 0.0; /* finite and > 0 */
     const double t_true = L->x[nx - 1][l] + L->amb[l];
     const double tn = t_true + noise[l * stride];
     const double code = lane_code(cfg, tn, L->r0[l], L->a[l], L->b[l]);
@@ -466,10 +469,11 @@ TCB_CLONES __attribute__((noinline, flatten)) static int lanes_sample(const run_
  * (p_stride 0: one vector for all); cols[L_*] (NULL: not kept) an (n, col_stride) column, written
  * at [i*col_stride + k]. Returns the number of chips still running, -1 if the law failed, -2 on a cfg[] of
  * another layout. */
-TCB_CLONES __attribute__((flatten)) int tcb_run(int n, int k0, int nk, int stride, int ncfg, const double* cfg, const double* chipp,
-            const double* steps, const double* law_p, int p_stride, const double* lq, double* x, double* zs,
-            double* dstate, int* istate, const double* noise, double* const* cols, int col_stride,
-            double* trip_val) {
+TCB_CLONES __attribute__((flatten)) int tcb_run(int n, int k0, int nk, int stride, int ncfg, const double* cfg,
+                                                const double* chipp, const double* steps, const double* law_p,
+                                                int p_stride, const double* lq, double* x, double* zs,
+                                                double* dstate, int* istate, const double* noise,
+                                                double* const* cols, int col_stride, double* trip_val) {
   if (ncfg != C_N || (int)cfg[C_NX] > 64) return -2; /* another layout: refuse, do not read past it */
   const run_t r = {cfg, chipp, steps, law_p, lq, noise, x, zs, dstate, trip_val, cols, istate,
                    (size_t)col_stride, n, k0, stride, p_stride, (int)cfg[C_NX], (int)cfg[C_NPQ], (int)cfg[C_NLQ],
