@@ -35,32 +35,45 @@ enum { T_NONE, T_BOARD, T_NONFINITE, T_OVER, T_RATE };
 /* log columns (batch.BATCH_COLUMNS) */
 enum { L_T, L_SP, L_TARGET, L_TEMP, L_VOLT, L_CMD, L_Q, L_INTEGRAL, L_SAT, L_ADC, L_DAC, L_FAN, L_STEP, L_N };
 
+/* The Callendar-Van Dusen polynomial R/R0 above 0 C. */
+static inline double cvd_poly(double t, double a, double b) { return 1.0 + a * t + b * t * t; }
+
 static double cvd_r(double t, double r0, double a, double b) {
-  double r = 1.0 + a * t + b * t * t;
+  double r = cvd_poly(t, a, b);
   if (t < 0.0) r = r + IEC_C * (t - 100.0) * pow(t, 3.0);
   return r0 * r;
 }
 
+/* The ADC code the board reads for a film resistance `res` (ohm). */
+static inline double adc_code(const double* cfg, double res) {
+  const double v_adc = cfg[C_AMP_GAIN] * (res * cfg[C_SENSE_I] - cfg[C_AMP_OFFSET]);
+  const double code = nearbyint(v_adc / cfg[C_ADC_VREF] * cfg[C_ADC_MAX]); /* half to even, as np.round */
+  const double low = code < 0.0 ? 0.0 : code;
+  return low > cfg[C_ADC_MAX] ? cfg[C_ADC_MAX] : low;
+}
+
 static double c_to_code(const double* cfg, double t, double r0, double a, double b) {
-  double v_adc = cfg[C_AMP_GAIN] * (cvd_r(t, r0, a, b) * cfg[C_SENSE_I] - cfg[C_AMP_OFFSET]);
-  double code = nearbyint(v_adc / cfg[C_ADC_VREF] * cfg[C_ADC_MAX]); /* half to even, as np.round */
-  if (code < 0.0) code = 0.0;
-  if (code > cfg[C_ADC_MAX]) code = cfg[C_ADC_MAX];
-  return code;
+  return adc_code(cfg, cvd_r(t, r0, a, b));
+}
+
+/* The film resistance (ohm) the host computes from an ADC code. */
+static inline double code_to_ohm(const double* cfg, double code) {
+  const double v = code * cfg[C_ADC_VREF] / cfg[C_ADC_MAX];
+  return (v / cfg[C_AMP_GAIN] + cfg[C_AMP_OFFSET]) / cfg[C_SENSE_I];
+}
+
+/* The root of the Callendar-Van Dusen quadratic for R/R0 = `ratio` (the temperature if >= 0 C); NaN
+ * where it has no real root. */
+static inline double cvd_root(double ratio, double a, double b) {
+  const double disc = a * a - 4.0 * b * (1.0 - ratio);
+  return b == 0.0 ? (ratio - 1.0) / a : (-a + sqrt(disc)) / (2.0 * b);
 }
 
 static double code_to_c(const double* cfg, double code, double r0, double a, double b) {
   if (code <= 0.0 || code >= cfg[C_ADC_MAX]) return NAN;
-  double v = code * cfg[C_ADC_VREF] / cfg[C_ADC_MAX];
-  double r = (v / cfg[C_AMP_GAIN] + cfg[C_AMP_OFFSET]) / cfg[C_SENSE_I];
-  double ratio = r / r0, t;
-  if (b == 0.0) {
-    t = (ratio - 1.0) / a;
-  } else {
-    double disc = a * a - 4.0 * b * (1.0 - ratio);
-    if (disc < 0.0) return NAN;
-    t = (-a + sqrt(disc)) / (2.0 * b);
-  }
+  const double r = code_to_ohm(cfg, code);
+  double t = cvd_root(r / r0, a, b);
+  if (t != t) return NAN; /* no real root */
   if (t < 0.0) { /* platinum.cvd_temperature's Newton steps below 0 C */
     for (int it = 0; it < 20; ++it) {
       double f = cvd_r(t, r0, a, b) - r;
@@ -125,12 +138,9 @@ enum { P_AMBIENT, P_R0, P_A, P_B, P_VMAX, P_QUAD, P_OTC, P_TAIL };
 #define TCB_CLONES
 #endif
 
-/* Chips stepped side by side, one sample each in turn (their chains are independent): with TCB_LANES,
- * the lane path's vectors (compiled.LANES, defined by Python; 16 measured ~10 % faster than 8 on the
- * 2-core AMD VM: more independent division chains in flight); without it, chip by chip in that order. */
-#ifndef TCB_GROUP
-#define TCB_GROUP 8
-#endif
+/* TCB_GROUP (compiled.LANES, defined by Python): chips stepped side by side, one sample each in turn
+ * (their chains are independent); with TCB_LANES, the lane path's vectors (16 measured ~10 % faster
+ * than 8 on the 2-core AMD VM: more independent division chains in flight). */
 
 /* What one tcb_run call shares between its chips. */
 typedef struct {
@@ -371,15 +381,6 @@ static void lanes_flush(const run_t* r, lanes_t* L, int g0) {
   L->loaded = 0;
 }
 
-/* c_to_code for t >= 0 (the caller sends t < 0 to chip_sample). */
-static inline double lane_code(const double* cfg, double t, double r0, double a, double b) {
-  const double res = r0 * (1.0 + a * t + b * t * t);
-  double code = nearbyint(cfg[C_AMP_GAIN] * (res * cfg[C_SENSE_I] - cfg[C_AMP_OFFSET]) / cfg[C_ADC_VREF] *
-                          cfg[C_ADC_MAX]);
-  code = code < 0.0 ? 0.0 : code;
-  return code > cfg[C_ADC_MAX] ? cfg[C_ADC_MAX] : code;
-}
-
 /* Sample k of the LN chips from g0 (k > 0; a stopped chip's lane is computed and dropped). Returns 1 if
  * done, 0 if nothing was changed because a running chip's lane needs chip_sample. */
 TCB_CLONES __attribute__((noinline, flatten)) static int lanes_sample(const run_t* r, lanes_t* L, int g0,
@@ -403,20 +404,18 @@ TCB_CLONES __attribute__((noinline, flatten)) static int lanes_sample(const run_
     const double dac = (fabs(vprev) <= DBL_MAX) & (vprev > 0.0) ? dac_c : 0.0; /* finite and > 0 */
     const double t_true = L->x[nx - 1][l] + L->amb[l];
     const double tn = t_true + noise[l * stride];
-    const double code = lane_code(cfg, tn, L->r0[l], L->a[l], L->b[l]);
+    const double a = L->a[l], b = L->b[l];
+    const double code = adc_code(cfg, L->r0[l] * cvd_poly(tn, a, b)); /* c_to_code, t >= 0 */
     double v = dac * vpc;
     v = v + L->quad[l] * v * v;
     v = v > 0.0 ? v : 0.0;
     v = v < L->vmax[l] ? v : L->vmax[l];
     u[l] = plant_v2 != 0.0 ? v * v : v;
     acc[l] = 0.0;
-    const double volts = code * cfg[C_ADC_VREF] / adc_max; /* code_to_c */
-    const double ratio = (volts / cfg[C_AMP_GAIN] + cfg[C_AMP_OFFSET]) / cfg[C_SENSE_I] / L->r0[l];
-    const double a = L->a[l], b = L->b[l];
-    const double disc = a * a - 4.0 * b * (1.0 - ratio);
-    const double t = b == 0.0 ? (ratio - 1.0) / a : (-a + sqrt(disc)) / (2.0 * b);
-    const int leaves = (t_true < 0.0) | (tn < 0.0) | (lane_code(cfg, t_true, L->r0[l], a, b) >= L->otc[l]) |
-                       (code <= 0.0) | (code >= adc_max) | ((b != 0.0) & (disc < 0.0)) | (t < 0.0);
+    const double t = cvd_root(code_to_ohm(cfg, code) / L->r0[l], a, b); /* code_to_c, t >= 0 */
+    const double latch = adc_code(cfg, L->r0[l] * cvd_poly(t_true, a, b));
+    const int leaves = (t_true < 0.0) | (tn < 0.0) | (latch >= L->otc[l]) | (code <= 0.0) | (code >= adc_max) |
+                       (t != t) | (t < 0.0);
     off[l] = leaves ? 1.0 : 0.0;
     applied[l] = dac;
     adc[l] = code;
