@@ -86,9 +86,9 @@ def timed_batch(law, chips, program, engine: str, columns=None, calls: int = 1) 
 
 
 def time_split(law, chips, program) -> None:
-    """Print where a compiled batch's CPU time goes: the noise's parts, the C loop, the rest.
+    """Print where a compiled batch's CPU time goes: the noise (seeding; drawing), the C loop, the rest.
 
-    The library's calls and the noise transform are wrapped in ``time.process_time`` for one call
+    The seeding, the noise blocks and the C loop's calls are wrapped in ``time.process_time`` for one call
     (the median of 3 by total CPU time), then put back.
     """
     from thermo_casadi.robustness import compiled
@@ -108,8 +108,6 @@ def time_split(law, chips, program) -> None:
 
     parts = {
         "the noise generators' seeding (C)": (compiled, "mt_states"),
-        "their uniforms (C)": (compiled, "mt_uniforms"),
-        "the Box-Muller transform (board/noise.py's numpy calls)": (compiled, "gauss_blocks"),
         "the C loop": (lib, "tcb_run"),
     }
     saved = {name: getattr(obj, attr) for name, (obj, attr) in parts.items()}

@@ -95,9 +95,8 @@ def test_compiled_loop_trips_as_the_numpy_batch():
     assert "over_temperature" in fast.trip_reason
 
 
-def test_compiled_loop_draws_noise_in_slices_of_chips_as_the_numpy_batch(monkeypatch):
-    """The noise made a few chips at a time, some of them stopped early: still each chip's own stream."""
-    monkeypatch.setattr(compiled._Noise, "ROWS", 3)
+def test_compiled_loop_draws_noise_for_the_running_chips_as_the_numpy_batch():
+    """Chips stopped early draw no more noise: the others still get each its own stream."""
     law = build_from_recipe(resolve_controller("default"))
     chips = _chips(8, seed=5)
     limits = SafetyLimits(max_temperature_c=89.9)
@@ -211,10 +210,13 @@ def test_a_local_cluster_finds_the_loop_built(tmp_path, monkeypatch):
 def test_chips_generators_are_seeded_in_c_as_python_seeds_them():
     """All chips' Mersenne Twisters seeded at once in C: ``random.Random(seed)``'s state, its uniforms.
 
-    Integer arithmetic only (the doubles are 53-bit integers / 2**53), so exact on any CPU.
+    Integer arithmetic only (the doubles are 53-bit integers / 2**53), so exact on any CPU. The seeds
+    are seeded 8 at a time where their keys have one length: here a run of 10 one-word keys, keys of
+    2, 4 and 7 words, one of them alone between others.
     """
     lib = compiled.load_library(compiled.batch_library(build_from_recipe(resolve_controller("default"))))
-    seeds = [0, 1, 2**32 + 5, 2**100 + 7, -5, 12345678901234567890, 1000003 * 7 + 12]
+    seeds = [0, 1, 2**32 + 5, 2**100 + 7, -5, 12345678901234567890, 1000003 * 7 + 12, 2**200 + 3]
+    seeds += [*range(100, 110), 2**64 + 1, 7, 2**64 + 2, 2**220 + 9]
     states = compiled.mt_states(lib, seeds)
     for seed, state in zip(seeds, states, strict=True):
         assert state.tolist() == list(random.Random(seed).getstate()[1])
@@ -223,6 +225,9 @@ def test_chips_generators_are_seeded_in_c_as_python_seeds_them():
     for seed, row in zip(seeds, drawn, strict=True):
         rng = random.Random(seed)
         assert row.tolist() == [rng.random() for _ in range(1500)]
+    one_word = [0, 5, -5, 2**32 - 1, *range(20, 40)]  # all below 2**32: the keys made without lists
+    for seed, state in zip(one_word, compiled.mt_states(lib, one_word), strict=True):
+        assert state.tolist() == list(random.Random(seed).getstate()[1])
 
 
 def test_a_batch_keeps_only_the_columns_asked_for():

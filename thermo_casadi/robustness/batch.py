@@ -33,6 +33,7 @@ status ``tripped``, its log ending at the sample before, as in the loop.
 from __future__ import annotations
 
 import math
+import operator
 import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, fields
@@ -313,7 +314,7 @@ class _Board:
         self.plant = build_batch_plant(configs)
         sensors = [c.sensor for c in configs]
         self.sensor = sensors[0]
-        electronics = {tuple(getattr(s, f) for f in _ELECTRONICS) for s in sensors}
+        electronics = set(map(operator.attrgetter(*_ELECTRONICS), sensors))
         if len(electronics) != 1:
             raise ConfigError(
                 "a batch needs one board: the chips' sensor electronics differ (only the film may)"

@@ -6,9 +6,11 @@ interlocks, the sequencer, the law, the fan policy) in a C loop over chips
 and samples: ``c/batch_loop.c`` (hand-written, one C statement per numpy
 operation of ``batch.py``, in the same order) after the CasADi-generated C
 of the controller's law and its initial state. Numpy stays at the edges:
-the parameters going in, the noise (drawn by :mod:`thermo_casadi.board.noise`
-exactly as the board draws it, one block of 256 samples per chip between
-C calls) and the logs coming out.
+the parameters going in and the logs coming out. The noise is the board's
+(:mod:`thermo_casadi.board.noise`), drawn in C a block of 256 samples per chip
+between calls of the loop: the chips' Mersenne Twisters seeded as Python seeds
+them and ``gauss_blocks``' transform in the same IEEE operations
+(``c/gauss.c``), so it equals the board's to the bit on any CPU.
 
 Chips run side by side, :data:`LANES` at a time, on a vectorised **lane
 path** (AVX2 where the CPU has it, chosen when the library is loaded): the
@@ -44,7 +46,7 @@ from typing import TYPE_CHECKING
 import casadi as ca
 import numpy as np
 
-from ..board.noise import gauss_blocks, seed_words
+from ..board.noise import seed_words
 from ..cache import cache_dir, cached, load_verified, private_tempdir, store
 from ..control.law import ControlLaw
 from ..errors import ThermoCasadiError
@@ -59,7 +61,8 @@ if TYPE_CHECKING:
     from .batch import _Board
     from .sequencer import BatchSequencer
 
-#: gcc flags: no FMA contraction, so each C statement rounds as the numpy operation it mirrors;
+#: gcc flags: ``-O3`` (the whole vectoriser and loop optimiser: none of its options changes a value);
+#: no FMA contraction, so each C statement rounds as the numpy operation it mirrors;
 #: no semantic interposition, so the law's generated C is inlined into the loop (values unchanged).
 #: ``-fopenmp-simd -fno-math-errno -fno-trapping-math``: the lane path's ``#pragma omp simd`` loops vectorise
 #: (``sqrt`` inline, selects if-converted); they change errno and the FP exception flags, not values.
@@ -67,7 +70,7 @@ if TYPE_CHECKING:
 CFLAGS = (
     "-shared",
     "-fPIC",
-    "-O2",
+    "-O3",
     "-ffp-contract=off",
     "-fno-fast-math",
     "-fno-semantic-interposition",
@@ -131,13 +134,14 @@ def loop_source(controller: ControlLaw) -> str:
     c_dir = resources.files(__package__).joinpath("c")
     driver = c_dir.joinpath("batch_loop.c").read_text(encoding="utf-8")
     twister = c_dir.joinpath("mt19937.c").read_text(encoding="utf-8")
+    normals = c_dir.joinpath("gauss.c").read_text(encoding="utf-8")
     lanes = lane_law_source(law)
     macros["TCB_GROUP"] = LANES
     if lanes is not None:
         macros["TCB_LANES"] = 1
     defines = "".join(f"#define {k} {v}\n" for k, v in macros.items())
     law_c = gen.dump().replace("#include <math.h>\n", "#include <math.h>\n" + _EXP_MEMO, 1)
-    return law_c + "\n" + defines + (lanes or "") + driver + "\n" + twister
+    return law_c + "\n" + defines + (lanes or "") + driver + "\n" + twister + "\n" + normals
 
 
 def batch_library(controller: ControlLaw) -> Path:
@@ -186,14 +190,19 @@ def load_library(path: Path) -> ctypes.CDLL:
     lib.tcb_run.argtypes = (
         [c_int] * 5
         + [doubles] * 4
-        + [c_int, doubles, doubles, doubles, doubles, ints, doubles, ctypes.POINTER(ctypes.c_void_p), c_int]
-        + [doubles]
+        + [c_int, doubles, doubles, doubles, doubles, ints]
+        + [words, longs, doubles, doubles]  # the noise: generators, each chip's row of them, std, scratch
+        + [ctypes.POINTER(ctypes.c_void_p), c_int, doubles]
     )
     lib.tcb_run.restype = c_int
     lib.tcb_mt_seed.argtypes = [c_int, words, longs, words]
-    lib.tcb_mt_seed.restype = None
+    lib.tcb_mt_seed.restype = c_int
     lib.tcb_mt_uniforms.argtypes = [c_int, longs, words, c_int, doubles]
     lib.tcb_mt_uniforms.restype = None
+    lib.tcb_noise.argtypes = [c_int, longs, longs, words, c_int, doubles, doubles]
+    lib.tcb_noise.restype = c_int
+    lib.tcb_gauss.argtypes = [c_int, doubles, doubles]
+    lib.tcb_gauss.restype = None
     _LOADED[key] = lib
     return lib
 
@@ -217,12 +226,18 @@ def mt_states(lib: ctypes.CDLL, seeds: Sequence[int]) -> np.ndarray:
     numpy.ndarray
         ``uint32`` rows: ``random.Random(seed).getstate()[1]`` per seed.
     """
-    keys = [seed_words(s) for s in seeds]
-    starts = np.zeros(len(keys) + 1, dtype=np.int64)
-    np.cumsum([len(k) for k in keys], out=starts[1:])
-    flat = np.fromiter(itertools.chain.from_iterable(keys), dtype=np.uint32, count=int(starts[-1]))
-    states = np.empty((len(keys), _MT_WORDS), dtype=np.uint32)
-    lib.tcb_mt_seed(len(keys), flat, starts, states)
+    magnitudes = [abs(int(s)) for s in seeds]  # random.seed's key is |seed|
+    if max(magnitudes, default=0) < 2**32:  # one word each: seed_words' common case, without lists
+        flat = np.array(magnitudes, dtype=np.uint32)
+        starts = np.arange(len(magnitudes) + 1, dtype=np.int64)
+    else:
+        keys = [seed_words(s) for s in magnitudes]
+        starts = np.zeros(len(keys) + 1, dtype=np.int64)
+        np.cumsum([len(k) for k in keys], out=starts[1:])
+        flat = np.fromiter(itertools.chain.from_iterable(keys), dtype=np.uint32, count=int(starts[-1]))
+    states = np.empty((len(magnitudes), _MT_WORDS), dtype=np.uint32)
+    if lib.tcb_mt_seed(len(magnitudes), flat, starts, states):
+        raise MemoryError("the compiled batch loop could not hold a seed's words")
     return states
 
 
@@ -252,33 +267,25 @@ def mt_uniforms(lib: ctypes.CDLL, states: np.ndarray, which: np.ndarray, count: 
 
 
 class _Noise:
-    """The board's noise for the C loop: the chips' generators in C, ``gauss_blocks``' numpy transform.
+    """The chips' noise generators for the C loop, which draws each running chip's block itself.
 
-    The transform runs on rows of :data:`ROWS` chips at a time into buffers kept
-    between calls (element by element the same arithmetic; memory and cache stay
-    flat with the chip count).
+    Each noisy chip's Mersenne Twister is seeded as ``random.Random(seed)``
+    (:func:`mt_states`); ``gen[i]`` is chip ``i``'s row of ``states`` (-1: no
+    noise). ``tcb_run`` draws :data:`SEGMENT` samples of every running chip
+    per call, :data:`LANES` chips at a time into
+    ``scratch``: ``0.0 + z * std`` with ``z`` from ``gauss_blocks``'
+    arithmetic (``c/gauss.c``), the board's samples to the bit.
     """
 
-    #: Chips per ``gauss_blocks`` call.
-    ROWS = 1024
-
     def __init__(self, lib: ctypes.CDLL, seeds: Sequence[int], std: np.ndarray) -> None:
-        self.lib, self.std = lib, std
-        self.noisy = np.flatnonzero(std > 0)
-        self.states = mt_states(lib, [seeds[i] for i in self.noisy])
-        self.block = np.zeros((std.size, SEGMENT))
-
-    def next_block(self, running: np.ndarray) -> np.ndarray:
-        """``(N, SEGMENT)``: the next samples of every running noisy chip (zeros for the others)."""
-        chips = self.noisy[running[self.noisy]]  # stopped chips draw nothing: nobody reads them again
-        live = np.flatnonzero(running[self.noisy])
-        for r0 in range(0, live.size, self.ROWS):
-            rows = chips[r0 : r0 + self.ROWS]
-            z = gauss_blocks(mt_uniforms(self.lib, self.states, live[r0 : r0 + self.ROWS], SEGMENT))
-            if rows[-1] - rows[0] == rows.size - 1:  # a run of chips: a slice, not a gather
-                rows = slice(int(rows[0]), int(rows[-1]) + 1)
-            self.block[rows] = 0.0 + z * self.std[rows, None]
-        return self.block
+        self.std = np.ascontiguousarray(std, dtype=float)
+        noisy = np.flatnonzero(self.std > 0)
+        self.states = mt_states(lib, [seeds[i] for i in noisy])
+        if not noisy.size:
+            self.states = np.zeros((1, _MT_WORDS), dtype=np.uint32)  # a valid pointer; no chip reads it
+        self.gen = np.full(self.std.size, -1, dtype=np.int64)
+        self.gen[noisy] = np.arange(noisy.size)
+        self.scratch = np.zeros((LANES, SEGMENT))
 
 
 def run_compiled(
@@ -383,13 +390,15 @@ def run_compiled(
     columns = _Columns(kept, n, min(limit, expected or limit))
     for k0 in range(0, limit, SEGMENT):
         nk = min(SEGMENT, limit - k0)
-        block = noise.next_block(istate[:, _I_RUNNING] != 0)
         alive = lib.tcb_run(
-            n, k0, nk, SEGMENT, cfg.size, cfg, chipp, steps, law_p, p_stride, lq_arr,
-            x, zs, dstate, istate, block, columns.pointers(k0 + nk), columns.capacity, trip_val,
+            n, k0, nk, SEGMENT, cfg.size, cfg, chipp, steps, law_p, p_stride, lq_arr, x, zs, dstate, istate,
+            noise.states, noise.gen, noise.std, noise.scratch, columns.pointers(k0 + nk), columns.capacity,
+            trip_val,
         )  # fmt: skip
         if alive < 0:
-            why = "the law's generated C returned an error" if alive == -1 else "its cfg[] layout differs"
+            why = "the law's generated C returned an error"
+            if alive != -1:
+                why = "its cfg[] layout or noise block differs"
             raise BatchBuildError(f"the compiled batch loop: {why}")
         if alive == 0:
             break

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import fields
+from functools import lru_cache
 from typing import Protocol
 
 import casadi as ca
@@ -115,14 +116,20 @@ def _squarings_all(structure: Structure, theta: np.ndarray, dt_s: float) -> np.n
     (columns of ``|[[A, B], [0, 0]] dt|`` summed in the same order), per chip.
     """
     n, count = structure.n, theta.shape[1]
-    sym = ca.SX.sym("theta", theta.shape[0])
-    A, B, _ = structure.state_space(sym)
-    a, b = ca.Function("state_space", [sym], [A, B]).map(count)(theta)
+    a, b = _state_space_function(structure).map(count)(theta)
     M = np.zeros((count, n + 1, n + 1))
     M[:, :n, :n] = np.array(a).reshape(n, count, n).transpose(1, 0, 2)
     M[:, :n, n] = np.array(b).T
     norms = np.abs(M * dt_s).sum(axis=1).max(axis=1)
     return np.array([squarings_for(float(x)) for x in norms], dtype=int)
+
+
+@lru_cache(maxsize=32)
+def _state_space_function(structure: Structure) -> ca.Function:
+    """``theta -> (A, B)`` of ``structure``, built once per structure (a study makes a batch per chunk)."""
+    sym = ca.SX.sym("theta", structure.n_params)
+    A, B, _ = structure.state_space(sym)
+    return ca.Function("state_space", [sym], [A, B])
 
 
 class NetworkBatch:

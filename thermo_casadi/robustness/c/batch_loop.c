@@ -15,6 +15,7 @@
 #include <float.h>
 #include <math.h>
 #include <stddef.h>
+#include <stdint.h>
 
 /* cfg[]: scalars of the run */
 enum {
@@ -142,9 +143,18 @@ enum { P_AMBIENT, P_R0, P_A, P_B, P_VMAX, P_QUAD, P_OTC, P_TAIL };
  * (their chains are independent); with TCB_LANES, the lane path's vectors (16 measured ~10 % faster
  * than 8 on the 2-core AMD VM: more independent division chains in flight). */
 
-/* What one tcb_run call shares between its chips. */
+/* gauss.c (appended after this file): one chip's next `count` noise samples from its generator. */
+static void gs_chip_noise(uint32_t* mt, int count, double std, double* out);
+/* Words of one generator's state, and most samples drawn a call (mt19937.c's MT_N + 1 and MT_BLOCK). */
+#define TCB_MT_WORDS 625
+#define TCB_NOISE_MAX 512
+
+/* What one tcb_run call shares between its chips. `noise` holds the current group's samples: chip i's
+ * at noise[(i - noise_g0) * stride + (k - k0)]. */
 typedef struct {
-  const double *cfg, *chipp, *steps, *law_p, *lq, *noise;
+  const double *cfg, *chipp, *steps, *law_p, *lq;
+  double* noise;
+  int noise_g0;
   double *x, *zs, *dstate, *trip_val;
   double* const* cols;
   int* istate;
@@ -276,7 +286,8 @@ __attribute__((flatten)) static inline int chip_sample(const run_t* r, int i, in
   if (is[I_LATCHED]) dac = 0.0;
   const int latched = is[I_LATCHED];
   const double adc =
-      c_to_code(cfg, t_true + r->noise[(size_t)i * r->stride + (k - r->k0)], tail[P_R0], tail[P_A], tail[P_B]);
+      c_to_code(cfg, t_true + r->noise[(size_t)(i - r->noise_g0) * r->stride + (k - r->k0)], tail[P_R0],
+                tail[P_A], tail[P_B]);
   const double applied = dac;
   double v = applied * cfg[C_VPC];
   v = v + tail[P_QUAD] * v * v;
@@ -334,13 +345,46 @@ __attribute__((flatten)) static inline int chip_sample(const run_t* r, int i, in
 #define LANE_NPQ 8
 #define LN TCB_GROUP
 typedef struct {
-  int loaded;
-  double x[LANE_NX][LN], z[LAW_NS][LN], v[LN];
+  double x[LANE_NX][LN], z[LAW_NS][LN], v[LN]; /* first: every row 64-byte aligned (no peeled lanes) */
   double ad[LANE_NX * LANE_NX][LN], bd[LANE_NX][LN], pq[LANE_NPQ][LN];
   double amb[LN], r0[LN], a[LN], b[LN], vmax[LN], quad[LN], otc[LN];
   double pre[LAW_NH][LN];
+  /* host_and_sequencer's state of each lane's chip (the chip's own istate/dstate are written back
+   * before a chip-by-chip call and at the flush), and its step: target, ramp, hold, index; `plain` is 1
+   * while the step is entered, not a pause and the program not finished (the lanes' common case) */
+  double over[LN], last_t[LN], last_ts[LN], hold_start[LN], setpoint[LN];
+  double target[LN], ramp[LN], hold[LN], step[LN], plain[LN];
+  int loaded;
 } __attribute__((aligned(64))) lanes_t; /* whole vectors: no peeled, scalar lanes */
 #define ALIGNED __attribute__((aligned(64)))
+
+/* Chip i's interlock and sequencer state into lane l (host_and_sequencer's view of it). */
+static void lane_seq_load(const run_t* r, lanes_t* L, int l, int i) {
+  const int* is = r->istate + (size_t)i * I_N;
+  const double* ds = r->dstate + (size_t)i * D_N;
+  const int n_steps = r->n_steps, j = is[I_INDEX] < n_steps - 1 ? is[I_INDEX] : n_steps - 1;
+  L->over[l] = is[I_OVER];
+  L->last_t[l] = ds[D_LAST_T];
+  L->last_ts[l] = ds[D_LAST_TS];
+  L->hold_start[l] = ds[D_HOLD_START];
+  L->setpoint[l] = ds[D_SETPOINT];
+  L->target[l] = r->steps[4 * j];
+  L->ramp[l] = r->steps[4 * j + 1];
+  L->hold[l] = r->steps[4 * j + 2];
+  L->step[l] = j;
+  L->plain[l] = is[I_ENTERED] && !is[I_FINISHED] && is[I_INDEX] < n_steps && r->steps[4 * j + 3] == 0.0;
+}
+
+/* Lane l's interlock and sequencer state back to chip i (the index and flags never change in a lane). */
+static void lane_seq_store(const run_t* r, const lanes_t* L, int l, int i) {
+  int* is = r->istate + (size_t)i * I_N;
+  double* ds = r->dstate + (size_t)i * D_N;
+  is[I_OVER] = (int)L->over[l];
+  ds[D_LAST_T] = L->last_t[l];
+  ds[D_LAST_TS] = L->last_ts[l];
+  ds[D_HOLD_START] = L->hold_start[l];
+  ds[D_SETPOINT] = L->setpoint[l];
+}
 
 /* Chips g0 .. g0+LN-1's state and constants into the lanes. */
 static void lanes_load(const run_t* r, lanes_t* L, int g0) {
@@ -364,6 +408,7 @@ static void lanes_load(const run_t* r, lanes_t* L, int g0) {
     L->quad[l] = tail[P_QUAD];
     L->otc[l] = tail[P_OTC];
     for (int c = 0; c < LAW_NP; ++c) p[c][l] = r->law_p[(size_t)i * r->p_stride + c];
+    lane_seq_load(r, L, l, i);
   }
   tcb_law_pre(p, L->pre);
   L->loaded = 1;
@@ -377,6 +422,7 @@ static void lanes_flush(const run_t* r, lanes_t* L, int g0) {
     for (int a = 0; a < nx; ++a) r->x[(size_t)i * nx + a] = L->x[a][l];
     for (int s = 0; s < LAW_NS; ++s) r->zs[(size_t)i * LAW_NS + s] = L->z[s][l];
     r->dstate[(size_t)i * D_N + D_V] = L->v[l];
+    lane_seq_store(r, L, l, i);
   }
   L->loaded = 0;
 }
@@ -389,7 +435,7 @@ TCB_CLONES __attribute__((noinline, flatten)) static int lanes_sample(const run_
   const int nx = r->nx, npq = r->npq;
   const double vpc = cfg[C_VPC], dac_limit = cfg[C_DAC_LIMIT], adc_max = cfg[C_ADC_MAX];
   const double plant_v2 = cfg[C_PLANT_V2];
-  const double* noise = r->noise + (size_t)g0 * r->stride + (k - r->k0);
+  const double* noise = r->noise + (size_t)(g0 - r->noise_g0) * r->stride + (k - r->k0);
   const size_t stride = (size_t)r->stride;
   double xn[LANE_NX][LN] ALIGNED, applied[LN] ALIGNED, adc[LN] ALIGNED, temp[LN] ALIGNED, off[LN] ALIGNED,
       u[LN] ALIGNED, acc[LN] ALIGNED;
@@ -414,7 +460,8 @@ TCB_CLONES __attribute__((noinline, flatten)) static int lanes_sample(const run_
     acc[l] = 0.0;
     const double t = cvd_root(code_to_ohm(cfg, code) / L->r0[l], a, b); /* code_to_c, t >= 0 */
     const double latch = adc_code(cfg, L->r0[l] * cvd_poly(t_true, a, b));
-    const int leaves = (t_true < 0.0) | (tn < 0.0) | (latch >= L->otc[l]) | (code <= 0.0) | (code >= adc_max) |
+    const int leaves = (t_true < 0.0) | (tn < 0.0) | (latch >= L->otc[l]) | (code <= 0.0) |
+                       (code >= adc_max) |
                        (t != t) | (t < 0.0);
     off[l] = leaves ? 1.0 : 0.0;
     applied[l] = dac;
@@ -442,42 +489,126 @@ TCB_CLONES __attribute__((noinline, flatten)) static int lanes_sample(const run_
     if (run[l] && off[l] != 0.0) return 0;
   for (int a = 0; a < nx; ++a)
     for (int l = 0; l < LN; ++l) L->x[a][l] = run[l] ? xn[a][l] : L->x[a][l];
-  /* 2-3. the interlocks and the sequencer, chip by chip */
+  /* 2-3. the interlocks and the sequencer: host_and_sequencer's common case (no trip, the step held
+   * on) for every lane at once; a lane with anything else (a trip, a hold that ends, a pause, a new
+   * step) is run by host_and_sequencer itself, from the state before this sample */
+  const double dt = r->dt, t_s = k * dt, max_t = cfg[C_MAX_T], debounce = cfg[C_DEBOUNCE];
+  const double max_rate = cfg[C_MAX_RATE], band = cfg[C_BAND];
   double sp[LN] ALIGNED, vcmd[LN] ALIGNED, znew[LAW_NS][LN] ALIGNED, diag[LAW_ND][LN] ALIGNED;
-  int step[LN], on[LN];
+  double event[LN] ALIGNED;
+  int on[LN];
+#pragma omp simd
   for (int l = 0; l < LN; ++l) {
-    sp[l] = 0.0;
-    step[l] = 0;
-    on[l] = run[l] && host_and_sequencer(r, g0 + l, k, temp[l], 0, &sp[l], &step[l]);
+    const double te = temp[l], tg = L->target[l], spt = L->setpoint[l], hs0 = L->hold_start[l];
+    const double over = te > max_t ? L->over[l] + 1.0 : 0.0;
+    const double rate = (te - L->last_t[l]) / dt;
+    const int fast = (fabs(rate) <= DBL_MAX) & (fabs(rate) > max_rate); /* isfinite(rate) && ... */
+    const int starts = (hs0 != hs0) & (fabs(spt - tg) < 1e-9) & (fabs(te - tg) <= band);
+    const double hs = starts ? t_s : hs0;
+    const int leaves = (over >= debounce) | fast | (t_s - hs >= L->hold[l]) | (L->plain[l] == 0.0);
+    const double max_move = L->ramp[l] * (t_s - L->last_ts[l]), delta = tg - spt;
+    const double moved = fabs(delta) <= max_move ? tg : spt + max_move * (delta > 0 ? 1.0 : -1.0);
+    const double next = L->ramp[l] != L->ramp[l] ? tg : moved;
+    const int keep = run[l] & !leaves;
+    L->over[l] = keep ? over : L->over[l];
+    L->last_t[l] = keep ? te : L->last_t[l];
+    L->last_ts[l] = keep ? t_s : L->last_ts[l];
+    L->hold_start[l] = keep ? hs : L->hold_start[l];
+    L->setpoint[l] = keep ? next : spt;
+    sp[l] = keep ? next : 0.0;
+    event[l] = run[l] && leaves ? 1.0 : 0.0;
   }
-  /* 4. the law, every lane; 5. the running chips keep its result and log their row */
+  double step[LN] ALIGNED;
+  for (int l = 0; l < LN; ++l) {
+    on[l] = run[l];
+    step[l] = L->step[l];
+    if (event[l] == 0.0) continue;
+    int j = 0;
+    lane_seq_store(r, L, l, g0 + l);
+    on[l] = host_and_sequencer(r, g0 + l, k, temp[l], 0, &sp[l], &j);
+    lane_seq_load(r, L, l, g0 + l);
+    step[l] = j;
+  }
+  /* 4. the law, every lane; 5. the running chips keep its result and log their row (fan_and_log's
+   * columns, written a column at a time) */
   tcb_law_lanes(sp, temp, (const double(*)[LN])L->z, (const double(*)[LN])L->pre, vcmd, znew, diag);
+  double fan[LN] ALIGNED, q[LN] ALIGNED, kept[LN] ALIGNED;
+  const int policy = r->policy, q_domain = cfg[C_Q_DOMAIN] != 0.0, law_v2 = cfg[C_LAW_V2] != 0.0;
+  for (int l = 0; l < LN; ++l) kept[l] = on[l] ? 1.0 : 0.0;
+#pragma omp simd
+  for (int l = 0; l < LN; ++l) {
+    for (int s = 0; s < LAW_NS; ++s) L->z[s][l] = kept[l] != 0.0 ? znew[s][l] : L->z[s][l];
+    L->v[l] = kept[l] != 0.0 ? vcmd[l] : L->v[l];
+    fan[l] = policy == 0 ? 1.0 : policy == 1 ? 0.0 : (sp[l] < temp[l] - 0.5 ? 1.0 : 0.0);
+    q[l] = law_v2 ? vcmd[l] * vcmd[l] : vcmd[l];
+  }
+  if (r->cols[L_Q]) {
+    if (q_domain) {
+      for (int l = 0; l < LN; ++l) q[l] = diag[2][l];
+    } else { /* horner_q over the lanes */
+      double acc_q[LN] ALIGNED;
+      for (int l = 0; l < LN; ++l) acc_q[l] = 0.0;
+      for (int j = r->nlq - 1; j >= 0; --j) {
+#pragma omp simd
+        for (int l = 0; l < LN; ++l) acc_q[l] = (acc_q[l] + r->lq[j]) * q[l];
+      }
+#pragma omp simd
+      for (int l = 0; l < LN; ++l) q[l] = q[l] * (1.0 + acc_q[l]);
+    }
+  }
+  const size_t at0 = (size_t)g0 * r->col_stride + k, cs = r->col_stride;
+#define LANE_COLUMN(col, value)                                            \
+  do {                                                                     \
+    double* c_ = r->cols[col];                                             \
+    if (c_)                                                                \
+      for (int l = 0; l < LN; ++l)                                         \
+        if (on[l]) c_[at0 + l * cs] = (value);                             \
+  } while (0)
+  LANE_COLUMN(L_Q, q[l]);
+  LANE_COLUMN(L_T, k * dt);
+  LANE_COLUMN(L_SP, sp[l]);
+  LANE_COLUMN(L_TARGET, r->steps[4 * (int)step[l]]);
+  LANE_COLUMN(L_TEMP, temp[l]);
+  LANE_COLUMN(L_VOLT, applied[l] * vpc);
+  LANE_COLUMN(L_CMD, vcmd[l]);
+  LANE_COLUMN(L_INTEGRAL, diag[5][l]);
+  LANE_COLUMN(L_SAT, diag[4][l]);
+  LANE_COLUMN(L_ADC, adc[l]);
+  LANE_COLUMN(L_DAC, applied[l]);
+  LANE_COLUMN(L_FAN, fan[l]);
+  LANE_COLUMN(L_STEP, step[l]);
+#undef LANE_COLUMN
   for (int l = 0; l < LN; ++l) {
     if (!on[l]) continue;
-    for (int s = 0; s < LAW_NS; ++s) L->z[s][l] = znew[s][l];
-    L->v[l] = vcmd[l];
-    fan_and_log(r, g0 + l, k, sp[l], step[l], temp[l], applied[l], adc[l], vcmd[l], &diag[0][l], LN);
-    r->istate[(size_t)(g0 + l) * I_N + I_LANED] += 1;
+    int* is = r->istate + (size_t)(g0 + l) * I_N;
+    is[I_FAN] = fan[l] != 0.0;
+    is[I_ROWS] += 1;
+    is[I_LANED] += 1;
   }
   return 1;
 }
 #endif
 
 /* Run samples k0 .. k0+nk-1 (at most C_LIMIT) for every running chip.
- * noise[i*stride + (k-k0)] is chip i's noise at sample k; law_p + i*p_stride its law's parameters
- * (p_stride 0: one vector for all); cols[L_*] (NULL: not kept) an (n, col_stride) column, written
- * at [i*col_stride + k]. Returns the number of chips still running, -1 if the law failed, -2 on a cfg[] of
- * another layout. */
-TCB_CLONES __attribute__((flatten)) int tcb_run(int n, int k0, int nk, int stride, int ncfg, const double* cfg,
-                                                const double* chipp, const double* steps, const double* law_p,
-                                                int p_stride, const double* lq, double* x, double* zs,
-                                                double* dstate, int* istate, const double* noise,
+ * Each running chip's noise for the call is drawn first, TCB_GROUP chips at a time into `scratch`
+ * (TCB_GROUP * stride doubles): `stride` (even, at most TCB_NOISE_MAX) samples from its generator, row
+ * gen[i] of `mt_states` (-1: a noiseless chip, 0.0), times std[i] -- the board's blocks (gauss.c).
+ * law_p + i*p_stride is its law's parameters (p_stride 0: one vector for all); cols[L_*] (NULL: not
+ * kept) an (n, col_stride) column, written at [i*col_stride + k]. Returns the number of chips still
+ * running, -1 if the law failed, -2 on a cfg[] of another layout or a stride it cannot draw. */
+TCB_CLONES __attribute__((flatten)) int tcb_run(int n, int k0, int nk, int stride, int ncfg,
+                                                const double* cfg, const double* chipp, const double* steps,
+                                                const double* law_p, int p_stride, const double* lq,
+                                                double* x, double* zs, double* dstate, int* istate,
+                                                uint32_t* mt_states,
+                                                const int64_t* gen, const double* std, double* scratch,
                                                 double* const* cols, int col_stride, double* trip_val) {
   if (ncfg != C_N || (int)cfg[C_NX] > 64) return -2; /* another layout: refuse, do not read past it */
-  const run_t r = {cfg, chipp, steps, law_p, lq, noise, x, zs, dstate, trip_val, cols, istate,
-                   (size_t)col_stride, n, k0, stride, p_stride, (int)cfg[C_NX], (int)cfg[C_NPQ], (int)cfg[C_NLQ],
-                   (int)cfg[C_N_STEPS], (int)cfg[C_ROW], cfg[C_KIND] == K_NETWORK,
-                   (int)cfg[C_FAN_POLICY], (int)cfg[C_NSUB], cfg[C_DT]};
+  if (stride < 0 || stride > TCB_NOISE_MAX || stride % 2) return -2;
+  run_t r = {cfg, chipp, steps, law_p, lq, scratch, 0, x, zs, dstate, trip_val, cols, istate,
+             (size_t)col_stride, n, k0, stride, p_stride, (int)cfg[C_NX], (int)cfg[C_NPQ], (int)cfg[C_NLQ],
+             (int)cfg[C_N_STEPS], (int)cfg[C_ROW], cfg[C_KIND] == K_NETWORK,
+             (int)cfg[C_FAN_POLICY], (int)cfg[C_NSUB], cfg[C_DT]};
   const int limit = (int)cfg[C_LIMIT];
   int alive = 0;
 #ifdef TCB_LANES
@@ -487,6 +618,16 @@ TCB_CLONES __attribute__((flatten)) int tcb_run(int n, int k0, int nk, int strid
 #endif
   for (int g0 = 0; g0 < n; g0 += TCB_GROUP) {
     const int g1 = g0 + TCB_GROUP < n ? g0 + TCB_GROUP : n;
+    r.noise_g0 = g0;
+    for (int i = g0; i < g1; ++i) { /* stopped chips draw nothing: nobody reads their rows again */
+      double* row = scratch + (size_t)(i - g0) * stride;
+      if (!istate[(size_t)i * I_N + I_RUNNING]) continue;
+      if (gen[i] < 0) {
+        for (int c = 0; c < stride; ++c) row[c] = 0.0;
+      } else {
+        gs_chip_noise(mt_states + (size_t)gen[i] * TCB_MT_WORDS, stride, std[i], row);
+      }
+    }
     for (int k = k0; k < k0 + nk && k < limit; ++k) {
 #ifdef TCB_LANES
       if (lanes_fit && k > 0 && g1 - g0 == LN) {
