@@ -44,6 +44,8 @@ from pathlib import Path
 for _pool in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_pool, "1")
 
+import numpy as np
+
 from thermo_casadi.pcr.program import load_program
 from thermo_casadi.robustness.batch import FIGURE_COLUMNS, _Board, simulate_batch
 from thermo_casadi.robustness.controller import build_from_recipe, resolve_controller
@@ -86,12 +88,13 @@ def timed_batch(law, chips, program, engine: str, columns=None, calls: int = 1) 
 
 
 def time_split(law, chips, program) -> None:
-    """Print where a compiled batch's CPU time goes: the noise (seeding; drawing), the C loop, the rest.
+    """Print where a compiled batch's CPU time goes: the chips' set-up, the seeding, the C loop, the rest.
 
-    The seeding, the noise blocks and the C loop's calls are wrapped in ``time.process_time`` for one call
-    (the median of 3 by total CPU time), then put back.
+    The set-up, the seeding and the C loop's calls are wrapped in ``time.process_time`` for one call (the
+    median of 3 by total CPU time), then put back. The C loop draws the noise itself; its share is
+    measured alone after (``tcb_noise``: the same generators, the same number of samples).
     """
-    from thermo_casadi.robustness import compiled
+    from thermo_casadi.robustness import batch, compiled
 
     lib = compiled.load_library(compiled.batch_library(law))
     spent: dict[str, float] = {}
@@ -107,8 +110,9 @@ def time_split(law, chips, program) -> None:
         return call
 
     parts = {
+        "the chips' set-up in Python (exact ZOH per chip, films, supply)": (batch._Board, "__init__"),
         "the noise generators' seeding (C)": (compiled, "mt_states"),
-        "the C loop": (lib, "tcb_run"),
+        "the C loop (the noise's draws included)": (lib, "tcb_run"),
     }
     saved = {name: getattr(obj, attr) for name, (obj, attr) in parts.items()}
     runs = []
@@ -131,6 +135,17 @@ def time_split(law, chips, program) -> None:
         ("the rest (Python set-up, the logs' allocation)", total - sum(split.values())),
     ]:
         print(f"    {name}: {100 * seconds / total:.0f} %, {1e9 * seconds / n:.0f} ns a chip-sample")
+    states = compiled.mt_states(lib, [c.seed for c in chips])
+    which = np.arange(len(chips), dtype=np.int64)
+    std = np.full(len(chips), 0.02)
+    out = np.empty((len(chips), compiled.SEGMENT))
+    blocks = -(-n // (len(chips) * compiled.SEGMENT))  # as many samples as the batch drew, or a few more
+    t0 = time.process_time()
+    for _ in range(blocks):
+        lib.tcb_noise(len(chips), which, which, states, compiled.SEGMENT, std, out)
+    drawn = blocks * len(chips) * compiled.SEGMENT
+    alone = 1e9 * (time.process_time() - t0) / drawn
+    print(f"    of the C loop, the noise alone (tcb_noise, the same draws): {alone:.1f} ns a sample")
 
 
 def report_rate(label: str, chips: int, samples: int, wall: float) -> float:

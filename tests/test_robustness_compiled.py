@@ -315,3 +315,24 @@ def test_a_loop_built_without_lanes_runs_every_chip_alone(tmp_path, monkeypatch)
     alone = simulate_batch(law, chips, SHORT, engine="compiled")
     assert alone.lane_rows.sum() == 0
     _assert_same(alone, simulate_batch(law, chips, SHORT, engine="numpy"))
+
+
+def test_a_later_batch_never_writes_over_a_live_results_columns(monkeypatch):
+    """The loop's column memory is reused once a result is gone, and only then."""
+    monkeypatch.setattr(compiled, "_POOL", compiled._BlockPool(2**30))
+    law = build_from_recipe(resolve_controller("default"))
+    first = simulate_batch(law, _chips(20, seed=1), SHORT, engine="compiled")
+    kept = {name: first.columns[name].copy() for name in first.columns}
+    a_chip = {name: col.copy() for name, col in first.log(3).items()}
+    second = simulate_batch(law, _chips(20, seed=2), SHORT, engine="compiled")  # other chips, same sizes
+    assert not np.array_equal(second.columns["temperature_c"], kept["temperature_c"], equal_nan=True)
+    first.columns._full.clear()  # made again from the loop's own columns, which a live result keeps
+    for name, col in kept.items():
+        np.testing.assert_array_equal(first.columns[name], col)
+    for name, col in first.log(3).items():
+        np.testing.assert_array_equal(col, a_chip[name])
+    blocks = len(compiled._POOL._blocks)
+    del first, second
+    for _ in range(3):  # results dropped each time: their blocks go out again
+        simulate_batch(law, _chips(20, seed=3), SHORT, engine="compiled")
+    assert len(compiled._POOL._blocks) == blocks

@@ -38,6 +38,8 @@ import itertools
 import math
 import shutil
 import subprocess
+import sys
+import threading
 from collections.abc import Sequence
 from importlib import resources
 from pathlib import Path
@@ -104,6 +106,11 @@ static inline double tcb_exp(double x) {
 """
 
 _LOADED: dict[str, ctypes.CDLL] = {}
+#: The last few loop sources, by what they are made of (the law's functions, :data:`LANES`): a study's
+#: chunks and ``--tune``'s grid call the loop with one controller again and again, and writing its
+#: source (CasADi's code generator and the lane form) costs ~3 ms.
+_SOURCES: dict[tuple[int, int, int], tuple[ca.Function, ca.Function, str]] = {}
+_SOURCES_KEPT = 8
 
 
 class BatchBuildError(ThermoCasadiError):
@@ -152,7 +159,16 @@ def batch_library(controller: ControlLaw) -> Path:
     BatchBuildError
         No C compiler on PATH, or it fails on the source.
     """
-    source = loop_source(controller)
+    law, init = controller.function, controller.init_function
+    key = (id(law), id(init), LANES)
+    known = _SOURCES.get(key)
+    if known is not None and known[0] is law and known[1] is init:  # the same objects, not new ones at the id
+        source = known[2]
+    else:
+        source = loop_source(controller)
+        if len(_SOURCES) >= _SOURCES_KEPT:
+            _SOURCES.pop(next(iter(_SOURCES)))
+        _SOURCES[key] = (law, init, source)
     digest = hashlib.sha256((source + "\0" + " ".join(CFLAGS)).encode()).hexdigest()
     target = cache_dir("batch") / f"{digest[:20]}-libbatch.so"
     if cached(target):
@@ -396,9 +412,11 @@ def run_compiled(
             trip_val,
         )  # fmt: skip
         if alive < 0:
-            why = "the law's generated C returned an error"
-            if alive != -1:
-                why = "its cfg[] layout or noise block differs"
+            why = {
+                -1: "the law's generated C returned an error",
+                -2: "its cfg[] layout or noise block differs",
+                -3: "no memory for the lanes' log rows",
+            }.get(alive, f"it returned {alive}")
             raise BatchBuildError(f"the compiled batch loop: {why}")
         if alive == 0:
             break
@@ -414,16 +432,68 @@ def run_compiled(
     )
 
 
+class _BlockPool:
+    """Memory for the loop's log columns, handed out again once no array made from it is alive.
+
+    A batch's columns are fresh memory that the kernel faults in and zeroes at
+    the first write (24 bytes a chip-sample for a study's columns: ~7 ns of
+    ~60 on the 2-core AMD VM), and a study's chunks on a worker ask for the same
+    sizes again and again. A block goes out again only when nothing but the
+    pool refers to it: every array made from it (a column, its transpose, a
+    chip's slice) holds it as its ``base``, so CPython's reference count says
+    whether a result still reads it, and a live result's numbers are never
+    written over.
+
+    Parameters
+    ----------
+    max_bytes
+        Free blocks beyond this are dropped (blocks in use are never counted out).
+    """
+
+    def __init__(self, max_bytes: int) -> None:
+        self.max_bytes = max_bytes
+        self._blocks: list[np.ndarray] = []
+        self._lock = threading.Lock()
+
+    def _free(self, i: int) -> bool:
+        """Whether block ``i`` is referred to by the pool alone: its list, ``block`` and the argument, 3."""
+        block = self._blocks[i]
+        return sys.getrefcount(block) == 3
+
+    def empty(self, shape: tuple[int, ...]) -> np.ndarray:
+        """An uninitialised float array of ``shape`` (a view of one of the pool's blocks)."""
+        count = math.prod(shape)
+        with self._lock:
+            order = sorted(range(len(self._blocks)), key=lambda i: self._blocks[i].size)
+            for i in order:  # the smallest free block that holds it
+                if self._blocks[i].size >= count and self._free(i):
+                    return self._blocks[i][:count].reshape(shape)
+            self._blocks.append(np.empty(max(count, 1)))
+            total = sum(b.nbytes for b in self._blocks)
+            i = 0
+            while total > self.max_bytes and i < len(self._blocks) - 1:  # oldest free ones first
+                if self._free(i):
+                    total -= self._blocks.pop(i).nbytes
+                else:
+                    i += 1
+            return self._blocks[-1][:count].reshape(shape)
+
+
+#: The loop's column memory in this process (a worker's chunks reuse it).
+_POOL = _BlockPool(256 * 2**20)
+
+
 class _Columns:
     """The columns the C loop writes, chip-major ``(chips, samples)``, grown (doubling) as runs get longer.
 
     Chip-major: a chip's samples are adjacent, so each chip of the loop writes
-    along its own rows (one page, not one page per sample).
+    along its own rows (one page, not one page per sample). The memory comes
+    from :data:`_POOL`.
     """
 
     def __init__(self, names: Sequence[str], n: int, capacity: int) -> None:
         self.n, self.capacity = n, capacity
-        self.kept = {name: np.empty((n, capacity)) for name in names}
+        self.kept = {name: _POOL.empty((n, capacity)) for name in names}
         self._ptrs = (ctypes.c_void_p * len(BATCH_COLUMNS))()
 
     def pointers(self, samples: int) -> ctypes.Array:
@@ -431,7 +501,7 @@ class _Columns:
         if samples > self.capacity:
             grown = max(samples, 2 * self.capacity)
             for name, col in self.kept.items():
-                new = np.empty((self.n, grown))
+                new = _POOL.empty((self.n, grown))
                 new[:, : self.capacity] = col
                 self.kept[name] = new
             self.capacity = grown

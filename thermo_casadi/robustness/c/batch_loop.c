@@ -16,6 +16,7 @@
 #include <math.h>
 #include <stddef.h>
 #include <stdint.h>
+#include <stdlib.h>
 
 /* cfg[]: scalars of the run */
 enum {
@@ -354,6 +355,11 @@ typedef struct {
    * while the step is entered, not a pause and the program not finished (the lanes' common case) */
   double over[LN], last_t[LN], last_ts[LN], hold_start[LN], setpoint[LN];
   double target[LN], ramp[LN], hold[LN], step[LN], plain[LN];
+  /* the log rows the lanes write, per kept column: sample k's LN values at tile[c][(k - k0) * LN], in
+   * whole vectors; copied to the chips' rows of the columns when the group's samples are done
+   * (lanes_tile_out); tiled[k - k0]: sample k is in the tiles */
+  double* tile[L_N];
+  unsigned char tiled[TCB_NOISE_MAX];
   int loaded;
 } __attribute__((aligned(64))) lanes_t; /* whole vectors: no peeled, scalar lanes */
 #define ALIGNED __attribute__((aligned(64)))
@@ -427,8 +433,24 @@ static void lanes_flush(const run_t* r, lanes_t* L, int g0) {
   L->loaded = 0;
 }
 
+/* The lanes' log rows of this call's samples to the chips' rows of the columns (chip-major, as
+ * fan_and_log writes them), then the tiles are empty. */
+static void lanes_tile_out(const run_t* r, lanes_t* L, int g0) {
+  for (int c = 0; c < L_N; ++c) {
+    const double* t = L->tile[c];
+    if (!t) continue;
+    for (int l = 0; l < LN; ++l) {
+      double* row = r->cols[c] + (size_t)(g0 + l) * r->col_stride + r->k0;
+      for (int k = 0; k < r->stride; ++k)
+        if (L->tiled[k]) row[k] = t[(size_t)k * LN + l];
+    }
+  }
+  for (int k = 0; k < r->stride; ++k) L->tiled[k] = 0;
+}
+
 /* Sample k of the LN chips from g0 (k > 0; a stopped chip's lane is computed and dropped). Returns 1 if
- * done, 0 if nothing was changed because a running chip's lane needs chip_sample. */
+ * done, 2 if done and no chip runs on, 0 if nothing was changed because a running chip's lane needs
+ * chip_sample. */
 TCB_CLONES __attribute__((noinline, flatten)) static int lanes_sample(const run_t* r, lanes_t* L, int g0,
                                                                       int k) {
   const double* cfg = r->cfg;
@@ -440,7 +462,11 @@ TCB_CLONES __attribute__((noinline, flatten)) static int lanes_sample(const run_
   double xn[LANE_NX][LN] ALIGNED, applied[LN] ALIGNED, adc[LN] ALIGNED, temp[LN] ALIGNED, off[LN] ALIGNED,
       u[LN] ALIGNED, acc[LN] ALIGNED;
   int run[LN];
-  for (int l = 0; l < LN; ++l) run[l] = r->istate[(size_t)(g0 + l) * I_N + I_RUNNING];
+  double running[LN] ALIGNED; /* run as 1.0 / 0.0: a mask the vector selects take */
+  for (int l = 0; l < LN; ++l) {
+    run[l] = r->istate[(size_t)(g0 + l) * I_N + I_RUNNING];
+    running[l] = run[l] ? 1.0 : 0.0;
+  }
   /* 1. the exchange (DAC, ADC with noise) and 2. the host's calibration */
 #pragma omp simd
   for (int l = 0; l < LN; ++l) {
@@ -485,10 +511,13 @@ TCB_CLONES __attribute__((noinline, flatten)) static int lanes_sample(const run_
 #pragma omp simd
     for (int l = 0; l < LN; ++l) xn[a][l] = xn[a][l] + L->bd[a][l] * u[l];
   }
-  for (int l = 0; l < LN; ++l)
-    if (run[l] && off[l] != 0.0) return 0;
-  for (int a = 0; a < nx; ++a)
-    for (int l = 0; l < LN; ++l) L->x[a][l] = run[l] ? xn[a][l] : L->x[a][l];
+  int leaving = 0;
+  for (int l = 0; l < LN; ++l) leaving |= run[l] & (off[l] != 0.0);
+  if (leaving) return 0;
+  for (int a = 0; a < nx; ++a) {
+#pragma omp simd
+    for (int l = 0; l < LN; ++l) L->x[a][l] = running[l] != 0.0 ? xn[a][l] : L->x[a][l];
+  }
   /* 2-3. the interlocks and the sequencer: host_and_sequencer's common case (no trip, the step held
    * on) for every lane at once; a lane with anything else (a trip, a hold that ends, a pause, a new
    * step) is run by host_and_sequencer itself, from the state before this sample */
@@ -556,13 +585,13 @@ TCB_CLONES __attribute__((noinline, flatten)) static int lanes_sample(const run_
       for (int l = 0; l < LN; ++l) q[l] = q[l] * (1.0 + acc_q[l]);
     }
   }
-  const size_t at0 = (size_t)g0 * r->col_stride + k, cs = r->col_stride;
 #define LANE_COLUMN(col, value)                                            \
   do {                                                                     \
-    double* c_ = r->cols[col];                                             \
-    if (c_)                                                                \
-      for (int l = 0; l < LN; ++l)                                         \
-        if (on[l]) c_[at0 + l * cs] = (value);                             \
+    double* t_ = L->tile[col];                                             \
+    if (t_) {                                                              \
+      t_ += (size_t)(k - r->k0) * LN;                                      \
+      _Pragma("omp simd") for (int l = 0; l < LN; ++l) t_[l] = (value);    \
+    }                                                                      \
   } while (0)
   LANE_COLUMN(L_Q, q[l]);
   LANE_COLUMN(L_T, k * dt);
@@ -578,14 +607,17 @@ TCB_CLONES __attribute__((noinline, flatten)) static int lanes_sample(const run_
   LANE_COLUMN(L_FAN, fan[l]);
   LANE_COLUMN(L_STEP, step[l]);
 #undef LANE_COLUMN
+  L->tiled[k - r->k0] = 1; /* rows past a chip's last one are written too: nobody reads them */
+  int any_on = 0;
   for (int l = 0; l < LN; ++l) {
     if (!on[l]) continue;
     int* is = r->istate + (size_t)(g0 + l) * I_N;
     is[I_FAN] = fan[l] != 0.0;
     is[I_ROWS] += 1;
     is[I_LANED] += 1;
+    any_on = 1;
   }
-  return 1;
+  return any_on ? 1 : 2;
 }
 #endif
 
@@ -595,7 +627,8 @@ TCB_CLONES __attribute__((noinline, flatten)) static int lanes_sample(const run_
  * gen[i] of `mt_states` (-1: a noiseless chip, 0.0), times std[i] -- the board's blocks (gauss.c).
  * law_p + i*p_stride is its law's parameters (p_stride 0: one vector for all); cols[L_*] (NULL: not
  * kept) an (n, col_stride) column, written at [i*col_stride + k]. Returns the number of chips still
- * running, -1 if the law failed, -2 on a cfg[] of another layout or a stride it cannot draw. */
+ * running, -1 if the law failed, -2 on a cfg[] of another layout or a stride it cannot draw, -3 if
+ * the lanes' log tiles could not be allocated. */
 TCB_CLONES __attribute__((flatten)) int tcb_run(int n, int k0, int nk, int stride, int ncfg,
                                                 const double* cfg, const double* chipp, const double* steps,
                                                 const double* law_p, int p_stride, const double* lq,
@@ -615,6 +648,17 @@ TCB_CLONES __attribute__((flatten)) int tcb_run(int n, int k0, int nk, int strid
   lanes_t lanes;
   lanes.loaded = 0;
   const int lanes_fit = cfg[C_LANES] != 0.0 && !r.network && r.nx <= LANE_NX && r.npq <= LANE_NPQ;
+  double* tiles = NULL;
+  if (lanes_fit && n >= LN) {
+    int kept = 0;
+    for (int c = 0; c < L_N; ++c) kept += cols[c] != NULL;
+    tiles = malloc((size_t)(kept ? kept : 1) * stride * LN * sizeof *tiles);
+    if (tiles == NULL) return -3;
+  }
+  for (int c = 0, at = 0; c < L_N; ++c) {
+    lanes.tile[c] = tiles && cols[c] ? tiles + (size_t)at++ * stride * LN : NULL;
+  }
+  for (int k = 0; k < TCB_NOISE_MAX; ++k) lanes.tiled[k] = 0;
 #endif
   for (int g0 = 0; g0 < n; g0 += TCB_GROUP) {
     const int g1 = g0 + TCB_GROUP < n ? g0 + TCB_GROUP : n;
@@ -631,29 +675,42 @@ TCB_CLONES __attribute__((flatten)) int tcb_run(int n, int k0, int nk, int strid
     for (int k = k0; k < k0 + nk && k < limit; ++k) {
 #ifdef TCB_LANES
       if (lanes_fit && k > 0 && g1 - g0 == LN) {
-        int some = 0;
-        for (int i = g0; i < g1; ++i) some |= istate[(size_t)i * I_N + I_RUNNING] != 0;
-        if (!some) break;
-        if (!lanes.loaded) lanes_load(&r, &lanes, g0);
-        if (lanes_sample(&r, &lanes, g0, k)) continue;
+        if (!lanes.loaded) {
+          int some = 0;
+          for (int i = g0; i < g1; ++i) some |= istate[(size_t)i * I_N + I_RUNNING] != 0;
+          if (!some) break;
+          lanes_load(&r, &lanes, g0);
+        }
+        const int done = lanes_sample(&r, &lanes, g0, k);
+        if (done == 2) break; /* every chip of the group stopped */
+        if (done) continue;
       }
       if (lanes.loaded) lanes_flush(&r, &lanes, g0); /* chip by chip from here */
 #endif
       int any = 0;
       for (int i = g0; i < g1; ++i) {
         if (!istate[(size_t)i * I_N + I_RUNNING]) continue;
-        if (chip_sample(&r, i, k) < 0) return -1;
+        if (chip_sample(&r, i, k) < 0) {
+#ifdef TCB_LANES
+          free(tiles);
+#endif
+          return -1;
+        }
         any = 1;
       }
       if (!any) break;
     }
 #ifdef TCB_LANES
     if (lanes.loaded) lanes_flush(&r, &lanes, g0);
+    if (tiles) lanes_tile_out(&r, &lanes, g0);
 #endif
     for (int i = g0; i < g1; ++i) {
       const int* is = istate + (size_t)i * I_N;
       if (is[I_RUNNING] && is[I_ROWS] < limit) alive += 1;
     }
   }
+#ifdef TCB_LANES
+  free(tiles);
+#endif
   return alive;
 }
