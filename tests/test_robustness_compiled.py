@@ -319,7 +319,7 @@ def test_a_loop_built_without_lanes_runs_every_chip_alone(tmp_path, monkeypatch)
 
 def test_a_later_batch_never_writes_over_a_live_results_columns(monkeypatch):
     """The loop's column memory is reused once a result is gone, and only then."""
-    monkeypatch.setattr(compiled, "_POOL", compiled._BlockPool(2**30))
+    monkeypatch.setattr(compiled, "_POOL", compiled._BlockPool(2**30, 2**30))
     law = build_from_recipe(resolve_controller("default"))
     first = simulate_batch(law, _chips(20, seed=1), SHORT, engine="compiled")
     kept = {name: first.columns[name].copy() for name in first.columns}
@@ -336,3 +336,5 @@ def test_a_later_batch_never_writes_over_a_live_results_columns(monkeypatch):
     for _ in range(3):  # results dropped each time: their blocks go out again
         simulate_batch(law, _chips(20, seed=3), SHORT, engine="compiled")
     assert len(compiled._POOL._blocks) == blocks
+    big = compiled._BlockPool(2**30, 1000)
+    assert big.empty((10, 20)).base is None and not big._blocks  # beyond max_block: its own memory

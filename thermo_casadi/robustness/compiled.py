@@ -447,11 +447,13 @@ class _BlockPool:
     Parameters
     ----------
     max_bytes
-        Free blocks beyond this are dropped (blocks in use are never counted out).
+        The most the pool holds: beyond it, the oldest free blocks are let go.
+    max_block
+        Bigger arrays are not pooled (a one-off batch's memory goes back when its result does).
     """
 
-    def __init__(self, max_bytes: int) -> None:
-        self.max_bytes = max_bytes
+    def __init__(self, max_bytes: int, max_block: int) -> None:
+        self.max_bytes, self.max_block = max_bytes, max_block
         self._blocks: list[np.ndarray] = []
         self._lock = threading.Lock()
 
@@ -463,6 +465,8 @@ class _BlockPool:
     def empty(self, shape: tuple[int, ...]) -> np.ndarray:
         """An uninitialised float array of ``shape`` (a view of one of the pool's blocks)."""
         count = math.prod(shape)
+        if 8 * count > self.max_block:
+            return np.empty(shape)
         with self._lock:
             order = sorted(range(len(self._blocks)), key=lambda i: self._blocks[i].size)
             for i in order:  # the smallest free block that holds it
@@ -479,8 +483,9 @@ class _BlockPool:
             return self._blocks[-1][:count].reshape(shape)
 
 
-#: The loop's column memory in this process (a worker's chunks reuse it).
-_POOL = _BlockPool(256 * 2**20)
+#: The loop's column memory in this process (a worker's chunks reuse it): 128 MiB at most, in blocks of at
+#: most 32 MiB (a study's chunk of ~600 chips x Fig. 10 needs 7 MB a column).
+_POOL = _BlockPool(128 * 2**20, 32 * 2**20)
 
 
 class _Columns:
