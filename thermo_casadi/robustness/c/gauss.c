@@ -132,7 +132,7 @@ TCB_CLONES __attribute__((flatten)) int tcb_noise(int m, const int64_t* gen, con
 }
 
 /* gauss_blocks on one row: 2 * pairs uniforms u to normals z (0.0 + z * 1.0, which is z but for -0.0).
- * The transform alone, for the tests and the benchmark. */
+ * The transform alone, for the tests. */
 TCB_CLONES __attribute__((flatten)) void tcb_gauss(int pairs, const double* u, double* z) {
   gs_transform(u, pairs, 1.0, z);
 }
