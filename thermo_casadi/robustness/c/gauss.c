@@ -6,7 +6,7 @@
  * and exact bit operations, one C statement per numpy operation of noise.py in the same order (built
  * with -ffp-contract=off): no libm and no SIMD dispatch, so the result is the same on every CPU and
  * equals numpy's to the bit.
- * Appended after batch_loop.c (TCB_CLONES, the sizes it copies) and mt19937.c (mt_words, MT_BLOCK).
+ * Appended after batch_loop.c (TCB_CLONES, the sizes it copies) and mt19937.c (mt_res53, MT_BLOCK).
  */
 #include <math.h>
 #include <stdint.h>
@@ -107,14 +107,8 @@ _Static_assert(TCB_MT_WORDS == MT_N + 1 && TCB_NOISE_MAX == MT_BLOCK, "batch_loo
 /* One chip's next `count` noise samples (even, at most MT_BLOCK) from its generator `mt` (moved on):
  * 0.0 + z * std into out[0 .. count-1]. */
 static void gs_chip_noise(uint32_t* mt, int count, double std, double* out) {
-  uint32_t words[2 * MT_BLOCK];
   double u[MT_BLOCK] __attribute__((aligned(64)));
-  mt_words(mt, words, 2 * count);
-#pragma omp simd
-  for (int c = 0; c < count; ++c) { /* genrand_res53, as tcb_mt_uniforms */
-    const uint32_t a = words[2 * c] >> 5, b = words[2 * c + 1] >> 6;
-    u[c] = (a * 67108864.0 + b) * (1.0 / 9007199254740992.0);
-  }
+  mt_res53(mt, count, u);
   gs_transform(u, count / 2, std, out);
 }
 

@@ -129,19 +129,24 @@ static void mt_words(uint32_t* mt, uint32_t* out, int n) {
 /* Uniforms drawn per call of mt_words (its words on the stack: 4 KB). */
 #define MT_BLOCK 512
 
+/* The next n (at most MT_BLOCK) random() of generator `mt`: genrand_res53, exact (a 53-bit integer
+ * / 2^53). */
+static void mt_res53(uint32_t* mt, int n, double* out) {
+  uint32_t words[2 * MT_BLOCK];
+  mt_words(mt, words, 2 * n);
+#pragma omp simd
+  for (int c = 0; c < n; ++c) {
+    const uint32_t a = words[2 * c] >> 5, b = words[2 * c + 1] >> 6;
+    out[c] = (a * 67108864.0 + b) * (1.0 / 9007199254740992.0);
+  }
+}
+
 /* The next `count` random() of each chip in `which` (m chips): out[r*count + c] for which[r]. */
 void tcb_mt_uniforms(int m, const int64_t* which, uint32_t* states, int count, double* out) {
-  uint32_t words[2 * MT_BLOCK];
   for (int r = 0; r < m; ++r) {
     uint32_t* mt = states + (size_t)which[r] * (MT_N + 1);
     double* o = out + (size_t)r * count;
-    for (int c0 = 0; c0 < count; c0 += MT_BLOCK) {
-      const int nc = count - c0 < MT_BLOCK ? count - c0 : MT_BLOCK;
-      mt_words(mt, words, 2 * nc);
-      for (int c = 0; c < nc; ++c) {
-        const uint32_t a = words[2 * c] >> 5, b = words[2 * c + 1] >> 6;
-        o[c0 + c] = (a * 67108864.0 + b) * (1.0 / 9007199254740992.0); /* exact: a 53-bit integer / 2^53 */
-      }
-    }
+    for (int c0 = 0; c0 < count; c0 += MT_BLOCK)
+      mt_res53(mt, count - c0 < MT_BLOCK ? count - c0 : MT_BLOCK, o + c0);
   }
 }
